@@ -1,0 +1,146 @@
+"""Strict priorities: solve the levels in order, each one only in the null space of those above.
+
+For level k with stacked rows (A, b, weights w) and W = diag(w):
+
+    minimise    ½‖W(A θ̇ − b)‖² + ½ λ ‖θ̇‖²
+    subject to  lb ≤ θ̇ ≤ ub,  G θ̇ ≤ h,
+                θ̇ = θ̇*_{k−1} + Z z,   Z an orthonormal basis of null([A_0; …; A_{k−1}])
+
+so every higher level keeps exactly the task velocity it achieved (A_j Z = 0). In z:
+
+    H_z = (W A Z)ᵀ(W A Z) + λ I,   g_z = Zᵀ(Aᵀ W² (A θ̇* − b) + λ θ̇*),
+    [Z; −Z] z ≤ [ub − θ̇*; θ̇* − lb],   G Z z ≤ h − G θ̇*.
+
+z = 0 is feasible whenever θ̇* is, so a lower level can never make a solved problem infeasible.
+Level 0 is the plain weighted problem in θ̇ with its box: the fast common case.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .limits import Bounds
+from .qp import QP, Array, Solution
+from .solvers import Solver
+from .tasks import TaskRows
+
+#: Relative rank tolerance of the null-space basis: σ ≤ tol · σ_max counts as zero.
+NULL_SPACE_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Level:
+    """The stacked rows of one priority level (weighted: Aw = W A, bw = W b)."""
+
+    priority: int
+    Aw: Array
+    bw: Array
+    A: Array
+
+
+def stack_levels(rows: Sequence[TaskRows]) -> list[Level]:
+    """Group task rows by priority (ascending) and stack them."""
+    levels: list[Level] = []
+    for p in sorted({r.priority for r in rows}):
+        mine = [r for r in rows if r.priority == p]
+        if len(mine) == 1:
+            r = mine[0]
+            A, b, w = r.A, r.b, r.w
+        else:
+            A = np.vstack([r.A for r in mine])
+            b = np.concatenate([r.b for r in mine])
+            w = np.concatenate([r.w for r in mine])
+        levels.append(Level(p, w[:, None] * A, w * b, A))
+    return levels
+
+
+def top_level_qp(level: Level, bounds: Bounds, damping: float) -> QP:
+    """The level-0 QP in θ̇: H = AwᵀAw + λI, g = −Awᵀbw, with the box and G θ̇ ≤ h."""
+    Aw = level.Aw
+    H = Aw.T @ Aw
+    H[np.diag_indices_from(H)] += damping
+    return QP(H=H, g=-(Aw.T @ level.bw), lb=bounds.lb, ub=bounds.ub, G=bounds.G, h=bounds.h)
+
+
+def null_space_qp(level: Level, bounds: Bounds, damping: float, x_star: Array, Z: Array) -> QP:
+    """The QP in z for a lower level, θ̇ = θ̇* + Z z (module docstring)."""
+    AZ = level.Aw @ Z
+    H = AZ.T @ AZ
+    H[np.diag_indices_from(H)] += damping
+    g = Z.T @ (level.Aw.T @ (level.Aw @ x_star - level.bw) + damping * x_star)
+    up = np.isfinite(bounds.ub)
+    lo = np.isfinite(bounds.lb)
+    G_parts = [Z[up], -Z[lo]]
+    h_parts = [bounds.ub[up] - x_star[up], x_star[lo] - bounds.lb[lo]]
+    if bounds.h.shape[0]:
+        G_parts.append(bounds.G @ Z)
+        h_parts.append(bounds.h - bounds.G @ x_star)
+    G = np.vstack(G_parts)
+    h = np.maximum(np.concatenate(h_parts), 0.0)  # θ̇* is feasible; remove round-off
+    k = Z.shape[1]
+    inf = np.full(k, np.inf)
+    return QP(H=H, g=g, lb=-inf, ub=inf, G=G, h=h)
+
+
+def null_space_basis(A: Array, rtol: float = NULL_SPACE_RTOL) -> Array:
+    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I."""
+    n = A.shape[1]
+    if A.shape[0] == 0:
+        return np.eye(n)
+    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    rank = int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
+    return np.ascontiguousarray(Vt[rank:].T)
+
+
+@dataclass(frozen=True)
+class HierarchyResult:
+    """θ̇ after every level that solved, and what happened per level."""
+
+    x: Array
+    qps: tuple[QP, ...]
+    solutions: tuple[Solution, ...]
+    failed_level: int | None
+
+    @property
+    def ok(self) -> bool:
+        return self.failed_level is None
+
+
+def solve_levels(
+    levels: Sequence[Level],
+    bounds: Bounds,
+    damping: float,
+    solvers: Sequence[Solver],
+    residual_tol: float = 1e-6,
+) -> HierarchyResult:
+    """Solve the levels in order (one persistent solver per level, warm-started).
+
+    Stops at the first level whose solver fails or whose answer violates the constraints by more
+    than ``residual_tol``; ``x`` is then the answer of the levels above it (None-safe: NaN if
+    level 0 failed).
+    """
+    n = bounds.lb.shape[0]
+    qps: list[QP] = []
+    sols: list[Solution] = []
+    x = np.full(n, np.nan)
+    above: list[Array] = []
+    for k, level in enumerate(levels):
+        if k == 0:
+            qp = top_level_qp(level, bounds, damping)
+        else:
+            Z = null_space_basis(np.vstack(above))
+            if Z.shape[1] == 0:
+                break
+            qp = null_space_qp(level, bounds, damping, x, Z)
+        sol = solvers[k].solve(qp)
+        qps.append(qp)
+        sols.append(sol)
+        if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
+            return HierarchyResult(x, tuple(qps), tuple(sols), k)
+        x = sol.x if k == 0 else x + Z @ sol.x
+        x = np.clip(x, bounds.lb, bounds.ub)
+        above.append(level.Aw)  # rows of zero weight do not constrain lower levels
+    return HierarchyResult(x, tuple(qps), tuple(sols), None)

@@ -1,0 +1,62 @@
+"""What every limit produces: a box on θ̇ or linear inequalities G θ̇ ≤ h, for one tick."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..robot import Robot
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TickState:
+    """What limits may read at one tick.
+
+    ``q`` is the measured position (rad); ``q_base`` the position the command is integrated from
+    (the measured q in closed loop, the internal reference θ_d otherwise); ``qdot_prev`` the
+    previous command (rad/s); ``dt`` the tick (s). ``robot.update(q)`` has been called.
+    """
+
+    robot: Robot
+    q: Array
+    q_base: Array
+    qdot_prev: Array
+    dt: float
+
+
+@dataclass(frozen=True)
+class Box:
+    """lb ≤ θ̇ ≤ ub (rad/s). ``rank`` orders conflict resolution: a lower rank wins."""
+
+    name: str
+    lb: Array
+    ub: Array
+    rank: int
+
+
+@dataclass(frozen=True)
+class Inequalities:
+    """G θ̇ ≤ h. Row names go into the active-limit report."""
+
+    name: str
+    G: Array
+    h: Array
+    row_names: tuple[str, ...]
+
+
+class Limit(ABC):
+    """A limit on θ̇ for the coming tick. Pure math: no I/O."""
+
+    name: str = "limit"
+
+    def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:  # noqa: B027
+        """Size per-joint parameters for ``robot``; ``siblings`` are the controller's limits."""
+
+    @abstractmethod
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        """The boxes and/or inequalities of this limit at ``state``."""

@@ -1,0 +1,77 @@
+"""Joint position limits, as boxes on θ̇ for one tick.
+
+Two boxes, resolved at different ranks (qpkin.limits.combine):
+
+1. **hard** (the model range, never left): θ_base + θ̇ Δt ∈ [θ_min, θ_max], and, when the
+   controller also has an acceleration bound θ̈_max, the braking condition that from the next
+   position the joint can still stop inside the range:
+
+       θ̇ Δt + θ̇² / (2 θ̈_max) ≤ D,   D = θ_max − θ_base   ⇒   θ̇ ≤ −θ̈_max Δt + √((θ̈_max Δt)² + 2 θ̈_max D)
+
+   (and symmetrically at θ_min). Decelerating by θ̈_max Δt per tick keeps this true at every
+   later tick, so a state that satisfies it never becomes infeasible.
+2. **damper** (soft, the margin band): the velocity damper of the design notes,
+
+       −γ (θ_base − θ_min − m) / Δt ≤ θ̇ ≤ γ (θ_max − m − θ_base) / Δt,   0 < γ ≤ 1,
+
+   so the arm slows down before it reaches θ_max − m instead of arriving at full speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidInput
+from ..robot import Robot
+from .base import Array, Box, Inequalities, Limit, TickState
+from .velocity import RANK_POSITION_DAMPER, RANK_POSITION_HARD, JointAccelerationLimit
+
+
+def braking_speed(distance: Array, a_max: Array, dt: float) -> Array:
+    """Largest θ̇ ≥ 0 with θ̇ Δt + θ̇²/(2 θ̈_max) ≤ distance (distance clipped at 0), rad/s."""
+    d = np.maximum(distance, 0.0)
+    adt = a_max * dt
+    return np.asarray(-adt + np.sqrt(adt * adt + 2.0 * a_max * d))
+
+
+class JointPositionLimit(Limit):
+    """Keep θ inside its range, slowing down within ``margin`` (rad) with damper ``gain`` γ."""
+
+    name = "joint_position"
+
+    def __init__(self, margin: float = 0.0, gain: float = 0.5) -> None:
+        if not (np.isfinite(margin) and margin >= 0.0):
+            raise InvalidInput("joint_position.margin", f"must be ≥ 0 rad, got {margin!r}")
+        if not (np.isfinite(gain) and 0.0 < gain <= 1.0):
+            raise InvalidInput("joint_position.gain", f"must be in (0, 1], got {gain!r}")
+        self.margin = float(margin)
+        self.gain = float(gain)
+        self.a_brake: Array | None = None
+        self._q_min: Array = np.zeros(0)
+        self._q_max: Array = np.zeros(0)
+
+    def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
+        self._q_min, self._q_max = robot.q_min, robot.q_max
+        width = self._q_max - self._q_min
+        if np.any(np.isfinite(width) & (width <= 2.0 * self.margin)):
+            raise InvalidInput("joint_position.margin", "margin leaves no range on some joint")
+        acc = [s for s in siblings if isinstance(s, JointAccelerationLimit)]
+        for a in acc:  # binding is idempotent; the acceleration bound must be sized first
+            a.bind(robot, siblings)
+        self.a_brake = np.min([a.a_max for a in acc], axis=0) if acc else None
+
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        dt, qb = state.dt, state.q_base
+        up, down = self._q_max - qb, qb - self._q_min
+        hard_ub, hard_lb = up / dt, -down / dt
+        if self.a_brake is not None:
+            hard_ub = np.minimum(hard_ub, braking_speed(up, self.a_brake, dt))
+            hard_lb = np.maximum(hard_lb, -braking_speed(down, self.a_brake, dt))
+        hard_ub = np.maximum(hard_ub, hard_lb)  # outside the range: the box still points back in
+        g = self.gain / dt
+        damp_ub = g * (up - self.margin)
+        damp_lb = -g * (down - self.margin)
+        return (
+            Box(self.name, hard_lb, hard_ub, RANK_POSITION_HARD),
+            Box(self.name + "_damper", damp_lb, np.maximum(damp_ub, damp_lb), RANK_POSITION_DAMPER),
+        )

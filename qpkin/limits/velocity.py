@@ -1,0 +1,56 @@
+"""Joint velocity and acceleration limits as boxes on θ̇."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InvalidInput
+from ..robot import Robot
+from ..validation import per_axis
+from .base import Array, Box, Inequalities, Limit, TickState
+
+#: Resolution ranks (lower wins when boxes contradict); see qpkin.limits.combine.
+RANK_VELOCITY = 0
+RANK_POSITION_HARD = 1
+RANK_ACCELERATION = 2
+RANK_POSITION_DAMPER = 3
+
+
+class JointVelocityLimit(Limit):
+    """|θ̇_i| ≤ θ̇_max,i (rad/s). ``v_max=None`` takes the robot's own limits."""
+
+    name = "joint_velocity"
+
+    def __init__(self, v_max: float | Sequence[float] | None = None) -> None:
+        self._spec = v_max
+        self.v_max: Array = np.zeros(0)
+
+    def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
+        if self._spec is None:
+            self.v_max = robot.v_max.copy()
+        else:
+            self.v_max = per_axis(self._spec, robot.n, "joint_velocity.v_max", allow_zero=False)
+
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        return (Box(self.name, -self.v_max, self.v_max, RANK_VELOCITY),)
+
+
+class JointAccelerationLimit(Limit):
+    """|θ̇ − θ̇_prev| ≤ θ̈_max Δt against the previous command (θ̈_max in rad/s²)."""
+
+    name = "joint_acceleration"
+
+    def __init__(self, a_max: float | Sequence[float]) -> None:
+        if a_max is None:
+            raise InvalidInput("joint_acceleration.a_max", "an acceleration bound is required")
+        self._spec = a_max
+        self.a_max: Array = np.zeros(0)
+
+    def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
+        self.a_max = per_axis(self._spec, robot.n, "joint_acceleration.a_max", allow_zero=False)
+
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        step = self.a_max * state.dt
+        return (Box(self.name, state.qdot_prev - step, state.qdot_prev + step, RANK_ACCELERATION),)

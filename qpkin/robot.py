@@ -1,0 +1,308 @@
+"""Robot kinematics on MuJoCo: model loading, frames, limits, forward kinematics, Jacobians.
+
+Conventions (docs/derivations.md): poses are 4×4 ``T_wf`` (frame f in world w), Jacobians are
+6×n with rows (v, ω). Three Jacobian references are offered:
+
+- ``"world_aligned"``: v = ṗ (velocity of the frame origin) and ω, both in world coordinates;
+- ``"body"``: the body twist V_b = (Rᵀṗ, Rᵀω), [V_b] = T⁻¹Ṫ;
+- ``"space"``: the spatial twist V_s = (ṗ − ω × p, ω), [V_s] = ṪT⁻¹.
+
+Units: rad, rad/s, m.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidInput, QpkinError, UnknownFrame
+from .validation import vector
+
+Array = NDArray[np.float64]
+JacobianRef = Literal["world_aligned", "body", "space"]
+
+#: Velocity limit used for a joint when neither the model nor the caller gives one (rad/s).
+DEFAULT_V_MAX = 2.0
+#: Prefix of the MJCF custom numerics that carry per-joint velocity limits (rad/s).
+V_MAX_NUMERIC_PREFIX = "qpkin/v_max/"
+BUILTINS = ("panda", "iiwa14", "ur5e", "planar3r")
+
+_ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+_FRAME_SITE = 0
+_FRAME_BODY = 1
+
+
+class UnknownRobot(QpkinError, KeyError):
+    """A builtin robot name does not exist."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        return f"unknown builtin robot {self.name!r}; builtins: {', '.join(BUILTINS)}"
+
+
+def builtin_model_path(name: str, ext: str = "xml") -> Path:
+    """Path of a packaged model file (``ext`` = "xml" for MJCF, "urdf" for URDF)."""
+    if name not in BUILTINS:
+        raise UnknownRobot(name)
+    return Path(str(resources.files("qpkin") / "models" / f"{name}.{ext}"))
+
+
+def _urdf_velocity_limits(path: Path) -> dict[str, float]:
+    """``<limit velocity=…>`` of every joint of a URDF file, in rad/s."""
+    limits: dict[str, float] = {}
+    for joint in ET.parse(path).getroot().iter("joint"):
+        limit = joint.find("limit")
+        if limit is not None and limit.get("velocity") is not None:
+            limits[joint.get("name", "")] = float(limit.get("velocity", "nan"))
+    return limits
+
+
+def _load_urdf(path: Path) -> mujoco.MjModel:
+    """Load a URDF through MuJoCo, keeping fixed links (tool frames) as bodies."""
+    text = path.read_text()
+    if "<mujoco" not in text:
+        text = re.sub(
+            r"(<robot[^>]*>)",
+            r'\1<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco>',
+            text,
+            count=1,
+        )
+    return mujoco.MjModel.from_xml_string(text)
+
+
+class Robot:
+    """A serial arm: the MuJoCo model, the controlled joints, their limits, and its frames.
+
+    Build it with :meth:`load` (MJCF or URDF) or :meth:`builtin`. The controlled joints are a
+    subset of the model's 1-DoF joints (hinge or slide); the others stay at their reference
+    position ``qpos0``. The robot owns its ``MjData``: it never touches a caller's model.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        joints: Sequence[str] | None = None,
+        velocity_limits: Mapping[str, float] | None = None,
+        default_v_max: float = DEFAULT_V_MAX,
+        name: str = "robot",
+    ) -> None:
+        self.name = name
+        self.model = model
+        self.data = mujoco.MjData(model)
+        all_joints = [
+            model.joint(j).name
+            for j in range(model.njnt)
+            if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
+        ]
+        chosen = list(joints) if joints is not None else all_joints
+        for j in chosen:
+            if j not in all_joints:
+                raise UnknownFrame(j, all_joints, kind="joint")
+        if len(set(chosen)) != len(chosen):
+            raise InvalidInput("joints", "a joint is listed twice")
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in chosen]
+        self.joint_names: tuple[str, ...] = tuple(chosen)
+        self.n = len(ids)
+        self._qpos_adr = np.array([model.jnt_qposadr[i] for i in ids], dtype=np.intp)
+        self._dof_adr = np.array([model.jnt_dofadr[i] for i in ids], dtype=np.intp)
+        lo = np.full(self.n, -np.inf)
+        hi = np.full(self.n, np.inf)
+        for k, i in enumerate(ids):
+            if model.jnt_limited[i]:
+                lo[k], hi[k] = model.jnt_range[i]
+        self.q_min: Array = lo
+        self.q_max: Array = hi
+        self.v_max: Array = self._velocity_limits(velocity_limits or {}, default_v_max)
+        self.q_home: Array = self._home()
+        self._frames: dict[str, tuple[int, int]] = {}
+        for s in range(model.nsite):
+            self._frames.setdefault(model.site(s).name, (_FRAME_SITE, s))
+        for b in range(1, model.nbody):
+            self._frames.setdefault(model.body(b).name, (_FRAME_BODY, b))
+        self._frames.pop("", None)
+        self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
+        self._q_cached: Array | None = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        joints: Sequence[str] | None = None,
+        velocity_limits: Mapping[str, float] | None = None,
+        default_v_max: float = DEFAULT_V_MAX,
+    ) -> Robot:
+        """Load an MJCF (``.xml``) or URDF (``.urdf``) file.
+
+        Velocity limits (rad/s), in order of precedence: ``velocity_limits`` (joint → value),
+        the URDF ``<limit velocity=…>`` or MJCF custom numeric ``qpkin/v_max/<joint>``, then
+        ``default_v_max``.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInput("path", f"no such model file: {p}")
+        limits: dict[str, float] = {}
+        try:
+            if p.suffix.lower() == ".urdf":
+                model = _load_urdf(p)
+                limits.update(_urdf_velocity_limits(p))
+            else:
+                model = mujoco.MjModel.from_xml_path(str(p))
+        except ValueError as exc:  # MuJoCo reports parse/compile errors as ValueError
+            raise InvalidInput("path", f"MuJoCo could not load {p}: {exc}") from None
+        limits.update(velocity_limits or {})
+        return cls(model, joints, limits, default_v_max, name=p.stem)
+
+    @classmethod
+    def builtin(
+        cls,
+        name: str,
+        joints: Sequence[str] | None = None,
+        velocity_limits: Mapping[str, float] | None = None,
+    ) -> Robot:
+        """One of the packaged models: ``panda``, ``iiwa14``, ``ur5e``, ``planar3r``."""
+        robot = cls.load(builtin_model_path(name), joints, velocity_limits)
+        robot.name = name
+        return robot
+
+    def _velocity_limits(self, given: Mapping[str, float], default: float) -> Array:
+        names = set(self.joint_names)
+        for j in given:
+            if j not in names:
+                raise UnknownFrame(j, self.joint_names, kind="joint")
+        v = np.full(self.n, float(default))
+        for k, j in enumerate(self.joint_names):
+            key = V_MAX_NUMERIC_PREFIX + j
+            nid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_NUMERIC, key)
+            if nid >= 0:
+                v[k] = float(self.model.numeric_data[self.model.numeric_adr[nid]])
+            if j in given:
+                v[k] = float(given[j])
+        if not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise InvalidInput("velocity_limits", "every joint velocity limit must be finite and > 0")
+        return v
+
+    def _home(self) -> Array:
+        kid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        qpos = self.model.key_qpos[kid] if kid >= 0 else self.model.qpos0
+        q = np.array(qpos[self._qpos_adr], dtype=np.float64)
+        mid = np.where(np.isfinite(self.q_min + self.q_max), 0.5 * (self.q_min + self.q_max), 0.0)
+        inside = (q >= self.q_min) & (q <= self.q_max)
+        return np.where(inside, q, mid)
+
+    # ------------------------------------------------------------------ frames
+    @property
+    def frames(self) -> tuple[str, ...]:
+        """Names of every frame: sites first, then bodies (a body named like a site is hidden)."""
+        return tuple(self._frames)
+
+    def frame_id(self, frame: str) -> tuple[int, int]:
+        """(kind, MuJoCo id) of a frame; raises UnknownFrame listing the frames that exist."""
+        try:
+            return self._frames[frame]
+        except KeyError:
+            raise UnknownFrame(frame, self._frames) from None
+
+    def check_q(self, q: object, field: str = "q") -> Array:
+        """q as a finite length-n vector, or InvalidInput naming ``field``."""
+        return vector(q, self.n, field)
+
+    # ------------------------------------------------------------------ kinematics
+    def update(self, q: Array) -> None:
+        """Compute the kinematics at q (rad). Later ``pose``/``jac`` calls read this state.
+
+        This is the fast path used every tick: no validation, no copies of the result.
+        """
+        if self._q_cached is not None and np.array_equal(q, self._q_cached):
+            return
+        self.data.qpos[self._qpos_adr] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        self._q_cached = np.array(q, dtype=np.float64)
+
+    def pose(self, fid: tuple[int, int]) -> Array:
+        """4×4 world pose of a frame at the last :meth:`update`."""
+        kind, i = fid
+        T = np.eye(4)
+        if kind == _FRAME_SITE:
+            T[:3, :3] = self.data.site_xmat[i].reshape(3, 3)
+            T[:3, 3] = self.data.site_xpos[i]
+        else:
+            T[:3, :3] = self.data.xmat[i].reshape(3, 3)
+            T[:3, 3] = self.data.xpos[i]
+        return T
+
+    def jac_world_aligned(self, fid: tuple[int, int]) -> Array:
+        """6×n world-aligned Jacobian (ṗ, ω) of a frame at the last :meth:`update`."""
+        kind, i = fid
+        if kind == _FRAME_SITE:
+            mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
+        else:
+            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
+        J = np.empty((6, self.n))
+        J[:3] = self._jacp[:, self._dof_adr]
+        J[3:] = self._jacr[:, self._dof_adr]
+        return J
+
+    def fk(self, q: object, frame: str) -> Array:
+        """4×4 pose T_wf of ``frame`` at joint positions q (rad)."""
+        fid = self.frame_id(frame)
+        self.update(self.check_q(q))
+        return self.pose(fid)
+
+    def jacobian(self, q: object, frame: str, ref: JacobianRef = "world_aligned") -> Array:
+        """6×n Jacobian of ``frame`` at q, rows (v, ω), in the reference ``ref``.
+
+        world_aligned: J_wa = [J_p; J_ω] (MuJoCo's jacp, jacr)
+        body:          J_b = [Rᵀ J_p; Rᵀ J_ω]
+        space:         J_s = [J_p + [p]× J_ω; J_ω]     (v_s = ṗ − ω × p)
+        """
+        fid = self.frame_id(frame)
+        self.update(self.check_q(q))
+        return self.jac(fid, ref)
+
+    def jac(self, fid: tuple[int, int], ref: JacobianRef) -> Array:
+        """6×n Jacobian of a frame in reference ``ref`` at the last :meth:`update`."""
+        J = self.jac_world_aligned(fid)
+        if ref == "world_aligned":
+            return J
+        T = self.pose(fid)
+        if ref == "body":
+            R = T[:3, :3]
+            return np.vstack((R.T @ J[:3], R.T @ J[3:]))
+        if ref == "space":
+            p = T[:3, 3]
+            J[:3] += np.cross(p, J[3:].T).T
+            return J
+        raise InvalidInput("ref", f"unknown Jacobian reference {ref!r}; use world_aligned, body or space")
+
+    def dof_precedes(self) -> NDArray[np.bool_]:
+        """(n, n) mask: entry [k, j] is True when joint k lies between the base and joint j."""
+        out = np.zeros((self.n, self.n), dtype=bool)
+        where = {int(d): k for k, d in enumerate(self._dof_adr)}
+        for j, d in enumerate(self._dof_adr):
+            parent = int(self.model.dof_parentid[d])
+            while parent >= 0:
+                if parent in where:
+                    out[where[parent], j] = True
+                parent = int(self.model.dof_parentid[parent])
+        return out
+
+    def clip_to_limits(self, q: Array) -> Array:
+        """q clipped into [q_min, q_max]."""
+        return np.clip(q, self.q_min, self.q_max)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"

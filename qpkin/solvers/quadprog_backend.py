@@ -1,0 +1,100 @@
+"""quadprog (Goldfarb–Idnani dual active set) backend.
+
+quadprog minimises ``½xᵀGx − aᵀx  s.t.  Cᵀx ≥ b`` with the first ``meq`` columns of C as
+equalities, so our problem maps to ``G = H``, ``a = −g`` and the columns of C (with b) are::
+
+    Cᵀ (= d, the meq equalities) | −Gᵀ (≥ −h) | e_j (≥ lb_j) | −e_j (≥ −ub_j)
+
+Box columns whose bound is infinite are dropped. quadprog has no warm start (``reset`` is a
+no-op); the constraint buffer is preallocated per dimension set.
+
+quadprog needs a strictly positive-definite H and nothing is added to make it so: it raises
+``ValueError("matrix G is not positive definite")``, reported as FAILED, and
+``ValueError("constraints are inconsistent, no solution")``, reported as INFEASIBLE (which it also
+says for linearly dependent active constraints). Any other exception, including other ValueErrors
+such as shape mismatches, is a programming error and propagates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from qpkin.qp import QP, Solution, SolveStatus
+from qpkin.solvers.base import box_infeasible, no_solution, solved
+
+NAME = "quadprog"
+_NOT_PD = "positive definite"
+_INCONSISTENT = "constraints are inconsistent"
+
+
+def is_installed() -> bool:
+    """True if ``quadprog`` can be imported."""
+    try:
+        import quadprog  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class QuadprogSolver:
+    """quadprog backend; see the module docstring."""
+
+    name = NAME
+
+    def __init__(self) -> None:
+        import quadprog  # lazy: a missing quadprog must not break `import qpkin`
+
+        self._solve_qp: Any = quadprog.solve_qp
+        self._dims: tuple[int, int, int] = (-1, -1, -1)
+
+    def reset(self) -> None:
+        """quadprog keeps no state between solves."""
+
+    def _alloc(self, n: int, m: int, p: int) -> None:
+        k = p + m
+        self._C = np.zeros((n, k + 2 * n))
+        self._C[:, k : k + n] = np.eye(n)
+        self._C[:, k + n :] = -np.eye(n)
+        self._b = np.empty(k + 2 * n)
+        self._keep = np.ones(k + 2 * n, dtype=bool)
+        self._neg_g = np.empty(n)
+        self._dims = (n, m, p)
+
+    def solve(self, qp: QP) -> Solution:
+        if box_infeasible(qp):
+            return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
+        n, m, p = qp.n, qp.n_ineq, qp.n_eq
+        if (n, m, p) != self._dims:
+            self._alloc(n, m, p)
+        C, b, k = self._C, self._b, p + m
+        if p:
+            C[:, :p] = qp.C.T
+            b[:p] = qp.d
+        if m:
+            np.negative(qp.G.T, out=C[:, p:k])
+            np.negative(qp.h, out=b[p:k])
+        b[k : k + n] = qp.lb
+        np.negative(qp.ub, out=b[k + n :])
+        fin_lo, fin_hi = np.isfinite(qp.lb), np.isfinite(qp.ub)
+        if not (fin_lo.all() and fin_hi.all()):
+            keep = self._keep
+            keep[k : k + n] = fin_lo
+            keep[k + n :] = fin_hi
+            C, b = C[:, keep], b[keep]
+        np.negative(qp.g, out=self._neg_g)
+
+        try:
+            if b.size:
+                x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g, C, b, p)
+            else:
+                x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g)
+        except ValueError as err:
+            message = str(err)
+            if _NOT_PD in message:
+                return no_solution(qp, SolveStatus.FAILED, NAME)
+            if _INCONSISTENT in message:
+                return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
+            raise
+        return solved(qp, x, NAME, int(iters[0]))

@@ -1,0 +1,165 @@
+"""The shared task law: an error e, a Jacobian A and a feedforward ẋ_ff become rows A θ̇ ≈ b.
+
+Every task contributes, per controlled axis i,
+
+    b_i = ẋ_ff,i + K_i e_i            (K in 1/s, continuous time: ė + K e = 0)
+
+and the cost ½ Σ_i (w_i (A_i θ̇ − b_i))² to its priority level. The axis mask selects which
+axes are controlled; the error is always reported on every axis. A subclass only supplies
+``error_jacobian_feedforward``; the law above is written once, here.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidInput
+from ..robot import Robot
+from ..validation import per_axis
+
+Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class TaskRows:
+    """The rows one task adds to its level: minimise ½‖diag(w)(A θ̇ − b)‖².
+
+    ``A`` (m×n) and ``b`` (m,) hold only the masked axes; ``error`` holds every axis.
+    """
+
+    name: str
+    priority: int
+    A: Array
+    b: Array
+    w: Array
+    error: Array
+
+
+class Task(ABC):
+    """Base of every task kind.
+
+    Args:
+        name: unique name within a controller (used by ``set_target`` and in reports).
+        gain: K in 1/s, a scalar or one value per axis (≥ 0).
+        weight: w per axis (≥ 0), a scalar or one value per axis; cost ½(w(Aθ̇ − b))².
+        priority: level, 0 is the highest. A lower level acts only in the null space of the
+            levels above it.
+        mask: which axes are controlled (default all). Masked-out axes add no rows.
+    """
+
+    #: Names of the axes, e.g. ("x", "y", "z", "rx", "ry", "rz"); set by subclasses/bind.
+    axes: tuple[str, ...] = ()
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        gain: float | Sequence[float] = 1.0,
+        weight: float | Sequence[float] = 1.0,
+        priority: int = 0,
+        mask: Sequence[bool] | None = None,
+    ) -> None:
+        if not isinstance(name, str) or not name:
+            raise InvalidInput("name", "a task needs a non-empty name")
+        if not isinstance(priority, (int, np.integer)) or isinstance(priority, bool) or priority < 0:
+            raise InvalidInput(f"{name}.priority", f"must be an integer ≥ 0, got {priority!r}")
+        self.name = name
+        self.priority = int(priority)
+        self._gain_spec = gain
+        self._weight_spec = weight
+        self._mask_spec = mask
+        self.gain: Array = np.zeros(0)
+        self.weight: Array = np.zeros(0)
+        self.mask: BoolArray = np.zeros(0, dtype=bool)
+        self._rows_idx: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self.n = 0
+
+    # ------------------------------------------------------------------ binding
+    @property
+    def dim(self) -> int:
+        """Number of task axes (before masking)."""
+        return len(self.axes)
+
+    def bind(self, robot: Robot) -> None:
+        """Resolve frames/joints against ``robot`` and size the per-axis parameters."""
+        self.n = robot.n
+        self._bind(robot)
+        d = self.dim
+        self.gain = per_axis(self._gain_spec, d, f"{self.name}.gain")
+        self.weight = per_axis(self._weight_spec, d, f"{self.name}.weight")
+        if self._mask_spec is None:
+            self.mask = np.ones(d, dtype=bool)
+        else:
+            m = np.asarray(self._mask_spec)
+            if m.shape != (d,) or m.dtype != np.bool_:
+                raise InvalidInput(f"{self.name}.mask", f"expected {d} booleans, got {self._mask_spec!r}")
+            if not m.any():
+                raise InvalidInput(f"{self.name}.mask", "masks out every axis")
+            self.mask = m.copy()
+        self._rows_idx = np.flatnonzero(self.mask)
+
+    def _bind(self, robot: Robot) -> None:  # noqa: B027 - optional hook
+        """Subclass hook: resolve names, set ``axes``."""
+
+    # ------------------------------------------------------------------ the law
+    @abstractmethod
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        """(e, J, ẋ_ff) on every axis at q; ``robot.update(q)`` has been called."""
+
+    def rows(self, robot: Robot, q: Array) -> TaskRows:
+        """The rows A θ̇ ≈ ẋ_ff + K e of this task, masked."""
+        e, J, ff = self.error_jacobian_feedforward(robot, q)
+        b = ff + self.gain * e
+        if len(self._rows_idx) == len(e):
+            return TaskRows(self.name, self.priority, J, b, self.weight, e)
+        idx = self._rows_idx
+        return TaskRows(self.name, self.priority, J[idx], b[idx], self.weight[idx], e)
+
+    # ------------------------------------------------------------------ targets
+    def set_target(self, **target: Any) -> None:
+        """Validate and store a new target; keys depend on the task kind."""
+        raise InvalidInput(f"{self.name}", f"{type(self).__name__} takes no target")
+
+    def init_target(self, robot: Robot, q: Array) -> None:  # noqa: B027 - optional hook
+        """Called at the first tick: a task without a target holds the current state."""
+
+    def _unknown_keys(self, target: dict[str, Any], allowed: Sequence[str]) -> None:
+        extra = [k for k in target if k not in allowed]
+        if extra:
+            raise InvalidInput(
+                f"{self.name}.{extra[0]}",
+                f"unknown target field; {type(self).__name__} takes {', '.join(allowed)}",
+            )
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, priority={self.priority})"
+
+
+class JointSpaceTask(Task):
+    """A task on joint coordinates: A is a selection of rows of the identity (n columns)."""
+
+    def __init__(self, name: str, *, joints: Sequence[str] | None = None, **kw: Any) -> None:
+        super().__init__(name, **kw)
+        self._joint_spec = list(joints) if joints is not None else None
+        self.joint_index: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._selection: Array = np.zeros((0, 0))
+
+    def _bind(self, robot: Robot) -> None:
+        from ..errors import UnknownFrame
+
+        names = self._joint_spec if self._joint_spec is not None else list(robot.joint_names)
+        idx = []
+        for j in names:
+            if j not in robot.joint_names:
+                raise UnknownFrame(j, robot.joint_names, kind="joint")
+            idx.append(robot.joint_names.index(j))
+        self.joint_index = np.array(idx, dtype=np.intp)
+        self.axes = tuple(names)
+        self._selection = np.eye(robot.n)[self.joint_index]

@@ -1,0 +1,16 @@
+"""Damping: minimise ½ Σ_i (w_i θ̇_i)² — rows A = I, b = 0 (no error, no gain)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..robot import Robot
+from .base import Array, JointSpaceTask
+
+
+class DampingTask(JointSpaceTask):
+    """Penalise joint velocity: e = 0, A = S, ẋ_ff = 0. ``weight`` sets the damping per joint."""
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        z = np.zeros(self.dim)
+        return z, self._selection, z

@@ -1,0 +1,204 @@
+"""Cartesian tasks on one frame: full pose, position only, orientation only.
+
+FrameTask (chapter: e_b = log(T_sb⁻¹ T_d)^∨, e_s = Ad_{T_sb} e_b):
+
+    body error:   e = e_b,            A = J_b (body Jacobian),  ẋ_ff = Ad_{T_bd} V_d
+    space error:  e = Ad_{T_sb} e_b,  A = J_s (space Jacobian), ẋ_ff = Ad_{T_d} V_d
+
+with T_bd = T_sb⁻¹ T_d and V_d the desired frame's *body* twist (Modern Robotics eq. 11.16). A
+feedforward given ``twist_frame="world"`` is the world-aligned twist (ṗ_d, ω_d) of the desired
+frame; it is converted first: V_d = (R_dᵀ ṗ_d, R_dᵀ ω_d). With A θ̇ = ẋ_ff + K e the error obeys
+ė = −K e exactly along the geodesic of a static target, and to first order for a moving one.
+Units: e in (m, rad), twists in (m/s, rad/s), K in 1/s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from .. import se3
+from ..errors import InvalidInput
+from ..robot import Robot
+from ..validation import pose, rotation, vector
+from .base import Array, Task
+
+ErrorFrame = Literal["body", "space"]
+TwistFrame = Literal["world", "body"]
+POSE_AXES = ("x", "y", "z", "rx", "ry", "rz")
+_ZERO6 = np.zeros(6)
+_ZERO3 = np.zeros(3)
+
+
+def _twist_frame(value: Any, field: str) -> TwistFrame:
+    if value not in ("world", "body"):
+        raise InvalidInput(field, f"must be 'world' or 'body', got {value!r}")
+    return value  # type: ignore[no-any-return]
+
+
+class _FrameBound(Task):
+    """A task that reads one robot frame."""
+
+    def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
+        super().__init__(name, **kw)
+        if not isinstance(frame, str):
+            raise InvalidInput(f"{name}.frame", "must be a frame name")
+        self.frame = frame
+        self._fid = (0, 0)
+
+    def _bind(self, robot: Robot) -> None:
+        self._fid = robot.frame_id(self.frame)
+
+
+class FrameTask(_FrameBound):
+    """Track a full pose T_d(t) of ``frame``, with feedforward twist.
+
+    Targets: ``pose`` (4×4 T_wd), ``twist`` (6, (v, ω)), ``twist_frame`` ("world": world-aligned
+    (ṗ_d, ω_d); "body": the desired frame's body twist V_d).
+    """
+
+    axes = POSE_AXES
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        frame: str,
+        error: ErrorFrame = "body",
+        twist_frame: TwistFrame = "world",
+        gain: float | Sequence[float] = 1.0,
+        weight: float | Sequence[float] = 1.0,
+        priority: int = 0,
+        mask: Sequence[bool] | None = None,
+    ) -> None:
+        super().__init__(name, frame=frame, gain=gain, weight=weight, priority=priority, mask=mask)
+        if error not in ("body", "space"):
+            raise InvalidInput(f"{name}.error", f"must be 'body' or 'space', got {error!r}")
+        self.error_frame: ErrorFrame = error
+        self.twist_frame: TwistFrame = _twist_frame(twist_frame, f"{name}.twist_frame")
+        self.target_pose: Array | None = None
+        self.target_twist: Array = _ZERO6.copy()
+
+    def set_target(self, **target: Any) -> None:
+        """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
+        self._unknown_keys(target, ("pose", "twist", "twist_frame"))
+        T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
+        V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None
+        tf = (
+            _twist_frame(target["twist_frame"], f"{self.name}.twist_frame")
+            if "twist_frame" in target
+            else None
+        )
+        if T is not None:
+            self.target_pose = T
+        if V is not None:
+            self.target_twist = V
+        if tf is not None:
+            self.twist_frame = tf
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_pose is None:
+            self.target_pose = robot.pose(self._fid)
+
+    def desired_body_twist(self) -> Array:
+        """V_d: the desired frame's body twist (6,), converted from world-aligned if needed."""
+        V = self.target_twist
+        if self.twist_frame == "body":
+            return V
+        assert self.target_pose is not None
+        Rd = self.target_pose[:3, :3]
+        return np.concatenate((Rd.T @ V[:3], Rd.T @ V[3:]))
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        assert self.target_pose is not None
+        T = robot.pose(self._fid)
+        Jwa = robot.jac_world_aligned(self._fid)
+        T_bd = se3.inv(T) @ self.target_pose
+        e_b = se3.log(T_bd)
+        moving = bool(np.any(self.target_twist))
+        ff_b = se3.adjoint_apply(T_bd, self.desired_body_twist()) if moving else _ZERO6
+        R, p = T[:3, :3], T[:3, 3]
+        if self.error_frame == "body":
+            J = np.vstack((R.T @ Jwa[:3], R.T @ Jwa[3:]))
+            return e_b, J, ff_b
+        Js = Jwa.copy()
+        Js[:3] += np.cross(p, Jwa[3:].T).T
+        e_s = se3.adjoint_apply(T, e_b)
+        ff_s = se3.adjoint_apply(T, ff_b) if moving else _ZERO6
+        return e_s, Js, ff_s
+
+
+class PositionTask(_FrameBound):
+    """Track a point p_d(t) with the origin of ``frame``: e = p_d − p, A = J_p, ẋ_ff = ṗ_d (world).
+
+    Targets: ``position`` (3, m), ``velocity`` (3, m/s).
+    """
+
+    axes = ("x", "y", "z")
+
+    def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
+        super().__init__(name, frame=frame, **kw)
+        self.target_position: Array | None = None
+        self.target_velocity: Array = _ZERO3.copy()
+
+    def set_target(self, **target: Any) -> None:
+        """``position=``, ``velocity=``."""
+        self._unknown_keys(target, ("position", "velocity"))
+        p = vector(target["position"], 3, f"{self.name}.position") if "position" in target else None
+        v = vector(target["velocity"], 3, f"{self.name}.velocity") if "velocity" in target else None
+        if p is not None:
+            self.target_position = p
+        if v is not None:
+            self.target_velocity = v
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_position is None:
+            self.target_position = robot.pose(self._fid)[:3, 3].copy()
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        assert self.target_position is not None
+        p = robot.pose(self._fid)[:3, 3]
+        J = robot.jac_world_aligned(self._fid)[:3]
+        return self.target_position - p, J, self.target_velocity
+
+
+class OrientationTask(_FrameBound):
+    """Track a rotation R_d(t) of ``frame``, in world coordinates.
+
+    e = R log(Rᵀ R_d)^∨ (world-aligned rotation error), A = J_ω, ẋ_ff = ω_d (world).
+    Targets: ``rotation`` (3×3), ``angular_velocity`` (3, rad/s, world).
+    """
+
+    axes = ("rx", "ry", "rz")
+
+    def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
+        super().__init__(name, frame=frame, **kw)
+        self.target_rotation: Array | None = None
+        self.target_angular_velocity: Array = _ZERO3.copy()
+
+    def set_target(self, **target: Any) -> None:
+        """``rotation=``, ``angular_velocity=``."""
+        self._unknown_keys(target, ("rotation", "angular_velocity"))
+        R = rotation(target["rotation"], f"{self.name}.rotation") if "rotation" in target else None
+        w = (
+            vector(target["angular_velocity"], 3, f"{self.name}.angular_velocity")
+            if "angular_velocity" in target
+            else None
+        )
+        if R is not None:
+            self.target_rotation = R
+        if w is not None:
+            self.target_angular_velocity = w
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_rotation is None:
+            self.target_rotation = robot.pose(self._fid)[:3, :3].copy()
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        assert self.target_rotation is not None
+        R = robot.pose(self._fid)[:3, :3]
+        J = robot.jac_world_aligned(self._fid)[3:]
+        e = R @ se3.so3_log(R.T @ self.target_rotation)
+        return e, J, self.target_angular_velocity

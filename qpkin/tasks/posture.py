@@ -1,0 +1,50 @@
+"""Joint-space motion control (chapter): θ̇ = θ̇_d + K(θ_d − θ) on all joints or a subset.
+
+    e = θ_d − θ,  A = S (rows of the identity for the chosen joints),  ẋ_ff = θ̇_d
+
+Alone and unconstrained, the QP returns exactly the joint-space motion law; with K = I/Δt and
+θ̇_d = 0 it is the chapter's one-step (dead-beat) joint position control. Units: rad, rad/s, 1/s.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..robot import Robot
+from ..validation import vector
+from .base import Array, JointSpaceTask
+
+
+class PostureTask(JointSpaceTask):
+    """Track θ_d(t) with feedforward θ̇_d. Targets: ``q`` (rad), ``qdot`` (rad/s).
+
+    ``q``/``qdot`` have one entry per task joint (``joints=None``: all joints).
+    """
+
+    def __init__(self, name: str, *, joints: list[str] | None = None, **kw: Any) -> None:
+        super().__init__(name, joints=joints, **kw)
+        self.target_q: Array | None = None
+        self.target_qdot: Array | None = None
+
+    def set_target(self, **target: Any) -> None:
+        """``q=``, ``qdot=`` (length = number of task joints)."""
+        self._unknown_keys(target, ("q", "qdot"))
+        d = self.dim
+        q = vector(target["q"], d, f"{self.name}.q") if "q" in target else None
+        qd = vector(target["qdot"], d, f"{self.name}.qdot") if "qdot" in target else None
+        if q is not None:
+            self.target_q = q
+        if qd is not None:
+            self.target_qdot = qd
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_q is None:
+            self.target_q = q[self.joint_index].copy()
+        if self.target_qdot is None:
+            self.target_qdot = np.zeros(self.dim)
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        assert self.target_q is not None and self.target_qdot is not None
+        return self.target_q - q[self.joint_index], self._selection, self.target_qdot

@@ -25,12 +25,14 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .errors import InvalidInput, UnknownTask
-from .hierarchy import HierarchyResult, Level, solve_levels, stack_levels
+from .hierarchy import HierarchyResult, Level, add_to_diagonal, solve_levels, stack_levels
 from .limits import Bounds, Limit, TickState, combine
 from .qp import ACTIVE_TOL, Array
 from .robot import Robot
@@ -79,7 +81,10 @@ class Controller:
         damping: λ ≥ 0 added to every level's Hessian (rad/s regulariser weight).
         integrate_from: ``"measured"`` or ``"reference"`` (module docstring).
         singular_threshold: smallest singular value of a top-level Cartesian task Jacobian
-            below which the status is NEAR_SINGULAR.
+            below which the status is NEAR_SINGULAR (0 disables the check).
+        shortcut: take a level's unconstrained minimiser when it is feasible (exact: it is then
+            the QP optimum) and call the backend only otherwise. ``False`` calls the backend on
+            every level of every tick.
     """
 
     def __init__(
@@ -92,6 +97,7 @@ class Controller:
         damping: float = 1e-6,
         integrate_from: IntegrateFrom = "measured",
         singular_threshold: float = 1e-3,
+        shortcut: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = positive(dt, "dt")
@@ -113,16 +119,28 @@ class Controller:
         for lim in self.limits:
             lim.bind(robot, self.limits)
         self.solver_name = solver
+        self.shortcut = bool(shortcut)
         n_levels = len({t.priority for t in tasks})
         self._solvers: list[Solver] = [make(solver) for _ in range(n_levels)]
-        self._top_cartesian = [
-            t for t in tasks if isinstance(t, _CARTESIAN) and t.priority == min(t.priority for t in tasks)
-        ]
+        top = min(t.priority for t in tasks)
+        self._top_cartesian_names = frozenset(
+            t.name for t in tasks if isinstance(t, _CARTESIAN) and t.priority == top
+        )
         self.qdot_prev = np.zeros(robot.n)
         self.q_ref: Array | None = None
         self.ticks = 0
         self.last_result: HierarchyResult | None = None
         self.last_bounds: Bounds | None = None
+        #: Seconds spent in the parts of the last tick: tasks (kinematics, errors, rows),
+        #: limits (bounds and stacking), solve (all levels), post (checks, status).
+        self.last_timing: dict[str, float] = {}
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> Controller:
+        """Build a controller from a YAML task-stack file (schema: ``qpkin schema``)."""
+        from .config import load
+
+        return load(path).build_controller()
 
     # ------------------------------------------------------------------ targets
     def set_target(self, task_name: str, **target: Any) -> None:
@@ -157,10 +175,13 @@ class Controller:
         q_base = q if self.integrate_from == "measured" or self.q_ref is None else self.q_ref
         t0 = time.perf_counter()
         rows = [t.rows(robot, q) for t in self.tasks.values()]
+        t1 = time.perf_counter()
         state = TickState(robot, q, q_base, self.qdot_prev, self.dt)
         bounds = combine(self.limits, state)
         levels = stack_levels(rows)
-        result = solve_levels(levels, bounds, self.damping, self._solvers)
+        t2 = time.perf_counter()
+        result = solve_levels(levels, bounds, self.damping, self._solvers, shortcut=self.shortcut)
+        t3 = time.perf_counter()
         status, message = Status.OK, ""
         if result.failed_level == 0:
             qdot = self._fallback(levels[0], bounds)
@@ -173,15 +194,18 @@ class Controller:
                 message = (
                     f"solver failed at level {result.failed_level}; kept the levels above it"
                 )
-        qdot = np.clip(qdot, bounds.lb, bounds.ub)
-        solve_time = time.perf_counter() - t0
+        qdot = np.minimum(np.maximum(qdot, bounds.lb), bounds.ub)
+        t4 = time.perf_counter()
+        solve_time = t3 - t2
+        self.last_timing = {"tasks": t1 - t0, "limits": t2 - t1, "solve": t3 - t2, "post": t4 - t3}
         active = self._active(qdot, bounds)
+        relaxed = bounds.relaxed() if active else ()  # a relaxed box always leaves one active
         if status is Status.OK:
-            if active or bounds.relaxed:
+            if active:
                 status = Status.CONSTRAINED
             elif self._near_singular(rows):
                 status = Status.NEAR_SINGULAR
-        q_next = np.clip(q_base + qdot * self.dt, robot.q_min, robot.q_max)
+        q_next = np.minimum(np.maximum(q_base + qdot * self.dt, robot.q_min), robot.q_max)
         self.qdot_prev = qdot
         self.q_ref = q_next
         self.ticks += 1
@@ -195,7 +219,7 @@ class Controller:
             active_limits=active,
             solve_time_s=solve_time,
             message=message,
-            relaxed_limits=bounds.relaxed,
+            relaxed_limits=relaxed,
         )
 
     # ------------------------------------------------------------------ helpers
@@ -217,15 +241,15 @@ class Controller:
         return np.asarray(x)
 
     def _active(self, qdot: Array, bounds: Bounds) -> tuple[str, ...]:
-        names = self.robot.joint_names
-        out = [
-            f"{bounds.lb_source[i]}:{names[i]}:lower"
-            for i in np.flatnonzero(qdot - bounds.lb <= ACTIVE_TOL)
-        ]
-        out += [
-            f"{bounds.ub_source[i]}:{names[i]}:upper"
-            for i in np.flatnonzero(bounds.ub - qdot <= ACTIVE_TOL)
-        ]
+        """Names of the bounds that hold with equality, e.g. "joint_velocity:joint3:upper"."""
+        slack_low, slack_high = qdot - bounds.lb, bounds.ub - qdot
+        out: list[str] = []
+        if min(slack_low.min(), slack_high.min()) <= ACTIVE_TOL:
+            low, high = slack_low <= ACTIVE_TOL, slack_high <= ACTIVE_TOL
+            names = self.robot.joint_names
+            lb_src, ub_src = bounds.sources()
+            out += [f"{lb_src[i]}:{names[i]}:lower" for i in np.flatnonzero(low)]
+            out += [f"{ub_src[i]}:{names[i]}:upper" for i in np.flatnonzero(high)]
         if bounds.h.shape[0]:
             out += [
                 bounds.ineq_names[i]
@@ -236,10 +260,13 @@ class Controller:
     def _near_singular(self, rows: Sequence[Any]) -> bool:
         if self.singular_threshold <= 0.0:
             return False
-        by_name = {r.name: r for r in rows}
-        for t in self._top_cartesian:
-            A = by_name[t.name].A
-            M = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
-            if float(np.linalg.eigvalsh(M)[0]) < self.singular_threshold**2:
-                return True
+        # σ_min(A) < s  ⇔  A Aᵀ − s² I is not positive definite  ⇔  its Cholesky fails.
+        s2 = self.singular_threshold**2
+        for r in rows:
+            if r.name in self._top_cartesian_names:
+                A = r.A
+                M = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
+                add_to_diagonal(M, -s2)
+                if lapack.dpotrf(M)[1] != 0:
+                    return True
         return False

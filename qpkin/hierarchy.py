@@ -17,13 +17,15 @@ Level 0 is the plain weighted problem in θ̇ with its box: the fast common case
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .limits import Bounds
-from .qp import QP, Array, Solution
+from .qp import QP, Array, Solution, SolveStatus
 from .solvers import Solver
 from .tasks import TaskRows
 
@@ -57,11 +59,16 @@ def stack_levels(rows: Sequence[TaskRows]) -> list[Level]:
     return levels
 
 
+def add_to_diagonal(M: Array, value: float) -> None:
+    """M ← M + value·I in place (M square and C-contiguous)."""
+    M.ravel()[:: M.shape[0] + 1] += value
+
+
 def top_level_qp(level: Level, bounds: Bounds, damping: float) -> QP:
     """The level-0 QP in θ̇: H = AwᵀAw + λI, g = −Awᵀbw, with the box and G θ̇ ≤ h."""
     Aw = level.Aw
     H = Aw.T @ Aw
-    H[np.diag_indices_from(H)] += damping
+    add_to_diagonal(H, damping)
     return QP(H=H, g=-(Aw.T @ level.bw), lb=bounds.lb, ub=bounds.ub, G=bounds.G, h=bounds.h)
 
 
@@ -69,7 +76,7 @@ def null_space_qp(level: Level, bounds: Bounds, damping: float, x_star: Array, Z
     """The QP in z for a lower level, θ̇ = θ̇* + Z z (module docstring)."""
     AZ = level.Aw @ Z
     H = AZ.T @ AZ
-    H[np.diag_indices_from(H)] += damping
+    add_to_diagonal(H, damping)
     g = Z.T @ (level.Aw.T @ (level.Aw @ x_star - level.bw) + damping * x_star)
     up = np.isfinite(bounds.ub)
     lo = np.isfinite(bounds.lb)
@@ -109,18 +116,39 @@ class HierarchyResult:
         return self.failed_level is None
 
 
+def unconstrained_if_feasible(qp: QP) -> Solution | None:
+    """The QP's solution when its unconstrained minimiser x = −H⁻¹g is feasible, else None.
+
+    A convex QP whose unconstrained minimiser satisfies every constraint has that point as its
+    optimum (KKT with all multipliers zero): the empty working set of an active-set method. It
+    is exact, so most ticks, where no limit is active, need no iterative solve.
+    """
+    _, x, info = lapack.dposv(qp.H, -qp.g)  # Cholesky solve; info > 0: H not positive definite
+    if info != 0:
+        return None
+    if (x < qp.lb).any() or (x > qp.ub).any():
+        return None
+    if qp.n_ineq and (qp.G @ x > qp.h).any():
+        return None
+    if not math.isfinite(float(x @ x)):
+        return None
+    return Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver="unconstrained")
+
+
 def solve_levels(
     levels: Sequence[Level],
     bounds: Bounds,
     damping: float,
     solvers: Sequence[Solver],
     residual_tol: float = 1e-6,
+    shortcut: bool = True,
 ) -> HierarchyResult:
     """Solve the levels in order (one persistent solver per level, warm-started).
 
-    Stops at the first level whose solver fails or whose answer violates the constraints by more
-    than ``residual_tol``; ``x`` is then the answer of the levels above it (None-safe: NaN if
-    level 0 failed).
+    With ``shortcut``, a level whose unconstrained minimiser is feasible takes it directly
+    (:func:`unconstrained_if_feasible`); otherwise its backend solves it. Stops at the first
+    level whose solver fails or whose answer violates the constraints by more than
+    ``residual_tol``; ``x`` is then the answer of the levels above it (NaN if level 0 failed).
     """
     n = bounds.lb.shape[0]
     qps: list[QP] = []
@@ -135,12 +163,13 @@ def solve_levels(
             if Z.shape[1] == 0:
                 break
             qp = null_space_qp(level, bounds, damping, x, Z)
-        sol = solvers[k].solve(qp)
+        fast = unconstrained_if_feasible(qp) if shortcut else None
+        sol = fast if fast is not None else solvers[k].solve(qp)
         qps.append(qp)
         sols.append(sol)
-        if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
+        if fast is None and (not sol.ok or qp.primal_residual(sol.x) > residual_tol):
             return HierarchyResult(x, tuple(qps), tuple(sols), k)
         x = sol.x if k == 0 else x + Z @ sol.x
-        x = np.clip(x, bounds.lb, bounds.ub)
+        x = np.minimum(np.maximum(x, bounds.lb), bounds.ub)
         above.append(level.Aw)  # rows of zero weight do not constrain lower levels
     return HierarchyResult(x, tuple(qps), tuple(sols), None)

@@ -15,6 +15,7 @@ computed from the problem, not reported by the backend.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,15 +69,13 @@ class QP:
 
     def primal_residual(self, x: Array) -> float:
         """Largest violation of any constraint at x (0 when x is feasible); inf if x is not finite."""
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(float(x @ x)):
             return float("inf")
-        r = 0.0
-        with np.errstate(invalid="ignore"):
-            r = max(r, float(np.max(self.lb - x, initial=0.0)), float(np.max(x - self.ub, initial=0.0)))
-            if self.n_ineq:
-                r = max(r, float(np.max(self.G @ x - self.h, initial=0.0)))
-            if self.n_eq:
-                r = max(r, float(np.max(np.abs(self.C @ x - self.d), initial=0.0)))
+        r = max(0.0, float(np.max(self.lb - x)), float(np.max(x - self.ub)))
+        if self.n_ineq:
+            r = max(r, float(np.max(self.G @ x - self.h)))
+        if self.n_eq:
+            r = max(r, float(np.max(np.abs(self.C @ x - self.d))))
         return r
 
 

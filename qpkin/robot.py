@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from . import se3
 from .errors import InvalidInput, QpkinError, UnknownFrame
 from .validation import vector
 
@@ -36,6 +37,7 @@ V_MAX_NUMERIC_PREFIX = "qpkin/v_max/"
 BUILTINS = ("panda", "iiwa14", "ur5e", "planar3r")
 
 _ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+_EYE4 = np.eye(4)
 _FRAME_SITE = 0
 _FRAME_BODY = 1
 
@@ -79,6 +81,19 @@ def _load_urdf(path: Path) -> mujoco.MjModel:
             count=1,
         )
     return mujoco.MjModel.from_xml_string(text)
+
+
+def rotate_jacobian(R: Array, J: Array) -> Array:
+    """[R J_v; R J_ω] for a 6×n Jacobian J (one batched matmul), e.g. R = Rᵀ_wf for the body."""
+    n = J.shape[1]
+    out: Array = np.matmul(R, J.reshape(2, 3, n)).reshape(6, n)
+    return out
+
+
+def space_from_world_aligned(p: Array, J: Array) -> Array:
+    """J_s = [J_p + [p]× J_ω; J_ω] from a world-aligned J at origin p (v_s = ṗ − ω × p), in place."""
+    J[:3] += se3.hat(p) @ J[3:]
+    return J
 
 
 class Robot:
@@ -131,9 +146,11 @@ class Robot:
         for b in range(1, model.nbody):
             self._frames.setdefault(model.body(b).name, (_FRAME_BODY, b))
         self._frames.pop("", None)
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
-        self._q_cached: Array | None = None
+        self._jac = np.zeros((6, model.nv))
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
+        # When the controlled joints are exactly dofs 0..n-1, columns are a slice, not a gather.
+        self._all_dofs = bool(np.array_equal(self._dof_adr, np.arange(model.nv)))
+        self._q_key: bytes | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -225,17 +242,18 @@ class Robot:
 
         This is the fast path used every tick: no validation, no copies of the result.
         """
-        if self._q_cached is not None and np.array_equal(q, self._q_cached):
+        key = q.tobytes()
+        if key == self._q_key:
             return
         self.data.qpos[self._qpos_adr] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
-        self._q_cached = np.array(q, dtype=np.float64)
+        self._q_key = key
 
     def pose(self, fid: tuple[int, int]) -> Array:
         """4×4 world pose of a frame at the last :meth:`update`."""
         kind, i = fid
-        T = np.eye(4)
+        T = _EYE4.copy()
         if kind == _FRAME_SITE:
             T[:3, :3] = self.data.site_xmat[i].reshape(3, 3)
             T[:3, 3] = self.data.site_xpos[i]
@@ -251,10 +269,9 @@ class Robot:
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
         else:
             mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
-        J = np.empty((6, self.n))
-        J[:3] = self._jacp[:, self._dof_adr]
-        J[3:] = self._jacr[:, self._dof_adr]
-        return J
+        if self._all_dofs:
+            return self._jac.copy()
+        return self._jac[:, self._dof_adr]
 
     def fk(self, q: object, frame: str) -> Array:
         """4×4 pose T_wf of ``frame`` at joint positions q (rad)."""
@@ -280,12 +297,9 @@ class Robot:
             return J
         T = self.pose(fid)
         if ref == "body":
-            R = T[:3, :3]
-            return np.vstack((R.T @ J[:3], R.T @ J[3:]))
+            return rotate_jacobian(T[:3, :3].T, J)
         if ref == "space":
-            p = T[:3, 3]
-            J[:3] += np.cross(p, J[3:].T).T
-            return J
+            return space_from_world_aligned(T[:3, 3], J)
         raise InvalidInput("ref", f"unknown Jacobian reference {ref!r}; use world_aligned, body or space")
 
     def dof_precedes(self) -> NDArray[np.bool_]:

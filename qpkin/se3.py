@@ -35,6 +35,7 @@ Array = NDArray[np.float64]
 __all__ = [
     "Array",
     "adjoint",
+    "adjoint_apply",
     "exp",
     "hat",
     "inv",
@@ -290,6 +291,29 @@ def adjoint(T: Array) -> Array:
         ),
         dtype=_F64,
     ).reshape(6, 6)  # fmt: skip
+
+
+def adjoint_apply(T: Array, V: Array) -> Array:
+    """``Ad_T V`` without forming the 6×6 matrix: ``(R v + p × (R ω), R ω)`` for V = (v, ω).
+
+    Same result as ``adjoint(T) @ V``; units follow V (m/s, rad/s for a twist).
+    """
+    r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz = np.asarray(T).ravel().tolist()[:12]
+    vx, vy, vz, wx, wy, wz = np.asarray(V).tolist()
+    ax = r00 * wx + r01 * wy + r02 * wz
+    ay = r10 * wx + r11 * wy + r12 * wz
+    az = r20 * wx + r21 * wy + r22 * wz
+    return np.array(
+        (
+            r00 * vx + r01 * vy + r02 * vz + py * az - pz * ay,
+            r10 * vx + r11 * vy + r12 * vz + pz * ax - px * az,
+            r20 * vx + r21 * vy + r22 * vz + px * ay - py * ax,
+            ax,
+            ay,
+            az,
+        ),
+        dtype=_F64,
+    )
 
 
 def inv(T: Array) -> Array:

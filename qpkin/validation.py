@@ -6,6 +6,7 @@ They run before any state changes, so a rejected input leaves the controller as 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -19,15 +20,20 @@ Array = NDArray[np.float64]
 ROTATION_TOL = 1e-6
 
 
-def finite_array(value: Any, shape: tuple[int, ...], field: str) -> Array:
-    """``value`` as a float64 array of exactly ``shape``, with every entry finite."""
+def _array(value: Any, shape: tuple[int, ...], field: str) -> Array:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InvalidInput(field, f"not a numeric array ({exc})") from None
     if arr.shape != shape:
         raise InvalidInput(field, f"expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    return arr
+
+
+def finite_array(value: Any, shape: tuple[int, ...], field: str) -> Array:
+    """``value`` as a float64 array of exactly ``shape``, with every entry finite."""
+    arr = _array(value, shape, field)
+    if not math.isfinite(float(np.sum(arr))) and not np.all(np.isfinite(arr)):
         raise InvalidInput(field, "contains NaN or Inf")
     return arr
 
@@ -37,21 +43,48 @@ def vector(value: Any, n: int, field: str) -> Array:
     return finite_array(value, (n,), field)
 
 
+def _check_rotation_rows(r: list[list[float]], field: str) -> None:
+    """Raise unless rows r[0..2][0..2] form a rotation: ‖RᵀR − I‖_max and |det R − 1| ≤ tol.
+
+    Evaluated on Python floats: this runs on every target update of the 1 kHz loop.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = r[0][:3], r[1][:3], r[2][:3]
+    off = (
+        abs(a * a + d * d + g * g - 1.0),
+        abs(b * b + e * e + h * h - 1.0),
+        abs(c * c + f * f + i * i - 1.0),
+        abs(a * b + d * e + g * h),
+        abs(a * c + d * f + g * i),
+        abs(b * c + e * f + h * i),
+        abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) - 1.0),
+    )
+    if max(off) > ROTATION_TOL:
+        raise InvalidInput(field, "rotation is not orthonormal with det +1")
+
+
+def _finite_rows(rows: list[list[float]]) -> bool:
+    """True when every entry is finite (a sum is NaN/Inf iff some entry is, or it overflows)."""
+    return math.isfinite(sum(map(sum, rows)))
+
+
 def rotation(value: Any, field: str) -> Array:
     """A finite 3×3 rotation matrix: RᵀR = I and det R = +1 within :data:`ROTATION_TOL`."""
-    R = finite_array(value, (3, 3), field)
-    if float(np.max(np.abs(R.T @ R - np.eye(3)))) > ROTATION_TOL or abs(
-        float(np.linalg.det(R)) - 1.0
-    ) > ROTATION_TOL:
-        raise InvalidInput(field, "rotation is not orthonormal with det +1")
+    R = _array(value, (3, 3), field)
+    rows = R.tolist()
+    if not _finite_rows(rows):
+        raise InvalidInput(field, "contains NaN or Inf")
+    _check_rotation_rows(rows, field)
     return R
 
 
 def pose(value: Any, field: str) -> Array:
     """A finite 4×4 homogeneous transform with an orthonormal rotation and last row (0, 0, 0, 1)."""
-    T = finite_array(value, (4, 4), field)
-    rotation(T[:3, :3], field + " rotation")
-    if not np.array_equal(T[3], np.array([0.0, 0.0, 0.0, 1.0])):
+    T = _array(value, (4, 4), field)
+    rows = T.tolist()
+    if not _finite_rows(rows):
+        raise InvalidInput(field, "contains NaN or Inf")
+    _check_rotation_rows(rows, field + " rotation")
+    if rows[3] != [0.0, 0.0, 0.0, 1.0]:
         raise InvalidInput(field, "last row of a pose must be (0, 0, 0, 1)")
     return T
 

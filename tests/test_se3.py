@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from qpkin import se3
 from qpkin.errors import InvalidInput
@@ -23,13 +23,16 @@ Array = NDArray[np.float64]
 #: Absolute tolerances (rad for rotation vectors, m for translations, dimensionless for
 #: matrices). Translational checks scale theirs by (1 + |v|) or (1 + |p|).
 TOL: dict[str, float] = {
-    "so3_roundtrip": 1e-12,  # log∘exp and exp∘log on SO(3)
-    "se3_roundtrip": 1e-12,  # ... on SE(3), times (1 + |v|)
+    "so3_roundtrip": 1e-14,  # log∘exp and exp∘log on SO(3) (observed ≤ 1.4e-15, also near π)
+    "se3_roundtrip": 1e-14,  # ... on SE(3), times (1 + |v|)
     "group": 1e-12,  # adjoint / inverse / conjugation identities, times (1 + |p|)²
     "series": 1e-13,  # left Jacobian vs its defining integral (Gauss–Legendre quadrature)
     "finite_diff": 1e-7,  # central differences with h = 1e-5
-    "mujoco": 1e-12,  # against mju_* quaternion routines
-    "pinocchio": 1e-12,  # against pin.exp3/log3/exp6/log6/Jexp3/SE3.action
+    "mujoco": 1e-13,  # against mju_* quaternion routines
+    "pinocchio": 1e-13,  # against pin.exp3/exp6/Jexp3/SE3.action
+    # pin.log3/log6 (3.8) lose ~4 digits for π − 0.05 < θ < π − 0.003 (observed 4e-11 there,
+    # where se3.so3_log matches the exact rotation vector to 1e-15): a looser bound for them.
+    "pinocchio_log": 1e-10,
 }
 
 SETTINGS = settings(derandomize=True, max_examples=200, deadline=None)
@@ -70,7 +73,8 @@ angles_below_pi = st.one_of(
 @st.composite
 def rotvecs(draw: Any) -> Array:
     """Rotation vectors ω with |ω| < π."""
-    return draw(angles_below_pi) * draw(unit_axes())
+    axis: Array = draw(unit_axes())
+    return float(draw(angles_below_pi)) * axis
 
 
 translations = st.tuples(*[st.floats(-10.0, 10.0)] * 3).map(np.array)
@@ -117,7 +121,7 @@ def cross(a: Array, b: Array) -> Array:
     )
 
 
-def same_rotvec(a: Array, b: Array, tol: float) -> bool:
+def same_rotvec(a: Array, b: Array, tol: float | np.floating[Any]) -> bool:
     """a ≈ b, or both are half-turns about the same axis (ω and −ω are both logs at θ = π)."""
     if np.allclose(a, b, rtol=0.0, atol=tol):
         return True
@@ -142,7 +146,7 @@ def expm_series(A: Array) -> Array:
     return out
 
 
-def close(a: Array, b: Array, tol: float) -> bool:
+def close(a: ArrayLike, b: ArrayLike, tol: float | np.floating[Any]) -> bool:
     return bool(np.allclose(a, b, rtol=0.0, atol=tol))
 
 
@@ -251,7 +255,10 @@ def _left_jacobian_quadrature(w: Array) -> Array:
     """J_l(ω) = ∫₀¹ exp(s[ω]) ds by 20-point Gauss–Legendre quadrature (exact to round-off)."""
     x, wts = np.polynomial.legendre.leggauss(20)
     s = 0.5 * (x + 1.0)
-    return sum(0.5 * wi * expm_series(si * se3.hat(w)) for si, wi in zip(s, wts, strict=True))
+    out = np.zeros((3, 3))
+    for si, wi in zip(s, wts, strict=True):
+        out += 0.5 * wi * expm_series(si * se3.hat(w))
+    return out
 
 
 @SETTINGS
@@ -382,6 +389,13 @@ def test_adjoint_layout(T: Array) -> None:
     assert np.array_equal(Ad[3:, 3:], R)
     assert np.array_equal(Ad[3:, :3], np.zeros((3, 3)))
     assert close(Ad[:3, 3:], se3.hat(p) @ R, 1e-13 * (1 + np.linalg.norm(p)))
+
+
+@SETTINGS
+@given(poses(), twists())
+def test_adjoint_apply_equals_the_matrix_product(T: Array, V: Array) -> None:
+    scale = (1 + np.linalg.norm(T[:3, 3])) * (1 + np.linalg.norm(V))
+    assert close(se3.adjoint_apply(T, V), se3.adjoint(T) @ V, 1e-14 * scale)
 
 
 @SETTINGS
@@ -535,14 +549,14 @@ def test_pinocchio_exp6_and_exp3(pin: Any, V: Array) -> None:
 @SETTINGS
 @given(poses())
 def test_pinocchio_log6_and_log3(pin: Any, T: Array) -> None:
-    tol = TOL["pinocchio"] * (1 + np.linalg.norm(T[:3, 3]))
+    tol = TOL["pinocchio_log"] * (1 + np.linalg.norm(T[:3, 3]))
     V_pin = pin.log6(T).vector
     V = se3.log(T)
     if abs(np.linalg.norm(V[3:]) - PI) < 1e-6:  # half-turn: sign of ω (and hence v) ambiguous
         assert close(pin.exp6(V).homogeneous, pin.exp6(V_pin).homogeneous, tol)
     else:
         assert close(V, V_pin, tol)
-    assert same_rotvec(se3.so3_log(T[:3, :3]), pin.log3(T[:3, :3]), TOL["pinocchio"])
+    assert same_rotvec(se3.so3_log(T[:3, :3]), pin.log3(T[:3, :3]), TOL["pinocchio_log"])
 
 
 @pytest.mark.parametrize("theta", [*EDGE_ANGLES, PI])
@@ -552,7 +566,8 @@ def test_pinocchio_edge_cases(pin: Any, theta: float) -> None:
     T = pin.exp6(V).homogeneous
     assert close(se3.exp(V), T, tol)
     if theta < PI:
-        assert close(se3.log(T), pin.log6(T).vector, tol)
+        log_tol = TOL["pinocchio_log"] * (1 + np.linalg.norm(V[:3]))
+        assert close(se3.log(T), pin.log6(T).vector, log_tol)
     assert close(se3.exp(se3.log(T)), T, tol)
 
 

@@ -47,10 +47,13 @@ class JointPositionLimit(Limit):
         self.margin = float(margin)
         self.gain = float(gain)
         self.a_brake: Array | None = None
+        self._brake: Array = np.zeros(0)
         self._q_min: Array = np.zeros(0)
         self._q_max: Array = np.zeros(0)
+        self._n = 0
 
     def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
+        self._n = robot.n
         self._q_min, self._q_max = robot.q_min, robot.q_max
         width = self._q_max - self._q_min
         if np.any(np.isfinite(width) & (width <= 2.0 * self.margin)):
@@ -59,19 +62,24 @@ class JointPositionLimit(Limit):
         for a in acc:  # binding is idempotent; the acceleration bound must be sized first
             a.bind(robot, siblings)
         self.a_brake = np.min([a.a_max for a in acc], axis=0) if acc else None
+        # Both sides at once: distances d = (θ_max − θ, θ − θ_min), a 2n vector.
+        self._sign = np.concatenate((np.ones(robot.n), -np.ones(robot.n)))
+        self._hi_lo = np.concatenate((self._q_max, -self._q_min))
+        if self.a_brake is not None:
+            self._brake = np.concatenate((self.a_brake, self.a_brake))
 
     def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
-        dt, qb = state.dt, state.q_base
-        up, down = self._q_max - qb, qb - self._q_min
-        hard_ub, hard_lb = up / dt, -down / dt
+        """Hard box (range + braking) and damper box; see the module docstring."""
+        dt, n = state.dt, self._n
+        d = self._hi_lo - self._sign * np.concatenate((state.q_base, state.q_base))
+        hard = d / dt
         if self.a_brake is not None:
-            hard_ub = np.minimum(hard_ub, braking_speed(up, self.a_brake, dt))
-            hard_lb = np.maximum(hard_lb, -braking_speed(down, self.a_brake, dt))
-        hard_ub = np.maximum(hard_ub, hard_lb)  # outside the range: the box still points back in
-        g = self.gain / dt
-        damp_ub = g * (up - self.margin)
-        damp_lb = -g * (down - self.margin)
+            hard = np.minimum(hard, braking_speed(d, self._brake, dt))
+        damp = (self.gain / dt) * (d - self.margin)
+        hard_ub, hard_lb = hard[:n], -hard[n:]
+        damp_ub, damp_lb = damp[:n], -damp[n:]
+        # Outside the range (or inside the margin band) a box still points back inside.
         return (
-            Box(self.name, hard_lb, hard_ub, RANK_POSITION_HARD),
+            Box(self.name, hard_lb, np.maximum(hard_ub, hard_lb), RANK_POSITION_HARD),
             Box(self.name + "_damper", damp_lb, np.maximum(damp_ub, damp_lb), RANK_POSITION_DAMPER),
         )

@@ -59,7 +59,8 @@ def solved(qp: QP, x: Array, solver: str, iterations: int = -1) -> Solution:
 def box_infeasible(qp: QP) -> bool:
     """True when some lb > ub (or a bound is NaN): no x can be feasible.
 
-    Checked before calling a backend because several of them do not detect it cleanly: OSQP
-    refuses the data with an exception and ProxQP iterates until its iteration limit.
+    Backends do not detect this uniformly: OSQP and DAQP reject the data with an error code,
+    ProxQP iterates until its iteration limit. ProxQP checks it before solving; the others only on
+    their failure path, to tell INFEASIBLE from FAILED without paying for the test every tick.
     """
-    return not bool(np.all(qp.lb <= qp.ub))
+    return not bool((qp.lb <= qp.ub).all())

@@ -8,6 +8,10 @@ A. Rows are laid out as ``[box (n); G (m); C (p)]`` with ``sense`` 5 (equality) 
 The workspace is set up once per dimension set and then ``update``-d; ``update`` without ``sense``
 keeps the working set of the previous solve, which is DAQP's warm start. Exit flag -1 (primal
 infeasible) is reported as INFEASIBLE, every other negative flag as FAILED.
+
+The return code of ``setup``/``update`` is checked: when DAQP rejects the data (-1 for lb > ub, -5
+for an H that is not positive definite) a following ``solve()`` still returns exit flag 1, for the
+stale or NaN data.
 """
 
 from __future__ import annotations

@@ -72,6 +72,12 @@ class OSQPSolver:
         self._osqp: Any = None  # the live osqp.OSQP
         self._ext: Any = None  # its compiled solver, osqp.OSQP()._solver
         self._inf = float(osqp.constant("OSQP_INFTY"))
+        st = osqp.SolverStatus
+        self._solved = int(st.OSQP_SOLVED)
+        self._infeasible = (
+            int(st.OSQP_PRIMAL_INFEASIBLE),
+            int(st.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
+        )
         self._dims: tuple[int, int, int] = (-1, -1, -1)
 
     def reset(self) -> None:
@@ -99,21 +105,26 @@ class OSQPSolver:
         self._a_ptr = np.arange(0, n * (1 + m + p) + 1, 1 + m + p, dtype=np.intp)
         self._l = np.empty(rows)
         self._u = np.empty(rows)
-        self._l[n : n + m] = -np.inf  # Gx ≤ h has no lower side
+        self._l[n : n + m] = -self._inf  # Gx ≤ h has no lower side
+        # views reused every tick
+        self._Ax_in, self._Ax_eq = self._Ax2[:, 1 : 1 + m], self._Ax2[:, 1 + m :]
+        self._l_box, self._u_box = self._l[:n], self._u[:n]
+        self._u_in = self._u[n : n + m]
+        self._l_eq, self._u_eq = self._l[n + m :], self._u[n + m :]
         self._dims = (n, m, p)
 
     def _fill(self, qp: QP) -> None:
-        n, m = qp.n, qp.n_ineq
+        # OSQP wants infinite bounds as ±OSQP_INFTY (its infeasibility test multiplies them)
         np.take(qp.H.reshape(-1), self._p_idx, out=self._Px)
-        if m:
-            self._Ax2[:, 1 : 1 + m] = qp.G.T
-            self._u[n : n + m] = qp.h
+        np.maximum(qp.lb, -self._inf, out=self._l_box)
+        np.minimum(qp.ub, self._inf, out=self._u_box)
+        if qp.n_ineq:
+            self._Ax_in[...] = qp.G.T
+            np.minimum(qp.h, self._inf, out=self._u_in)
         if qp.n_eq:
-            self._Ax2[:, 1 + m :] = qp.C.T
-            self._l[n + m :] = qp.d
-            self._u[n + m :] = qp.d
-        self._l[:n] = qp.lb
-        self._u[:n] = qp.ub
+            self._Ax_eq[...] = qp.C.T
+            self._l_eq[...] = qp.d
+            self._u_eq[...] = qp.d
 
     def _setup(self, qp: QP) -> bool:
         """Create and set up a new OSQP object; False if OSQP rejects the data (non-convex H)."""
@@ -133,40 +144,35 @@ class OSQPSolver:
     def _update(self, qp: QP) -> bool:
         """Push this tick's values into the live solver; False if OSQP rejects them."""
         ext = self._ext
-        np.maximum(self._l, -self._inf, out=self._l)
-        np.minimum(self._u, self._inf, out=self._u)
         if ext.update_data_vec(q=qp.g, l=self._l, u=self._u) != 0:
             return False
         a_x = self._Ax if (qp.n_ineq or qp.n_eq) else None  # A = I never changes
         return bool(ext.update_data_mat(P_x=self._Px, P_i=None, A_x=a_x, A_i=None) == 0)
 
+    def _fail(self, qp: QP, infeasible: bool, iters: int = -1) -> Solution:
+        self.reset()  # never warm-start from the iterate of a failed solve
+        # lb > ub is rejected by OSQP's data validation (setup raises, update returns an error)
+        infeasible = infeasible or box_infeasible(qp)
+        status = SolveStatus.INFEASIBLE if infeasible else SolveStatus.FAILED
+        return no_solution(qp, status, NAME, iters)
+
     def solve(self, qp: QP) -> Solution:
-        if box_infeasible(qp):
-            self.reset()
-            return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
         dims = (qp.n, qp.n_ineq, qp.n_eq)
         if dims != self._dims:
             self._alloc(*dims)
             self._osqp = None
         self._fill(qp)
-        ok = self._setup(qp) if self._osqp is None else self._update(qp)
-        if not ok:
-            self.reset()
-            return no_solution(qp, SolveStatus.FAILED, NAME)
+        if not (self._setup(qp) if self._osqp is None else self._update(qp)):
+            return self._fail(qp, infeasible=False)
         ext = self._ext
         ext.solve()
-
-        st = self._osqp_mod.SolverStatus
         info = ext.info
         status = info.status_val
         iters = int(info.iter)
-        if status == st.OSQP_SOLVED:
+        if status == self._solved:
             # solution.x returns a fresh copy of OSQP's primal solution on every access
             sol = solved(qp, ext.solution.x, NAME, iters)
-            if sol.ok:
+            if sol.status is SolveStatus.SOLVED:
                 return sol
-        self.reset()  # never warm-start from the iterate of a failed solve
-        if status in (st.OSQP_PRIMAL_INFEASIBLE, st.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
-            return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
-        # OSQP_SOLVED_INACCURATE is reported as FAILED: it did not reach the tolerances asked for.
-        return no_solution(qp, SolveStatus.FAILED, NAME, iters)
+        # OSQP_SOLVED_INACCURATE is FAILED: it did not reach the tolerances asked for.
+        return self._fail(qp, status in self._infeasible, iters)

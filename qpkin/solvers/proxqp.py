@@ -5,6 +5,25 @@ dimensions (n, n_eq, n_in) change; otherwise it is ``update``-d in place and war
 previous result (``InitialGuess.WARM_START_WITH_PREVIOUS_RESULT``). The box ``lb ≤ x ≤ ub`` uses
 proxsuite's dedicated box interface (``box_constraints=True``).
 
+Convergence is declared on the primal and dual residuals (``eps_abs``) *and* on the duality gap
+(``check_duality_gap``, on by default): the residuals alone do not enforce complementarity, and
+without the gap test a warm-started solve can stop with multipliers on constraints that are 1e-5
+inside their bound, i.e. an x that is 1e-5 off the optimum although both residuals are 1e-9.
+
+An infeasibility claim gets a second opinion. proxsuite 0.8 now and then (about 1 solve in 100 on
+slowly drifting, clearly feasible 7-variable problems with a few G rows; margin 0.3, cond(H) 40)
+returns PRIMAL_INFEASIBLE after ~15 iterations, with or without warm start, Ruiz scaling or the
+box interface; lowering ``eps_primal_inf`` makes it rarer but not absent and makes genuine
+infeasibility take ~10⁴ iterations to certify. So on PRIMAL_INFEASIBLE the problem is re-solved
+cold with ``primal_infeasibility_solving`` (the closest feasible problem), capped at
+``confirm_max_iter`` iterations: if the resulting x satisfies the *original* constraints to
+``feasibility_tol`` (checked here, not by proxsuite) it is the optimum and is returned as SOLVED;
+otherwise the problem is reported INFEASIBLE. That costs one extra cold solve on such ticks
+(≈0.1 ms on a false alarm, ≈1–3 ms on a genuinely infeasible problem).
+
+``lb > ub`` is checked before calling proxsuite, which does not detect it and runs to its
+iteration limit (millions of inner iterations).
+
 Infinite bounds are replaced by ±``sqrt(float max)``, the value proxsuite itself fills in for an
 absent bound (``proxsuite::helpers::infinite_bound``), so that its infeasibility test
 (``uᵀ[dz]₊ − lᵀ[−dz]₊``) never meets ``0·inf``.
@@ -46,6 +65,11 @@ class ProxQPSolver:
         eps_rel: float = 0.0,
         max_iter: int = 10_000,
         update_preconditioner: bool = False,
+        check_duality_gap: bool = True,
+        eps_duality_gap: float = 1e-9,
+        eps_primal_inf: float = 1e-4,
+        confirm_max_iter: int = 100,
+        feasibility_tol: float = 1e-7,
     ) -> None:
         from proxsuite import proxqp  # lazy: a missing proxsuite must not break `import qpkin`
 
@@ -54,6 +78,11 @@ class ProxQPSolver:
         self._eps_rel = float(eps_rel)
         self._max_iter = int(max_iter)
         self._update_preconditioner = bool(update_preconditioner)
+        self._check_duality_gap = bool(check_duality_gap)
+        self._eps_duality_gap = float(eps_duality_gap)
+        self._eps_primal_inf = float(eps_primal_inf)
+        self._confirm_max_iter = int(confirm_max_iter)
+        self._feasibility_tol = float(feasibility_tol)
         self._qp: Any = None  # the live proxsuite.proxqp.dense.QP
         self._dims: tuple[int, int, int] = (-1, -1, -1)
         self._alloc(0, 0)
@@ -74,38 +103,76 @@ class ProxQPSolver:
         s.eps_abs = self._eps_abs
         s.eps_rel = self._eps_rel
         s.max_iter = self._max_iter
+        s.check_duality_gap = self._check_duality_gap
+        s.eps_duality_gap_abs = self._eps_duality_gap
+        s.eps_duality_gap_rel = 0.0
+        s.eps_primal_inf = self._eps_primal_inf
         s.verbose = False
         s.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         return qp
+
+    def _data(self, qp: QP) -> tuple[Any, ...]:
+        """(H, g, A, b, C, l, u, l_box, u_box) in proxsuite's terms, from preallocated buffers."""
+        np.maximum(qp.lb, -INFINITE_BOUND, out=self._lb)
+        np.minimum(qp.ub, INFINITE_BOUND, out=self._ub)
+        A = b = C = lo = up = None
+        if qp.n_eq:
+            A, b = qp.C, qp.d
+        if qp.n_ineq:
+            np.minimum(qp.h, INFINITE_BOUND, out=self._h)
+            C, lo, up = qp.G, self._l_in, self._h
+        return qp.H, qp.g, A, b, C, lo, up, self._lb, self._ub
+
+    def _cold_solve(self, qp: QP, data: tuple[Any, ...]) -> Any:
+        """A new proxsuite object, initialised with ``data`` and solved from a cold start."""
+        solver = self._create(qp.n, qp.n_eq, qp.n_ineq)
+        solver.init(*data)
+        solver.solve()
+        return solver
+
+    def _second_opinion(self, qp: QP, data: tuple[Any, ...]) -> Solution:
+        """Check a PRIMAL_INFEASIBLE claim by solving the closest feasible problem.
+
+        With ``primal_infeasibility_solving`` proxsuite, once it believes the problem infeasible,
+        solves the problem with minimally shifted constraints instead. If the claim was wrong the
+        shift is ~0 and x solves the original problem, which is checked here against our own
+        primal residual; a genuinely infeasible problem needs a shift ≥ its distance to
+        feasibility. The iteration cap bounds the time spent on a genuinely infeasible tick.
+        """
+        solver = self._create(qp.n, qp.n_eq, qp.n_ineq)
+        solver.settings.primal_infeasibility_solving = True
+        solver.settings.max_iter = self._confirm_max_iter
+        solver.init(*data)
+        solver.solve()
+        res = solver.results
+        out = self._proxqp.QPSolverOutput
+        iters = int(res.info.iter)
+        if res.info.status in (out.PROXQP_SOLVED, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
+            x = np.array(res.x)
+            if qp.primal_residual(x) <= self._feasibility_tol:
+                # warm-start the next tick from this (correct) solution, with normal settings
+                solver.settings.primal_infeasibility_solving = False
+                solver.settings.max_iter = self._max_iter
+                self._qp = solver
+                return solved(qp, x, NAME, iters)
+        self.reset()
+        return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
 
     def solve(self, qp: QP) -> Solution:
         if box_infeasible(qp):
             self.reset()
             return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
-        n, n_eq, n_in = qp.n, qp.n_eq, qp.n_ineq
-        dims = (n, n_eq, n_in)
+        dims = (qp.n, qp.n_eq, qp.n_ineq)
         if dims != self._dims:
-            self._alloc(n, n_in)
+            self._alloc(qp.n, qp.n_ineq)
             self._dims = dims
             self._qp = None
-        np.maximum(qp.lb, -INFINITE_BOUND, out=self._lb)
-        np.minimum(qp.ub, INFINITE_BOUND, out=self._ub)
-        A = b = C = lo = up = None
-        if n_eq:
-            A, b = qp.C, qp.d
-        if n_in:
-            np.minimum(qp.h, INFINITE_BOUND, out=self._h)
-            C, lo, up = qp.G, self._l_in, self._h
-
+        data = self._data(qp)
         if self._qp is None:
-            self._qp = self._create(n, n_eq, n_in)
-            self._qp.init(qp.H, qp.g, A, b, C, lo, up, self._lb, self._ub)
+            self._qp = self._cold_solve(qp, data)
         else:
-            self._qp.update(
-                qp.H, qp.g, A, b, C, lo, up, self._lb, self._ub,
-                update_preconditioner=self._update_preconditioner,
-            )
-        self._qp.solve()
+            self._qp.update(*data, update_preconditioner=self._update_preconditioner)
+            self._qp.solve()
 
         res = self._qp.results
         status = res.info.status
@@ -114,9 +181,9 @@ class ProxQPSolver:
         if status == out.PROXQP_SOLVED:
             # results.x is a view of proxsuite's memory, overwritten by the next solve: copy it.
             sol = solved(qp, np.array(res.x), NAME, iters)
-            if sol.ok:
+            if sol.status is SolveStatus.SOLVED:
                 return sol
-        self.reset()  # never warm-start from the iterate of a failed solve
         if status == out.PROXQP_PRIMAL_INFEASIBLE:
-            return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
+            return self._second_opinion(qp, data)
+        self.reset()  # never warm-start from the iterate of a failed solve
         return no_solution(qp, SolveStatus.FAILED, NAME, iters)

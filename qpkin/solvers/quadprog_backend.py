@@ -11,18 +11,19 @@ no-op); the constraint buffer is preallocated per dimension set.
 quadprog needs a strictly positive-definite H and nothing is added to make it so: it raises
 ``ValueError("matrix G is not positive definite")``, reported as FAILED, and
 ``ValueError("constraints are inconsistent, no solution")``, reported as INFEASIBLE (which it also
-says for linearly dependent active constraints). Any other exception, including other ValueErrors
+says for linearly dependent active constraints, and for lb > ub). Any other exception, including other ValueErrors
 such as shape mismatches, is a programming error and propagates.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from qpkin.qp import QP, Solution, SolveStatus
-from qpkin.solvers.base import box_infeasible, no_solution, solved
+from qpkin.solvers.base import no_solution, solved
 
 NAME = "quadprog"
 _NOT_PD = "positive definite"
@@ -63,8 +64,6 @@ class QuadprogSolver:
         self._dims = (n, m, p)
 
     def solve(self, qp: QP) -> Solution:
-        if box_infeasible(qp):
-            return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
         n, m, p = qp.n, qp.n_ineq, qp.n_eq
         if (n, m, p) != self._dims:
             self._alloc(n, m, p)
@@ -77,11 +76,10 @@ class QuadprogSolver:
             np.negative(qp.h, out=b[p:k])
         b[k : k + n] = qp.lb
         np.negative(qp.ub, out=b[k + n :])
-        fin_lo, fin_hi = np.isfinite(qp.lb), np.isfinite(qp.ub)
-        if not (fin_lo.all() and fin_hi.all()):
+        if not math.isfinite(float(b[k:].sum())):  # some bound is ±inf (one cheap reduction)
             keep = self._keep
-            keep[k : k + n] = fin_lo
-            keep[k + n :] = fin_hi
+            np.isinf(b[k:], out=keep[k:])
+            np.logical_not(keep[k:], out=keep[k:])
             C, b = C[:, keep], b[keep]
         np.negative(qp.g, out=self._neg_g)
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import se3
 from ..errors import InvalidInput
-from ..robot import Robot
+from ..robot import Robot, rotate_jacobian, space_from_world_aligned
 from ..validation import pose, rotation, vector
 from .base import Array, Task
 
@@ -80,6 +80,7 @@ class FrameTask(_FrameBound):
         self.twist_frame: TwistFrame = _twist_frame(twist_frame, f"{name}.twist_frame")
         self.target_pose: Array | None = None
         self.target_twist: Array = _ZERO6.copy()
+        self._spatial_twist: Array | None = None
 
     def set_target(self, **target: Any) -> None:
         """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
@@ -97,37 +98,50 @@ class FrameTask(_FrameBound):
             self.target_twist = V
         if tf is not None:
             self.twist_frame = tf
+        self._spatial_twist = None
+        if self.target_pose is not None and self.target_twist.any():
+            self.desired_spatial_twist()  # cache V_d^s now, off the tick
 
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_pose is None:
             self.target_pose = robot.pose(self._fid)
 
-    def desired_body_twist(self) -> Array:
-        """V_d: the desired frame's body twist (6,), converted from world-aligned if needed."""
-        V = self.target_twist
-        if self.twist_frame == "body":
-            return V
-        assert self.target_pose is not None
-        Rd = self.target_pose[:3, :3]
-        return np.concatenate((Rd.T @ V[:3], Rd.T @ V[3:]))
+    def desired_spatial_twist(self) -> Array:
+        """V_d^s = Ad_{T_d} V_d (6,), the desired frame's spatial twist [V_s] = Ṫ_d T_d⁻¹.
+
+        From a world-aligned (ṗ_d, ω_d): V_d^s = (ṗ_d − ω_d × p_d, ω_d). Computed once per target.
+        """
+        if self._spatial_twist is None:
+            assert self.target_pose is not None
+            V = self.target_twist
+            if self.twist_frame == "body":
+                self._spatial_twist = se3.adjoint_apply(self.target_pose, V)
+            else:
+                vx, vy, vz, wx, wy, wz = V.tolist()
+                px, py, pz = self.target_pose[:3, 3].tolist()
+                self._spatial_twist = np.array(  # (ṗ − ω × p, ω)
+                    (vx - (wy * pz - wz * py), vy - (wz * px - wx * pz), vz - (wx * py - wy * px),
+                     wx, wy, wz)
+                )  # fmt: skip
+        return self._spatial_twist
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        """Body: (log(T⁻¹T_d), J_b, Ad_{T⁻¹} V_d^s); space: (Ad_T e_b, J_s, V_d^s).
+
+        Ad_{T⁻¹} V_d^s = Ad_{T⁻¹T_d} V_d: the eq. 11.16 feedforward, with V_d^s cached per target.
+        """
         assert self.target_pose is not None
         T = robot.pose(self._fid)
         Jwa = robot.jac_world_aligned(self._fid)
-        T_bd = se3.inv(T) @ self.target_pose
-        e_b = se3.log(T_bd)
-        moving = bool(np.any(self.target_twist))
-        ff_b = se3.adjoint_apply(T_bd, self.desired_body_twist()) if moving else _ZERO6
-        R, p = T[:3, :3], T[:3, 3]
+        T_inv = se3.inv(T)
+        e_b = se3.log(T_inv @ self.target_pose)
+        moving = self._spatial_twist is not None or bool(self.target_twist.any())
         if self.error_frame == "body":
-            J = np.vstack((R.T @ Jwa[:3], R.T @ Jwa[3:]))
-            return e_b, J, ff_b
-        Js = Jwa.copy()
-        Js[:3] += np.cross(p, Jwa[3:].T).T
-        e_s = se3.adjoint_apply(T, e_b)
-        ff_s = se3.adjoint_apply(T, ff_b) if moving else _ZERO6
-        return e_s, Js, ff_s
+            ff = se3.adjoint_apply(T_inv, self.desired_spatial_twist()) if moving else _ZERO6
+            return e_b, rotate_jacobian(T_inv[:3, :3], Jwa), ff
+        Js = space_from_world_aligned(T[:3, 3], Jwa)
+        ff = self.desired_spatial_twist() if moving else _ZERO6
+        return se3.adjoint_apply(T, e_b), Js, ff
 
 
 class PositionTask(_FrameBound):

@@ -16,7 +16,6 @@ objective. Placed at a level below the primary tasks they give the chapter's
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -41,7 +40,8 @@ class JointLimitCenteringTask(JointSpaceTask):
 
     def centering_direction(self, q: Array) -> Array:
         """e = (c − θ)(r̄/r)² on the task joints (rad)."""
-        return (self._center - q[self.joint_index]) * self._scale
+        e: Array = (self._center - q[self.joint_index]) * self._scale
+        return e
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         return self.centering_direction(q), self._selection, np.zeros(self.dim)
@@ -84,7 +84,8 @@ class ManipulabilityTask(JointSpaceTask):
         S = robot.jac(self._fid, "space")
         m = self.manipulability(robot)
         dS = np.einsum("kab,bj->kaj", _ad(S), S) * self._precedes[:, None, :]
-        return m * np.einsum("ja,kaj->k", np.linalg.pinv(S), dS)
+        grad: Array = m * np.einsum("ja,kaj->k", np.linalg.pinv(S), dS)
+        return grad
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         return self.gradient(robot), self._selection, np.zeros(self.dim)

@@ -1,0 +1,374 @@
+"""The ``qpkin`` command line: run | validate | schema | solvers | robots | serve | health.
+
+Exit codes (docs/cli.md):
+
+| code | meaning                                                                 |
+|------|-------------------------------------------------------------------------|
+| 0    | success                                                                 |
+| 1    | the run failed (e.g. the simulation went unstable) or a command failed  |
+| 2    | invalid configuration or command-line usage                             |
+| 130  | interrupted by Ctrl-C (``run`` still writes what was computed)          |
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .errors import ConfigError
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_INVALID = 2
+EXIT_INTERRUPTED = 130
+
+app = typer.Typer(
+    name="qpkin",
+    help="qpkin: kinematic task control for robot arms, one constrained QP per tick.\n\n"
+    "Exit codes: 0 ok, 1 run failed, 2 invalid config or usage, 130 interrupted.",
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _console(stderr: bool = False) -> Console:
+    c = Console(stderr=stderr)
+    if not c.is_terminal:
+        c = Console(stderr=stderr, width=120)
+    return c
+
+
+def _fail_config(exc: ConfigError) -> None:
+    err = _console(stderr=True)
+    head = f"{exc.source}: " if exc.source else ""
+    err.print(f"[bold red]invalid configuration[/] {head}{len(exc.problems)} problem(s)", highlight=False)
+    for p in exc.problems:
+        err.print(f"  {p}", markup=False, highlight=False)
+
+
+def _resolve_config(config: Path | None) -> Path:
+    """A file path, or the name of a packaged configuration (default: panda_circle)."""
+    from . import config as cfgmod
+
+    if config is None:
+        return cfgmod.packaged(cfgmod.DEFAULT)
+    if config.exists() or config.parent != Path("."):
+        return config
+    stem = config.name[:-5] if config.name.endswith(".yaml") else config.name
+    return cfgmod.packaged(stem) if stem in cfgmod.PACKAGED else config
+
+
+class PlantKind(str, Enum):
+    ideal = "ideal"
+    mujoco = "mujoco"
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}" if abs(x) < 100 else f"{x:.0f}"
+    return str(x)
+
+
+def summary_tables(metrics: dict[str, Any]) -> list[Table]:
+    """The summary of a run as rich tables (the same numbers as metrics.json)."""
+    run = metrics["run"]
+    tables: list[Table] = []
+    t = Table(title="Task error (norm over controlled axes)", title_justify="left")
+    for col in ("task", "kind", "quantity", "RMS", "max", "unit"):
+        t.add_column(col, justify="right" if col in ("RMS", "max") else "left")
+    for name, entry in metrics["tasks"].items():
+        for key in entry:
+            if key.endswith("_rms_mm") or key.endswith("_rms_mrad"):
+                quantity, _, unit = key.partition("_rms_")
+                t.add_row(
+                    name, entry["kind"], quantity, _fmt(entry[key]),
+                    _fmt(entry[f"{quantity}_max_{unit}"]), unit,
+                )
+    tables.append(t)
+    j = Table(title="Joints: closest approach to a limit, peak velocity and acceleration", title_justify="left")
+    for col in ("joint", "range [rad]", "closest [rad]", "side", "peak |q̇| [rad/s]", "bound", "%",
+                "peak |q̈| [rad/s²]", "bound", "%"):
+        j.add_column(col, justify="left" if col in ("joint", "side", "range [rad]") else "right")
+    for name, e in metrics["joints"].items():
+        def pct(x: Any, bound: Any) -> str:
+            return "—" if x is None or bound is None else f"{100 * x / bound:.0f}"
+
+        j.add_row(
+            name,
+            f"[{_fmt(e['q_min_rad'])}, {_fmt(e['q_max_rad'])}]",
+            _fmt(e["closest_to_limit_rad"]),
+            e["closest_side"],
+            _fmt(e["peak_abs_qdot_rad_s"]),
+            _fmt(e["qdot_bound_rad_s"]),
+            pct(e["peak_abs_qdot_rad_s"], e["qdot_bound_rad_s"]),
+            _fmt(e["peak_abs_qddot_rad_s2"]),
+            _fmt(e["qddot_bound_rad_s2"]),
+            pct(e["peak_abs_qddot_rad_s2"], e["qddot_bound_rad_s2"]),
+        )
+    tables.append(j)
+    s = Table(title=f"Solver {run['solver']} and tick status", title_justify="left")
+    s.add_column("measure")
+    s.add_column("value", justify="right")
+    st, tk = metrics["solve_time_us"], metrics["tick_time_us"]
+    s.add_row("QP solve p50 / p99 [µs]", f"{_fmt(st['p50'])} / {_fmt(st['p99'])}")
+    s.add_row("whole tick p50 / p99 [µs]", f"{_fmt(tk['p50'])} / {_fmt(tk['p99'])}")
+    for k, v in metrics["status"].items():
+        s.add_row(f"status {k} [ticks]", str(v))
+    s.add_row(
+        "ticks / simulated / wall",
+        f"{run['ticks']} / {run['simulated_s']:.2f} s / {run['wall_time_s']:.2f} s",
+    )
+    tables.append(s)
+    return tables
+
+
+_RUN_HELP = """Run a configuration in closed loop and write report.png, metrics.json and trajectory.csv.
+
+CONFIG is a YAML file or the name of a packaged configuration (default: panda_circle).
+
+\b
+Examples:
+  qpkin run                                   # the packaged panda_circle.yaml, 10 s
+  qpkin run configs/panda_pose.yaml --duration 2 --out /tmp/pose
+  qpkin run panda_circle --plant mujoco       # physics and joint servos instead of an integrator
+
+Exit codes: 0 ok, 1 run failed, 2 invalid config or usage, 130 interrupted (files still written).
+"""
+
+
+@app.command("run", help=_RUN_HELP)
+def run_cmd(
+    config: Annotated[Path | None, typer.Argument(help="YAML file or packaged name.", show_default=False)] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", min=1e-6, help="Length in s (default: run.duration).")
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("qpkin-run"),
+    plant: Annotated[PlantKind | None, typer.Option("--plant", help="Override the plant.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from . import config as cfgmod
+    from .runner import run, write_outputs
+
+    console = _console()
+    try:
+        try:
+            path = _resolve_config(config)
+            cfg = cfgmod.load(path)
+        except ConfigError as exc:
+            _fail_config(exc)
+            raise typer.Exit(EXIT_INVALID) from None
+        dur = duration if duration is not None else cfg.run.duration
+        console.print(
+            f"qpkin run [bold]{cfg.name or path}[/] ({path}) — {dur:g} s, plant "
+            f"{plant.value if plant else cfg.plant.kind}, solver {cfg.controller.solver}",
+            highlight=False,
+        )
+        with Progress(
+            TextColumn("[progress.description]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("ticks"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=console,
+            disable=quiet,
+        ) as bar:
+            task = bar.add_task("running", total=None)
+
+            def progress(k: int, total: int) -> None:
+                bar.update(task, completed=k, total=total)
+
+            try:
+                result = run(cfg, duration=dur, plant=plant.value if plant else None, progress=progress)
+            except ConfigError as exc:
+                _fail_config(exc)
+                raise typer.Exit(EXIT_INVALID) from None
+            except Exception as exc:  # building the plant/reference from a valid config failed
+                from .errors import QpkinError
+
+                if not isinstance(exc, QpkinError):
+                    raise
+                console.print(f"[bold red]run failed before the first tick:[/] {exc}", highlight=False)
+                raise typer.Exit(EXIT_FAILED) from None
+        for table in summary_tables(result.metrics):
+            console.print(table)
+        try:
+            paths = write_outputs(result, out)
+        except KeyboardInterrupt:
+            raise
+        console.print("wrote " + ", ".join(str(p) for p in paths.values()), highlight=False)
+        if result.interrupted:
+            console.print(f"[yellow]interrupted after {result.log.ticks} ticks[/]; wrote what was computed")
+            raise typer.Exit(EXIT_INTERRUPTED)
+        if result.failure:
+            console.print(f"[bold red]run failed:[/] {result.failure}", highlight=False)
+            raise typer.Exit(EXIT_FAILED)
+    except KeyboardInterrupt:
+        _console(stderr=True).print("interrupted")
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+
+
+_VALIDATE_HELP = """Check configuration files: exit 0 if every one is valid, else 2 with one message per problem.
+
+\b
+Each message is "<field.path> (line N): <what is wrong>", e.g.
+  tasks[0].gian (line 36): unknown key 'gian'; did you mean 'gain'? ...
+
+\b
+Example:
+  qpkin validate configs/*.yaml
+"""
+
+
+@app.command("validate", help=_VALIDATE_HELP)
+def validate_cmd(
+    configs: Annotated[list[Path], typer.Argument(help="YAML files or packaged names.", show_default=False)],
+) -> None:
+    from . import config as cfgmod
+
+    console = _console()
+    bad = 0
+    for c in configs:
+        path = _resolve_config(c)
+        try:
+            cfg = cfgmod.load(path)
+        except ConfigError as exc:
+            _fail_config(exc)
+            bad += 1
+            continue
+        console.print(f"ok {path} ({len(cfg.tasks)} tasks, {len(cfg.limits)} limits, sha256 {cfg.hash and cfg.hash[:12]})", highlight=False)
+    if bad:
+        raise typer.Exit(EXIT_INVALID)
+
+
+_SCHEMA_HELP = """Print the JSON Schema of configuration files (generated from the pydantic models).
+
+\b
+Example (for editors with the YAML language server):
+  qpkin schema > qpkin.schema.json
+  # first line of a config:  # yaml-language-server: $schema=qpkin.schema.json
+"""
+
+
+@app.command("schema", help=_SCHEMA_HELP)
+def schema_cmd() -> None:
+    from .config import json_schema
+
+    sys.stdout.write(json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n")
+
+
+_SOLVERS_HELP = """List the installed QP solver backends (the values of controller.solver).
+
+\b
+Example:
+  qpkin solvers
+"""
+
+
+@app.command("solvers", help=_SOLVERS_HELP)
+def solvers_cmd() -> None:
+    from .solvers import DEFAULT, available
+
+    console = _console()
+    for name in available():
+        console.print(f"{name}{'  (default)' if name == DEFAULT else ''}", highlight=False)
+
+
+_ROBOTS_HELP = """List the builtin robots (robot.builtin) with their joints and frames.
+
+\b
+Example:
+  qpkin robots
+"""
+
+
+@app.command("robots", help=_ROBOTS_HELP)
+def robots_cmd() -> None:
+    from .robot import BUILTINS, Robot
+
+    console = _console()
+    t = Table(title="Builtin robots")
+    for col in ("name", "DoF", "joints", "frames"):
+        t.add_column(col, overflow="fold")
+    for name in BUILTINS:
+        r = Robot.builtin(name)
+        t.add_row(name, str(r.n), ", ".join(r.joint_names), ", ".join(r.frames))
+    console.print(t)
+
+
+def _service_commands() -> Any:
+    try:
+        from .service import commands
+    except ImportError as exc:
+        _console(stderr=True).print(f"the qpkin service is not available: {exc}", highlight=False)
+        raise typer.Exit(EXIT_FAILED) from None
+    return commands
+
+
+_SERVE_HELP = """Start the gRPC service (and a Prometheus metrics endpoint).
+
+\b
+Example:
+  qpkin serve --config configs/panda_circle.yaml --port 50051 --metrics-port 9100
+"""
+
+
+@app.command("serve", help=_SERVE_HELP)
+def serve_cmd(
+    config: Annotated[Path | None, typer.Option("--config", help="Default session config (YAML).")] = None,
+    host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", min=0, max=65535, help="gRPC port.")] = 50051,
+    metrics_port: Annotated[
+        int, typer.Option("--metrics-port", min=0, max=65535, help="Prometheus port.")
+    ] = 9100,
+) -> None:
+    code = _service_commands().serve(config, host, port, metrics_port)
+    raise typer.Exit(int(code))
+
+
+_HEALTH_HELP = """Ask a running service whether it is serving (exit 0 if so).
+
+\b
+Example:
+  qpkin health --host 127.0.0.1 --port 50051 --timeout 2
+"""
+
+
+@app.command("health", help=_HEALTH_HELP)
+def health_cmd(
+    host: Annotated[str, typer.Option("--host", help="Service address.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", min=0, max=65535, help="gRPC port.")] = 50051,
+    timeout: Annotated[float, typer.Option("--timeout", min=0.0, help="Seconds to wait.")] = 2.0,
+) -> None:
+    code = _service_commands().health(host, port, timeout)
+    raise typer.Exit(int(code))
+
+
+def main() -> None:
+    """Entry point of the ``qpkin`` script."""
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

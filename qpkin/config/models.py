@@ -1,0 +1,836 @@
+"""The YAML schema of a qpkin task stack, as pydantic v2 models.
+
+Every model forbids unknown keys (a misspelt key is an error naming its field path) and is
+strict about types (``gain: "fast"`` is an error, not a coercion). Every field's description
+carries its unit and range; ``qpkin schema`` prints the JSON Schema generated from these models.
+
+Sections: ``robot``, ``controller``, ``tasks`` (a list, discriminated on ``kind``), ``limits``
+(a list, discriminated on ``kind``), and for ``qpkin run`` an optional ``trajectory``, ``plant``
+and ``run``; the gRPC service reads ``service``. See docs/yaml.md for a tour.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    PrivateAttr,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
+
+from ..robot import BUILTINS, DEFAULT_V_MAX
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from ..controller import Controller
+    from ..robot import Robot
+    from .references import Reference
+
+AXIS_NAMES_POSE = ("x", "y", "z", "rx", "ry", "rz")
+
+
+class _Model(BaseModel):
+    """Base of every section: unknown keys are errors, types are strict, no NaN/Inf."""
+
+    model_config = ConfigDict(
+        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# reusable value types (one clean error message each, one clean JSON schema each)
+# ---------------------------------------------------------------------------------------------
+
+
+def _number(v: Any) -> float | None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    x = float(v)
+    return x if math.isfinite(x) else None
+
+
+def _per_axis(positive: bool) -> Any:
+    word = "> 0" if positive else "≥ 0"
+
+    def check(v: Any) -> float | list[float]:
+        x = _number(v)
+        if x is not None:
+            if x < 0 or (positive and x == 0):
+                raise ValueError(f"must be {word}, got {v!r}")
+            return x
+        if isinstance(v, list) and v:
+            out = []
+            for i, item in enumerate(v):
+                y = _number(item)
+                if y is None or y < 0 or (positive and y == 0):
+                    raise ValueError(f"entry {i} must be a finite number {word}, got {item!r}")
+                out.append(y)
+            return out
+        raise ValueError(
+            f"must be a finite number {word} or a non-empty list of them (one per axis), got {v!r}"
+        )
+
+    item: dict[str, Any] = {"type": "number", ("exclusiveMinimum" if positive else "minimum"): 0}
+    schema = {"anyOf": [item, {"type": "array", "items": item, "minItems": 1}]}
+    return Annotated[float | list[float], PlainValidator(check), WithJsonSchema(schema)]
+
+
+#: A scalar ≥ 0 or one value ≥ 0 per axis.
+PerAxis = _per_axis(False)
+#: A scalar > 0 or one value > 0 per axis.
+PerAxisPositive = _per_axis(True)
+
+
+def _vector(n: int, what: str) -> Any:
+    def check(v: Any) -> list[float]:
+        if not isinstance(v, list) or len(v) != n:
+            raise ValueError(f"must be a list of {n} numbers ({what}), got {v!r}")
+        out = []
+        for i, item in enumerate(v):
+            y = _number(item)
+            if y is None:
+                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
+            out.append(y)
+        return out
+
+    schema = {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
+    return Annotated[list[float], PlainValidator(check), WithJsonSchema(schema)]
+
+
+Vec3 = _vector(3, "x, y, z")
+Quaternion = _vector(4, "qw, qx, qy, qz, scalar first")
+Twist = _vector(6, "vx, vy, vz, wx, wy, wz")
+
+
+def _joint_values(v: Any) -> list[float] | dict[str, float]:
+    if isinstance(v, list) and v:
+        out = []
+        for i, item in enumerate(v):
+            y = _number(item)
+            if y is None:
+                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
+            out.append(y)
+        return out
+    if isinstance(v, dict) and v:
+        d: dict[str, float] = {}
+        for k, item in v.items():
+            y = _number(item)
+            if not isinstance(k, str) or y is None:
+                raise ValueError(f"joint {k!r} must map to a finite number, got {item!r}")
+            d[k] = y
+        return d
+    raise ValueError(
+        f"must be a non-empty list (one value per joint) or a mapping joint → value, got {v!r}"
+    )
+
+
+#: Joint values: a list with one entry per joint, or a mapping joint name → value.
+JointValues = Annotated[
+    list[float] | dict[str, float],
+    PlainValidator(_joint_values),
+    WithJsonSchema(
+        {
+            "anyOf": [
+                {"type": "array", "items": {"type": "number"}, "minItems": 1},
+                {"type": "object", "additionalProperties": {"type": "number"}, "minProperties": 1},
+            ]
+        }
+    ),
+]
+
+
+def _mask(v: Any) -> list[bool] | list[str]:
+    if isinstance(v, list) and v and all(isinstance(x, bool) for x in v):
+        return list(v)
+    if isinstance(v, list) and v and all(isinstance(x, str) and x for x in v):
+        return list(v)
+    raise ValueError(
+        "must be a non-empty list of booleans (one per axis) or of axis names "
+        f"(e.g. [x, y]), got {v!r}"
+    )
+
+
+#: An axis mask: booleans per axis, or the names of the controlled axes.
+Mask = Annotated[
+    list[bool] | list[str],
+    PlainValidator(_mask),
+    WithJsonSchema(
+        {
+            "anyOf": [
+                {"type": "array", "items": {"type": "boolean"}, "minItems": 1},
+                {"type": "array", "items": {"type": "string", "minLength": 1}, "minItems": 1},
+            ]
+        }
+    ),
+]
+
+Name = Annotated[str, Field(min_length=1, max_length=200)]
+Gain = Annotated[
+    PerAxis,
+    Field(description="Gain K in 1/s (≥ 0), a scalar or one value per axis: ė = −K e; 1/K is "
+          "the closed-loop time constant and does not depend on dt."),
+]
+Weight = Annotated[
+    PerAxis,
+    Field(description="Weight w (≥ 0, dimensionless), a scalar or one value per axis: the cost "
+          "is ½‖w (A θ̇ − b)‖² within the task's priority level."),
+]
+Priority = Annotated[
+    int,
+    Field(ge=0, le=100, description="Priority level, 0 is the highest (0 to 100). A lower "
+          "level acts only in the null space of the levels above it."),
+]
+MaskField = Annotated[
+    Mask | None,
+    Field(description="Controlled axes: booleans per axis or the axis names (frame: x y z rx "
+          "ry rz; position: x y z; orientation: rx ry rz; joint tasks: joint names). "
+          "Default: every axis."),
+]
+
+
+class _Rotation(_Model):
+    """A rotation given as a unit quaternion or roll-pitch-yaw angles (at most one)."""
+
+    quaternion: Quaternion | None = Field(
+        None, description="Unit quaternion (qw, qx, qy, qz), scalar first (norm 1 ± 1e-3)."
+    )
+    rpy: Vec3 | None = Field(
+        None, description="Roll, pitch, yaw in rad: R = Rz(yaw) Ry(pitch) Rx(roll)."
+    )
+
+    @model_validator(mode="after")
+    def _one_rotation(self) -> _Rotation:
+        if self.quaternion is not None and self.rpy is not None:
+            raise ValueError("give at most one of quaternion and rpy")
+        if self.quaternion is not None:
+            norm = math.sqrt(sum(x * x for x in self.quaternion))
+            if abs(norm - 1.0) > 1e-3:
+                raise ValueError(f"quaternion has norm {norm:.6g}, not 1 (tolerance 1e-3)")
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
+# robot and controller
+# ---------------------------------------------------------------------------------------------
+
+
+class RobotSpec(_Model):
+    """The robot model: a builtin or an MJCF/URDF file, the controlled joints and their limits."""
+
+    builtin: Literal[BUILTINS] | None = Field(  # type: ignore[valid-type]
+        None, description=f"A packaged robot: one of {', '.join(BUILTINS)} (`qpkin robots`)."
+    )
+    model: str | None = Field(
+        None,
+        min_length=1,
+        description="Path of an MJCF (.xml) or URDF (.urdf) file, relative to this YAML file.",
+    )
+    joints: list[Name] | None = Field(
+        None,
+        min_length=1,
+        description="The controlled joints (a subset of the model's hinge/slide joints, in "
+        "this order). Default: every 1-DoF joint. The others stay at their reference position.",
+    )
+    velocity_limits: dict[str, Annotated[float, Field(gt=0, le=1000)]] = Field(
+        default_factory=dict,
+        description="Joint velocity limits in rad/s (> 0) by joint name; they override the "
+        "model's (URDF <limit velocity>, MJCF numeric qpkin/v_max/<joint>).",
+    )
+    default_v_max: float = Field(
+        DEFAULT_V_MAX,
+        gt=0,
+        le=1000,
+        description="Velocity limit in rad/s (> 0) for a joint that has none in the model or "
+        "in velocity_limits.",
+    )
+    q0: JointValues | None = Field(
+        None,
+        description="Initial joint positions in rad for `qpkin run` and for filling partial "
+        "initial targets: a list (one per controlled joint) or a mapping joint → rad (the "
+        "other joints at home). Default: the model's `home` keyframe.",
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSpec:
+        if (self.builtin is None) == (self.model is None):
+            raise ValueError("give exactly one of builtin (a packaged robot) or model (a file)")
+        return self
+
+
+class ControllerSpec(_Model):
+    """The control tick."""
+
+    dt: float = Field(
+        0.002, gt=0, le=1.0, description="Control period Δt in s (0 < dt ≤ 1)."
+    )
+    solver: str = Field(
+        "daqp",
+        min_length=1,
+        description="QP solver backend: one of `qpkin solvers` (e.g. daqp, proxqp, osqp, "
+        "quadprog, qpsolvers:<name>).",
+    )
+    damping: float = Field(
+        1e-6,
+        ge=0,
+        le=1e3,
+        description="Regularisation λ ≥ 0 added to every level's Hessian (λ‖θ̇‖², "
+        "(rad/s)⁻² relative to the task cost); 1e-6 keeps redundant levels well posed.",
+    )
+    integrate_from: Literal["measured", "reference"] = Field(
+        "measured",
+        description="measured: q_next = θ_measured + θ̇ Δt (closed loop); reference: "
+        "q_next = θ_ref + θ̇ Δt (for robots that take positions only).",
+    )
+    singular_threshold: float = Field(
+        1e-3,
+        ge=0,
+        description="Smallest singular value (≥ 0; m/rad or 1) of a top-level Cartesian "
+        "Jacobian below which the status is near_singular; 0 disables the check.",
+    )
+
+    @field_validator("solver")
+    @classmethod
+    def _installed(cls, v: str) -> str:
+        from ..solvers import available
+
+        names = available()
+        if v not in names:
+            raise ValueError(f"solver {v!r} is not available; installed: {', '.join(names)}")
+        return v
+
+
+# ---------------------------------------------------------------------------------------------
+# tasks
+# ---------------------------------------------------------------------------------------------
+
+
+class _TaskSpec(_Model):
+    name: Name = Field(description="Unique task name (used by set_target and in reports).")
+    gain: Gain = 1.0
+    weight: Weight = 1.0
+    priority: Priority = 0
+    mask: MaskField = None
+
+
+class PoseTarget(_Rotation):
+    """An initial pose target. A part that is left out is taken from the frame at robot.q0."""
+
+    position: Vec3 | None = Field(None, description="Target position (x, y, z) in m.")
+    twist: Twist | None = Field(
+        None,
+        description="Feedforward twist (v in m/s, ω in rad/s) in the task's twist_frame.",
+    )
+
+
+class FrameTaskSpec(_TaskSpec):
+    """Track the full pose of a frame (6 axes x y z rx ry rz), with feedforward twist."""
+
+    kind: Literal["frame"] = Field(description="frame: a full pose (6 axes).")
+    frame: Name = Field(description="The controlled frame (site or body; `qpkin robots`).")
+    error: Literal["body", "space"] = Field(
+        "body", description="Where the error lives: body e_b = log(T⁻¹T_d)^∨ or space Ad_T e_b."
+    )
+    twist_frame: Literal["world", "body"] = Field(
+        "world",
+        description="How a target twist is expressed: world (ṗ_d, ω_d in world coordinates) "
+        "or body (the desired frame's body twist).",
+    )
+    target: PoseTarget | None = Field(
+        None, description="Initial target. Default: hold the pose at the first tick."
+    )
+
+
+class PositionTarget(_Model):
+    """An initial position target (world coordinates)."""
+
+    position: Vec3 | None = Field(None, description="Target position (x, y, z) in m, world.")
+    velocity: Vec3 | None = Field(None, description="Feedforward velocity in m/s, world.")
+
+
+class PositionTaskSpec(_TaskSpec):
+    """Track the position of a frame's origin (3 axes x y z, world)."""
+
+    kind: Literal["position"] = Field(description="position: the origin of a frame (3 axes).")
+    frame: Name = Field(description="The controlled frame (site or body).")
+    target: PositionTarget | None = Field(
+        None, description="Initial target. Default: hold the position at the first tick."
+    )
+
+
+class OrientationTarget(_Rotation):
+    """An initial orientation target."""
+
+    angular_velocity: Vec3 | None = Field(
+        None, description="Feedforward angular velocity ω_d in rad/s, world."
+    )
+
+
+class OrientationTaskSpec(_TaskSpec):
+    """Track the orientation of a frame (3 axes rx ry rz, world)."""
+
+    kind: Literal["orientation"] = Field(description="orientation: a frame's rotation (3 axes).")
+    frame: Name = Field(description="The controlled frame (site or body).")
+    target: OrientationTarget | None = Field(
+        None, description="Initial target. Default: hold the orientation at the first tick."
+    )
+
+
+class PostureTarget(_Model):
+    """An initial posture target."""
+
+    q: JointValues | None = Field(
+        None,
+        description="Target joint positions in rad: a list (one per task joint) or a mapping "
+        "joint → rad (the other task joints at robot.q0).",
+    )
+    qdot: JointValues | None = Field(
+        None, description="Feedforward joint velocities in rad/s (list or mapping, default 0)."
+    )
+
+
+class PostureTaskSpec(_TaskSpec):
+    """Joint-space motion control θ̇ = θ̇_d + K(θ_d − θ) on all joints or a subset."""
+
+    kind: Literal["posture"] = Field(description="posture: joint positions (one axis per joint).")
+    joints: list[Name] | None = Field(
+        None, min_length=1, description="The task's joints (default: every controlled joint)."
+    )
+    target: PostureTarget | None = Field(
+        None, description="Initial target. Default: hold the posture of the first tick."
+    )
+
+
+class RelativeFrameTaskSpec(_TaskSpec):
+    """Track the pose of ``frame`` expressed in ``root`` (6 axes)."""
+
+    kind: Literal["relative_frame"] = Field(description="relative_frame: pose of frame in root.")
+    frame: Name = Field(description="The controlled frame.")
+    root: Name = Field(description="The frame the pose is expressed in (must differ from frame).")
+    target: PoseTarget | None = Field(
+        None,
+        description="Initial target T_rd (twist: relative body twist). Default: hold at the "
+        "first tick.",
+    )
+
+
+class JointLimitCenteringTaskSpec(_TaskSpec):
+    """Drift joints toward the middle of their ranges (a null-space objective, rad/s = K·e)."""
+
+    kind: Literal["joint_limit_centering"] = Field(
+        description="joint_limit_centering: e = (c − θ)(r̄/r)² per joint."
+    )
+    joints: list[Name] | None = Field(
+        None, min_length=1, description="The task's joints (default: every controlled joint)."
+    )
+
+
+class ManipulabilityTaskSpec(_TaskSpec):
+    """Climb Yoshikawa's manipulability √det(J Jᵀ) of a frame (a null-space objective)."""
+
+    kind: Literal["manipulability"] = Field(description="manipulability: e = ∇θ m(θ).")
+    frame: Name = Field(description="The frame whose Jacobian is used.")
+
+
+class DampingTaskSpec(_TaskSpec):
+    """Penalise joint velocity: ½ Σ (w_i θ̇_i)² (no error, the gain is unused)."""
+
+    kind: Literal["damping"] = Field(description="damping: minimise weighted ‖θ̇‖².")
+    joints: list[Name] | None = Field(
+        None, min_length=1, description="The damped joints (default: every controlled joint)."
+    )
+
+
+TaskSpec = Annotated[
+    FrameTaskSpec
+    | PositionTaskSpec
+    | OrientationTaskSpec
+    | PostureTaskSpec
+    | RelativeFrameTaskSpec
+    | JointLimitCenteringTaskSpec
+    | ManipulabilityTaskSpec
+    | DampingTaskSpec,
+    Field(discriminator="kind"),
+]
+TASK_KINDS = (
+    "frame",
+    "position",
+    "orientation",
+    "posture",
+    "relative_frame",
+    "joint_limit_centering",
+    "manipulability",
+    "damping",
+)
+#: Task kinds that a Cartesian trajectory can drive.
+CARTESIAN_TASK_KINDS = ("frame", "position", "orientation", "relative_frame")
+
+# ---------------------------------------------------------------------------------------------
+# limits
+# ---------------------------------------------------------------------------------------------
+
+
+class JointPositionLimitSpec(_Model):
+    """Keep θ in its range; slow down inside the margin (velocity damper)."""
+
+    kind: Literal["joint_position"] = Field(description="joint_position: the model's ranges.")
+    margin: float = Field(
+        0.0, ge=0, le=3.2, description="Band inside each limit where the damper acts, rad (≥ 0)."
+    )
+    gain: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="Velocity-damper gain γ in (0, 1]: θ̇ ≤ γ(θ_max − m − θ)/Δt.",
+    )
+
+
+class JointVelocityLimitSpec(_Model):
+    """|θ̇_i| ≤ θ̇_max,i."""
+
+    kind: Literal["joint_velocity"] = Field(description="joint_velocity: a box on θ̇.")
+    v_max: PerAxisPositive | None = Field(
+        None,
+        description="θ̇_max in rad/s (> 0), a scalar or one per joint. Default: the robot's "
+        "limits (robot.velocity_limits, the model, robot.default_v_max).",
+    )
+
+
+class JointAccelerationLimitSpec(_Model):
+    """|θ̇ − θ̇_prev| ≤ θ̈_max Δt."""
+
+    kind: Literal["joint_acceleration"] = Field(description="joint_acceleration: a box on Δθ̇.")
+    a_max: PerAxisPositive = Field(
+        description="θ̈_max in rad/s² (> 0), a scalar or one per joint."
+    )
+
+
+class FrameSpeedLimitSpec(_Model):
+    """‖J_p θ̇‖_∞ ≤ v_max for a frame's origin."""
+
+    kind: Literal["frame_speed"] = Field(description="frame_speed: Cartesian speed of a frame.")
+    frame: Name = Field(description="The limited frame (site or body).")
+    v_max: float = Field(
+        gt=0, le=100, description="Largest |ṗ_x|, |ṗ_y|, |ṗ_z| of the frame origin, m/s (> 0)."
+    )
+
+
+LimitSpec = Annotated[
+    JointPositionLimitSpec | JointVelocityLimitSpec | JointAccelerationLimitSpec | FrameSpeedLimitSpec,
+    Field(discriminator="kind"),
+]
+LIMIT_KINDS = ("joint_position", "joint_velocity", "joint_acceleration", "frame_speed")
+
+# ---------------------------------------------------------------------------------------------
+# trajectory (for qpkin run)
+# ---------------------------------------------------------------------------------------------
+
+
+class _TrajectorySpec(_Model):
+    task: Name = Field(description="The name of the task this trajectory drives.")
+    feedforward: bool = Field(
+        True,
+        description="Send the analytic derivative (twist / velocity) as feedforward; false "
+        "sends only the pose and leaves the error to the gain K.",
+    )
+
+
+class HoldTrajectorySpec(_TrajectorySpec):
+    """Hold the start pose."""
+
+    kind: Literal["hold"] = Field(description="hold: the pose at the start of the run.")
+
+
+class MinJerkTrajectorySpec(_TrajectorySpec, _Rotation):
+    """Minimum-jerk point to point from the start pose to a goal (exactly one of position/offset).
+
+    ``quaternion``/``rpy`` set the goal rotation (default: the start rotation).
+    """
+
+    kind: Literal["min_jerk"] = Field(description="min_jerk: point to point, zero end velocity.")
+    duration: float = Field(gt=0, le=3600, description="Motion time T in s (> 0).")
+    t0: float = Field(0.0, ge=0, description="Start time of the motion in s (≥ 0).")
+    position: Vec3 | None = Field(None, description="Goal position in m, world.")
+    offset: Vec3 | None = Field(None, description="Goal displacement from the start in m, world.")
+
+    @model_validator(mode="after")
+    def _one_goal(self) -> MinJerkTrajectorySpec:
+        if (self.position is None) == (self.offset is None):
+            raise ValueError("give exactly one of position (m, world) or offset (m, world)")
+        return self
+
+
+class CircleTrajectorySpec(_TrajectorySpec):
+    """The frame origin on a circle (speed 2π·radius/period), orientation held."""
+
+    kind: Literal["circle"] = Field(description="circle: constant speed, orientation held.")
+    radius: float = Field(gt=0, le=10, description="Radius in m (> 0).")
+    period: float = Field(gt=0, le=3600, description="Time of one revolution in s (> 0).")
+    axis: Literal["x", "y", "z"] = Field(
+        "z", description="World axis normal to the circle's plane (counter-clockwise about it)."
+    )
+    center: Vec3 | None = Field(
+        None, description="Centre in m, world. Default: the circle passes through the start."
+    )
+
+
+class FigureEightTrajectorySpec(_TrajectorySpec):
+    """A figure eight (±amplitude along e1, ±amplitude/2 along e2), orientation held."""
+
+    kind: Literal["figure_eight"] = Field(description="figure_eight: a 1:2 Lissajous figure.")
+    amplitude: float = Field(gt=0, le=10, description="Half-width along e1 in m (> 0).")
+    period: float = Field(gt=0, le=3600, description="Time of one figure in s (> 0).")
+    axis: Literal["x", "y", "z"] = Field("z", description="World axis normal to the plane.")
+    center: Vec3 | None = Field(
+        None, description="Crossing point in m, world. Default: the start position."
+    )
+
+
+class WaypointSpec(_Rotation):
+    """One timed waypoint."""
+
+    t: float = Field(ge=0, description="Time in s (≥ 0, strictly increasing).")
+    position: Vec3 = Field(description="Position in m, world.")
+
+
+class WaypointsTrajectorySpec(_TrajectorySpec):
+    """A C² spline through timed waypoints (inline ``points`` or a CSV ``path``)."""
+
+    kind: Literal["waypoints"] = Field(description="waypoints: a cubic spline through points.")
+    path: str | None = Field(
+        None,
+        min_length=1,
+        description="CSV file (header t,x,y,z,qw,qx,qy,qz; s, m, unit quaternion), relative "
+        "to this YAML file.",
+    )
+    points: list[WaypointSpec] | None = Field(
+        None,
+        min_length=2,
+        description="Inline waypoints (≥ 2). A point without rotation keeps the start rotation.",
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> WaypointsTrajectorySpec:
+        if (self.path is None) == (self.points is None):
+            raise ValueError("give exactly one of path (a CSV file) or points (inline)")
+        return self
+
+
+class MinJerkSequenceTrajectorySpec(_TrajectorySpec):
+    """Minimum-jerk segments through a list of offsets: stops at every corner (e.g. a square)."""
+
+    kind: Literal["min_jerk_sequence"] = Field(
+        description="min_jerk_sequence: straight segments, zero velocity at each corner."
+    )
+    offsets: list[Vec3] = Field(
+        min_length=1,
+        description="Corner positions relative to the start position, m, world (≥ 1). The "
+        "path goes start → offsets[0] → offsets[1] → …; orientation is held.",
+    )
+    segment_duration: float = Field(gt=0, le=3600, description="Time of each segment in s (> 0).")
+    dwell: float = Field(0.0, ge=0, le=3600, description="Pause at each corner in s (≥ 0).")
+    repeat: bool = Field(False, description="Start over at the first corner after the last one.")
+
+
+class JointSineTrajectorySpec(_TrajectorySpec):
+    """For a posture task: θ_d,j(t) = θ0_j + A_j sin(2π t / period) on the listed joints."""
+
+    kind: Literal["joint_sine"] = Field(description="joint_sine: a posture target that oscillates.")
+    joints: list[Name] = Field(min_length=1, description="The oscillating joints (task joints).")
+    amplitude: PerAxisPositive = Field(
+        description="Amplitude A in rad (> 0), a scalar or one per listed joint."
+    )
+    period: float = Field(gt=0, le=3600, description="Period in s (> 0).")
+
+
+TrajectorySpec = Annotated[
+    HoldTrajectorySpec
+    | MinJerkTrajectorySpec
+    | CircleTrajectorySpec
+    | FigureEightTrajectorySpec
+    | WaypointsTrajectorySpec
+    | MinJerkSequenceTrajectorySpec
+    | JointSineTrajectorySpec,
+    Field(discriminator="kind"),
+]
+#: Trajectory kinds for Cartesian tasks, and for posture tasks.
+CARTESIAN_TRAJECTORY_KINDS = (
+    "hold",
+    "min_jerk",
+    "circle",
+    "figure_eight",
+    "waypoints",
+    "min_jerk_sequence",
+)
+JOINT_TRAJECTORY_KINDS = ("joint_sine",)
+
+# ---------------------------------------------------------------------------------------------
+# plant, run, service
+# ---------------------------------------------------------------------------------------------
+
+
+class IdealPlantSpec(_Model):
+    """θ integrates the commanded θ̇ exactly."""
+
+    kind: Literal["ideal"] = Field(description="ideal: θ_{k+1} = θ_k + θ̇ Δt.")
+
+
+class MujocoPlantSpec(_Model):
+    """The arm simulated by MuJoCo physics, with joint servos tracking the command (qpkin.sim)."""
+
+    kind: Literal["mujoco"] = Field(description="mujoco: rigid-body dynamics with joint servos.")
+    servo: Literal["position", "velocity"] = Field(
+        "position",
+        description="position: τ = kp(q_cmd − q) − kv q̇ (tracks q_next); velocity: "
+        "τ = kv(q̇_cmd − q̇) (tracks qdot).",
+    )
+    kp: PerAxisPositive | None = Field(
+        None,
+        description="Position gain in N·m/rad (> 0), scalar or per joint; position servo only. "
+        "Default: bandwidth² × the joint's inertia at q0.",
+    )
+    kv: PerAxisPositive | None = Field(
+        None,
+        description="Velocity gain in N·m·s/rad (> 0), scalar or per joint. Default: "
+        "2 ζ bandwidth × inertia (position servo), bandwidth × inertia (velocity servo).",
+    )
+    bandwidth: float = Field(
+        200.0,
+        gt=0,
+        le=1e5,
+        description="Servo natural frequency ω_n in rad/s (> 0) used for the default gains.",
+    )
+    damping_ratio: float = Field(
+        1.0, gt=0, le=100, description="Servo damping ratio ζ (> 0) used for the default kv."
+    )
+    velocity_feedforward: bool = Field(
+        False,
+        description="Position servo: also track q̇_cmd (τ = kp(q_cmd − q) + kv(q̇_cmd − q̇)).",
+    )
+    timestep: float = Field(
+        0.0005,
+        gt=0,
+        le=0.1,
+        description="Physics timestep in s (> 0, ≤ controller.dt; round(dt/timestep) physics "
+        "steps per tick).",
+    )
+    gravity_compensation: bool = Field(
+        True, description="Cancel gravity with a passive force (as the robot's own servo does)."
+    )
+    contacts: bool = Field(False, description="Simulate contacts (the controller ignores them).")
+
+
+PlantSpec = Annotated[IdealPlantSpec | MujocoPlantSpec, Field(discriminator="kind")]
+
+
+class RunSpec(_Model):
+    """Defaults for `qpkin run` (the command line overrides them)."""
+
+    duration: float = Field(10.0, gt=0, le=86400, description="Length of the run in s (> 0).")
+
+
+class ServiceSpec(_Model):
+    """Settings of the gRPC service (`qpkin serve`)."""
+
+    target_timeout_s: float = Field(
+        0.1,
+        gt=0,
+        le=3600,
+        description="A target older than this (s, > 0) makes the tick stale_target.",
+    )
+    state_timeout_s: float = Field(
+        0.1,
+        gt=0,
+        le=3600,
+        description="A measured state older than this (s, > 0) makes the tick stale_state.",
+    )
+    telemetry_decimation: int = Field(
+        10, ge=1, le=100000, description="Publish telemetry every N ticks (N ≥ 1)."
+    )
+
+
+class QpkinConfig(_Model):
+    """A qpkin task stack: the robot, the controller, its tasks and limits, and a run."""
+
+    name: str | None = Field(None, description="A short name for reports.")
+    description: str | None = Field(None, description="What this configuration does.")
+    robot: RobotSpec = Field(description="The robot model and its joints.")
+    controller: ControllerSpec = Field(
+        default_factory=ControllerSpec, description="The control tick (dt, solver, ...)."
+    )
+    tasks: list[TaskSpec] = Field(min_length=1, description="The task stack (≥ 1 task).")
+    limits: list[LimitSpec] = Field(
+        default_factory=list, description="Limits on θ̇ (position, velocity, acceleration, ...)."
+    )
+    trajectory: TrajectorySpec | None = Field(
+        None, description="For `qpkin run`: a reference that drives one task over time."
+    )
+    plant: PlantSpec = Field(
+        default_factory=IdealPlantSpec, description="For `qpkin run`: what executes the command."
+    )
+    run: RunSpec = Field(default_factory=RunSpec, description="For `qpkin run`: its defaults.")
+    service: ServiceSpec = Field(
+        default_factory=ServiceSpec, description="For `qpkin serve`: watchdog and telemetry."
+    )
+
+    _source: str = PrivateAttr("<string>")
+    _base_dir: Path | None = PrivateAttr(None)
+    _text: str | None = PrivateAttr(None)
+
+    @property
+    def source(self) -> str:
+        """Where this configuration came from (a path or ``"<string>"``)."""
+        return self._source
+
+    @property
+    def base_dir(self) -> Path:
+        """The directory relative paths (robot.model, trajectory.path) are resolved against."""
+        return self._base_dir if self._base_dir is not None else Path.cwd()
+
+    @property
+    def text(self) -> str | None:
+        """The YAML text this configuration was loaded from, if any."""
+        return self._text
+
+    @property
+    def hash(self) -> str | None:
+        """sha256 hex of :attr:`text` (None when built without text)."""
+        if self._text is None:
+            return None
+        from . import config_hash
+
+        return config_hash(self._text)
+
+    # the builders live in qpkin.config.build; these methods are the public entry points
+    def build_robot(self) -> Robot:
+        """A new :class:`~qpkin.Robot` (its own MuJoCo data) for this configuration."""
+        from .build import build_robot
+
+        return build_robot(self)
+
+    def build_controller(self, robot: Robot | None = None) -> Controller:
+        """The :class:`~qpkin.Controller` of this configuration, initial targets set."""
+        from .build import build_controller
+
+        return build_controller(self, robot)
+
+    def initial_q(self, robot: Robot) -> NDArray[np.float64]:
+        """robot.q0 in rad (default: the model's home keyframe)."""
+        from .build import initial_q
+
+        return initial_q(self, robot)
+
+    def build_reference(self, robot: Robot, q0: NDArray[np.float64]) -> Reference | None:
+        """The trajectory bound to its task, starting at q0 (None without a trajectory)."""
+        from .build import build_reference
+
+        return build_reference(self, robot, q0)

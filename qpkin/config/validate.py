@@ -1,0 +1,458 @@
+"""Text → validated :class:`QpkinConfig`, or every problem as ``"<field.path> (line N): <what>"``.
+
+Three passes, each collecting every problem it finds before the next one runs:
+
+1. YAML: syntax (with the parser's line), duplicate keys, a document that is not a mapping;
+2. schema (pydantic): unknown keys (with "did you mean"), types, ranges, missing fields,
+   unknown kinds;
+3. semantics, against the robot model: unknown frames and joints (listing those that exist),
+   duplicate task names, axis counts of masks, gains and targets, the trajectory's task and
+   kind, the plant timestep, and finally building the controller and the reference, with any
+   :class:`~qpkin.QpkinError` turned into a message.
+
+Nothing here raises anything but :class:`~qpkin.ConfigError` for a bad input.
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+import math
+import types
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
+
+import numpy as np
+from pydantic import BaseModel, ValidationError
+
+from ..errors import ConfigError, InvalidInput, QpkinError, UnknownFrame
+from ..robot import Robot
+from . import build as b
+from . import models as m
+from .yamlio import Parsed, Path_, YamlSyntaxError, format_path, parse
+
+Problem = tuple[Path_, str]
+
+#: Where a discriminated union sits: pydantic puts the tag into the error location there.
+_UNIONS: dict[tuple[str | int, ...], tuple[str, ...]] = {
+    ("tasks", "*"): m.TASK_KINDS,
+    ("limits", "*"): m.LIMIT_KINDS,
+    ("trajectory",): m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS,
+    ("plant",): ("ideal", "mujoco"),
+}
+
+
+def _pattern(path: Path_) -> tuple[str | int, ...]:
+    return tuple("*" if isinstance(p, int) else p for p in path)
+
+
+# ---------------------------------------------------------------------------------------------
+# pass 2: pydantic errors → (path, message)
+# ---------------------------------------------------------------------------------------------
+
+
+def _strip(ann: Any) -> Any:
+    while get_origin(ann) is Annotated:
+        ann = get_args(ann)[0]
+    return ann
+
+
+def _kind_of(model: type[BaseModel]) -> tuple[Any, ...]:
+    f = model.model_fields.get("kind")
+    return get_args(_strip(f.annotation)) if f is not None else ()
+
+
+def _model_of(ann: Any, value: Any) -> type[BaseModel] | None:
+    ann = _strip(ann)
+    if inspect.isclass(ann) and issubclass(ann, BaseModel):
+        return ann
+    if get_origin(ann) in (Union, types.UnionType):
+        cands = [c for a in get_args(ann) if (c := _model_of(a, value)) is not None]
+        if len(cands) == 1:
+            return cands[0]
+        kind = value.get("kind") if isinstance(value, dict) else None
+        for c in cands:
+            if kind in _kind_of(c):
+                return c
+    return None
+
+
+def _item_of(ann: Any) -> Any:
+    ann = _strip(ann)
+    if get_origin(ann) in (Union, types.UnionType):
+        for a in get_args(ann):
+            if get_origin(_strip(a)) is list:
+                return get_args(_strip(a))[0]
+    if get_origin(ann) is list:
+        return get_args(ann)[0]
+    return None
+
+
+def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
+    """The model class that validates the mapping at ``path`` of ``data`` (None if not a model)."""
+    ann: Any = m.QpkinConfig
+    cur = data
+    for el in path:
+        if isinstance(el, int):
+            ann = _item_of(ann)
+            cur = cur[el] if isinstance(cur, list) and 0 <= el < len(cur) else None
+        else:
+            model = _model_of(ann, cur)
+            if model is None or el not in model.model_fields:
+                return None
+            ann = model.model_fields[el].annotation
+            cur = cur.get(el) if isinstance(cur, dict) else None
+        if ann is None:
+            return None
+    return _model_of(ann, cur)
+
+
+def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
+    """Pydantic's location with the union tags removed, as a path into the data."""
+    out: list[str | int] = []
+    cur = data
+    for el in loc:
+        if (
+            _pattern(tuple(out)) in _UNIONS
+            and isinstance(cur, dict)
+            and isinstance(el, str)
+            and el == cur.get("kind")
+        ):
+            continue  # the discriminator's tag, not a key of the data
+        out.append(el)
+        if isinstance(cur, dict):
+            cur = cur.get(el)
+        elif isinstance(cur, list) and isinstance(el, int) and 0 <= el < len(cur):
+            cur = cur[el]
+        else:
+            cur = None
+    return tuple(out)
+
+
+def _short(value: Any) -> str | None:
+    if isinstance(value, (dict, list)):
+        return None
+    r = repr(value)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+_CLEAN = ("Value error, ", "Assertion failed, ")
+
+
+def _message(err: Any, path: Path_, data: Any) -> tuple[Path_, str]:
+    typ = err["type"]
+    msg: str = err["msg"]
+    for prefix in _CLEAN:
+        if msg.startswith(prefix):
+            msg = msg[len(prefix) :]
+    pat = _pattern(path)
+    if typ in ("union_tag_invalid", "union_tag_not_found") and pat in _UNIONS:
+        kinds = ", ".join(_UNIONS[pat])
+        if typ == "union_tag_invalid":
+            return path + ("kind",), f"unknown kind {err['ctx']['tag']!r}; kinds: {kinds}"
+        return path + ("kind",), f"missing key 'kind'; kinds: {kinds}"
+    if typ == "extra_forbidden":
+        model = model_at(path[:-1], data)
+        key = path[-1]
+        text = f"unknown key {key!r}"
+        if model is not None:
+            valid = [k for k in model.model_fields if k != "kind"]
+            close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.6)
+            if close:
+                text += f"; did you mean {close[0]!r}?"
+            text += f" valid keys here: {', '.join(valid)}"
+        return path, text
+    if typ == "missing":
+        return path, "required key is missing"
+    shown = _short(err.get("input"))
+    if shown is not None and typ not in ("value_error", "assertion_error") and "got" not in msg:
+        msg += f" (got {shown})"
+    return path, msg[0].lower() + msg[1:] if msg[:1].isupper() and not msg[1:2].isupper() else msg
+
+
+def schema_problems(parsed: Parsed) -> tuple[m.QpkinConfig | None, list[Problem]]:
+    """Validate the data against the models; every pydantic error becomes one problem."""
+    try:
+        return m.QpkinConfig.model_validate(parsed.data), []
+    except ValidationError as exc:
+        out: list[Problem] = []
+        for err in exc.errors():
+            path = _data_path(tuple(err["loc"]), parsed.data)
+            out.append(_message(err, path, parsed.data))
+        return None, out
+
+
+# ---------------------------------------------------------------------------------------------
+# pass 3: semantics against the robot
+# ---------------------------------------------------------------------------------------------
+
+
+def _known(kind: str, name: str, known: tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]!r}?" if close else ";"
+    return f"unknown {kind} {name!r}{hint} {kind}s: {', '.join(known)}"
+
+
+def _count(value: Any, n: int, names: tuple[str, ...], path: Path_, what: str) -> list[Problem]:
+    if isinstance(value, list) and len(value) != n:
+        return [(path, f"{what}: expected 1 or {n} values ({', '.join(names)}), got {len(value)}")]
+    return []
+
+
+def _joint_values(value: Any, names: tuple[str, ...], path: Path_) -> list[Problem]:
+    if isinstance(value, dict):
+        return [(path + (k,), _known("joint", k, names)) for k in value if k not in names]
+    if isinstance(value, list) and len(value) != len(names):
+        return [(path, f"expected {len(names)} values ({', '.join(names)}), got {len(value)}")]
+    return []
+
+
+def _load_robot(cfg: m.QpkinConfig) -> tuple[Robot | None, list[Problem]]:
+    """The configured robot, checking the model file, the joint subset and velocity limits."""
+    spec = cfg.robot
+    where: Path_ = ("robot", "builtin") if spec.builtin is not None else ("robot", "model")
+    path = b.model_path(cfg)
+    if not path.is_file():
+        return None, [(where, f"no such model file: {path}")]
+    try:
+        full = Robot.load(path)
+    except QpkinError as exc:
+        return None, [(where, str(exc.problem if isinstance(exc, InvalidInput) else exc))]
+    problems: list[Problem] = []
+    every = full.joint_names
+    chosen = tuple(spec.joints) if spec.joints is not None else every
+    if spec.joints is not None:
+        seen: dict[str, int] = {}
+        for i, j in enumerate(spec.joints):
+            if j not in every:
+                problems.append((("robot", "joints", i), _known("joint", j, every)))
+            elif j in seen:
+                problems.append((("robot", "joints", i), f"joint {j!r} is listed twice"))
+            seen.setdefault(j, i)
+    for j in spec.velocity_limits:
+        if j not in chosen:
+            problems.append((("robot", "velocity_limits", j), _known("joint", j, chosen)))
+    if problems:
+        return None, problems
+    try:
+        return b.build_robot(cfg), []
+    except QpkinError as exc:
+        return None, [(("robot",), str(exc))]
+
+
+def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
+    out: list[Problem] = []
+    frames = robot.frames
+    joints = robot.joint_names
+    first: dict[str, int] = {}
+    for i, t in enumerate(cfg.tasks):
+        at: Path_ = ("tasks", i)
+        if t.name in first:
+            out.append((at + ("name",), f"task name {t.name!r} is already used by tasks[{first[t.name]}]"))
+        first.setdefault(t.name, i)
+        for key in ("frame", "root"):
+            f = getattr(t, key, None)
+            if f is not None and f not in frames:
+                out.append((at + (key,), _known("frame", f, frames)))
+        if isinstance(t, m.RelativeFrameTaskSpec) and t.frame == t.root:
+            out.append((at + ("root",), "must differ from frame"))
+        tj = getattr(t, "joints", None)
+        if tj is not None:
+            bad = [(k, j) for k, j in enumerate(tj) if j not in joints]
+            out += [(at + ("joints", k), _known("joint", j, joints)) for k, j in bad]
+            dup = sorted({j for j in tj if tj.count(j) > 1})
+            if dup:
+                out.append((at + ("joints",), f"joint listed twice: {', '.join(dup)}"))
+            if bad or dup:
+                continue
+        axes = b.task_axes(t, robot)
+        n = len(axes)
+        out += _count(t.gain, n, axes, at + ("gain",), "one gain per axis")
+        out += _count(t.weight, n, axes, at + ("weight",), "one weight per axis")
+        if t.mask is not None:
+            if all(isinstance(x, bool) for x in t.mask):
+                if len(t.mask) != n:
+                    out.append((at + ("mask",), f"expected {n} booleans ({', '.join(axes)}), got {len(t.mask)}"))
+                elif not any(t.mask):
+                    out.append((at + ("mask",), "masks out every axis"))
+            else:
+                for k, a in enumerate(t.mask):
+                    if a not in axes:
+                        out.append((at + ("mask", k), _known("axis", str(a), axes)))
+        tgt = getattr(t, "target", None)
+        if isinstance(tgt, m.PostureTarget):
+            for key in ("q", "qdot"):
+                v = getattr(tgt, key)
+                if v is not None:
+                    out += _joint_values(v, axes, at + ("target", key))
+    return out
+
+
+def _limit_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+    out: list[Problem] = []
+    n, names = robot.n, robot.joint_names
+    for i, lim in enumerate(cfg.limits):
+        at: Path_ = ("limits", i)
+        if isinstance(lim, m.FrameSpeedLimitSpec) and lim.frame not in robot.frames:
+            out.append((at + ("frame",), _known("frame", lim.frame, robot.frames)))
+        if isinstance(lim, m.JointVelocityLimitSpec):
+            out += _count(lim.v_max, n, names, at + ("v_max",), "one v_max per joint")
+        if isinstance(lim, m.JointAccelerationLimitSpec):
+            out += _count(lim.a_max, n, names, at + ("a_max",), "one a_max per joint")
+        if isinstance(lim, m.JointPositionLimitSpec):
+            width = robot.q_max - robot.q_min
+            narrow = [names[k] for k in range(n) if math.isfinite(width[k]) and width[k] <= 2 * lim.margin]
+            if narrow:
+                out.append(
+                    (at + ("margin",), f"margin {lim.margin} rad leaves no range on {', '.join(narrow)}")
+                )
+    return out
+
+
+def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+    spec = cfg.trajectory
+    if spec is None:
+        return []
+    names = tuple(t.name for t in cfg.tasks)
+    if spec.task not in names:
+        return [(("trajectory", "task"), _known("task", spec.task, names))]
+    task = b.task_spec(cfg, spec.task)
+    out: list[Problem] = []
+    if isinstance(spec, m.JointSineTrajectorySpec):
+        if not isinstance(task, m.PostureTaskSpec):
+            return [(("trajectory", "kind"), f"joint_sine drives a posture task; task {spec.task!r} is {task.kind}")]
+        axes = b.task_axes(task, robot)
+        for k, j in enumerate(spec.joints):
+            if j not in axes:
+                out.append((("trajectory", "joints", k), _known("joint", j, axes) + f" (of task {spec.task!r})"))
+        out += _count(spec.amplitude, len(spec.joints), tuple(spec.joints), ("trajectory", "amplitude"), "one amplitude per listed joint")
+    elif task.kind not in m.CARTESIAN_TASK_KINDS:
+        out.append(
+            (
+                ("trajectory", "kind"),
+                f"{spec.kind} drives a Cartesian task ({', '.join(m.CARTESIAN_TASK_KINDS)}); "
+                f"task {spec.task!r} is {task.kind} (use joint_sine for a posture task)",
+            )
+        )
+    if isinstance(spec, m.WaypointsTrajectorySpec) and spec.path is not None:
+        p = Path(spec.path)
+        p = p if p.is_absolute() else cfg.base_dir / p
+        if not p.is_file():
+            out.append((("trajectory", "path"), f"no such file: {p}"))
+    if isinstance(spec, m.WaypointsTrajectorySpec) and spec.points is not None:
+        ts = [pt.t for pt in spec.points]
+        for k in range(1, len(ts)):
+            if not ts[k] > ts[k - 1]:
+                out.append((("trajectory", "points", k, "t"), f"time {ts[k]} s is not after the previous {ts[k - 1]} s"))
+    return out
+
+
+def _plant_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+    p = cfg.plant
+    out: list[Problem] = []
+    if isinstance(p, m.MujocoPlantSpec):
+        if p.timestep > cfg.controller.dt:
+            out.append((("plant", "timestep"), f"{p.timestep} s is coarser than controller.dt = {cfg.controller.dt} s"))
+        if p.servo == "velocity" and p.kp is not None:
+            out.append((("plant", "kp"), "a velocity servo has no position gain; give kv only"))
+        for key in ("kp", "kv"):
+            out += _count(getattr(p, key), robot.n, robot.joint_names, ("plant", key), f"one {key} per joint")
+    if cfg.run.duration < cfg.controller.dt:
+        out.append((("run", "duration"), f"{cfg.run.duration} s is shorter than one tick ({cfg.controller.dt} s)"))
+    return out
+
+
+def _field_path(cfg: m.QpkinConfig, field: str) -> Path_:
+    """Map a core InvalidInput field (e.g. "tcp.gain", "joint_position.margin") to a path."""
+    head, _, rest = field.partition(".")
+    for i, t in enumerate(cfg.tasks):
+        if t.name == head:
+            return ("tasks", i) + ((rest,) if rest else ())
+    for i, lim in enumerate(cfg.limits):
+        if head.startswith(lim.kind):
+            return ("limits", i) + ((rest,) if rest else ())
+    if head in ("trajectory", "robot", "controller", "plant"):
+        return (head,) + ((rest,) if rest else ())
+    return ()
+
+
+def _build_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+    """Build the controller and the reference; turn what the core rejects into problems."""
+    try:
+        b.build_controller(cfg, robot)
+        q0 = b.initial_q(cfg, robot)
+        b.build_reference(cfg, robot, q0)
+    except InvalidInput as exc:
+        return [(_field_path(cfg, exc.field), exc.problem)]
+    except UnknownFrame as exc:
+        return [((), str(exc))]
+    except QpkinError as exc:
+        return [((), str(exc))]
+    return []
+
+
+def semantic_problems(cfg: m.QpkinConfig) -> list[Problem]:
+    """Every problem of a schema-valid configuration against its robot (pass 3)."""
+    robot, problems = _load_robot(cfg)
+    if robot is None:
+        return problems
+    q0: Any = None
+    if cfg.robot.q0 is not None:
+        bad = _joint_values(cfg.robot.q0, robot.joint_names, ("robot", "q0"))
+        if bad:
+            problems += bad
+        else:
+            q0 = b.initial_q(cfg, robot)
+            for k, j in enumerate(robot.joint_names):
+                if not robot.q_min[k] <= q0[k] <= robot.q_max[k]:
+                    key: str | int = j if isinstance(cfg.robot.q0, dict) else k
+                    problems.append(
+                        (("robot", "q0", key), f"{q0[k]} rad is outside the range of {j}: "
+                         f"[{robot.q_min[k]:.4g}, {robot.q_max[k]:.4g}] rad")
+                    )
+    problems += _task_problems(cfg, robot, q0)
+    problems += _limit_problems(cfg, robot)
+    problems += _trajectory_problems(cfg, robot)
+    problems += _plant_problems(cfg, robot)
+    if not problems:
+        problems += _build_problems(cfg, robot)
+    return problems
+
+
+# ---------------------------------------------------------------------------------------------
+# the entry point
+# ---------------------------------------------------------------------------------------------
+
+
+def _render(problems: list[tuple[Path_, int | None, str]]) -> list[str]:
+    out = []
+    for path, line, msg in problems:
+        where = f" (line {line})" if line is not None else ""
+        out.append(f"{format_path(path)}{where}: {msg}")
+    return out
+
+
+def validate_text(text: str, source: str = "<string>", base_dir: Path | None = None) -> m.QpkinConfig:
+    """Parse, validate and check a YAML text; raises ConfigError with every problem found."""
+    try:
+        parsed = parse(text)
+    except YamlSyntaxError as exc:
+        raise ConfigError(_render([((), exc.line, exc.message)]), source) from None
+    located = list(parsed.problems)
+    if parsed.data is None:
+        located.append(((), 1, "the document is empty; expected a mapping with robot and tasks"))
+    elif not isinstance(parsed.data, dict):
+        located.append(((), parsed.line_of(()), f"expected a mapping with robot and tasks, got a {type(parsed.data).__name__}"))
+    if located:
+        raise ConfigError(_render(located), source)
+    cfg, problems = schema_problems(parsed)
+    if cfg is not None:
+        cfg._source = source
+        cfg._base_dir = base_dir
+        cfg._text = text
+        problems = semantic_problems(cfg)
+    if problems:
+        raise ConfigError(_render([(p, parsed.line_of(p), msg) for p, msg in problems]), source)
+    assert cfg is not None
+    return cfg
+

@@ -1,0 +1,1 @@
+"""Protocol buffers of the qpkin service (generated code lives in ``qpkin.proto.qpkin.v1``)."""

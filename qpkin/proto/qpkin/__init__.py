@@ -1,0 +1,1 @@
+"""The ``qpkin`` protobuf package (see ``qpkin/proto/qpkin/v1/controller.proto``)."""

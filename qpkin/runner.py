@@ -1,0 +1,420 @@
+"""The closed-loop run behind ``qpkin run``: reference → set_target → step → plant, and its metrics.
+
+One tick k (t = k Δt):
+
+1. read the plant's measured θ (and θ̇);
+2. if a trajectory is configured, sample it at t and set the driven task's target
+   (pose and feedforward twist, see :mod:`qpkin.config.references`);
+3. ``cmd = controller.step(θ)``;
+4. ``plant.apply(cmd.qdot, cmd.q_next, Δt)``.
+
+Everything is recorded in a :class:`RunLog` (preallocated arrays, no per-tick allocation beyond
+the controller's own). :func:`metrics` turns a log into the numbers of the summary table and of
+``metrics.json``. A Ctrl-C (KeyboardInterrupt) or a plant failure stops the loop and returns
+what was computed so far, flagged ``interrupted`` / ``failure``.
+
+Errors are reported per task as norms over the task's controlled (masked) axes:
+position in mm (frame, relative_frame, position tasks: ‖e_lin‖), orientation in mrad
+(‖e_ang‖), posture (quantity "joint") in mrad (‖θ_d − θ‖). For a frame task with a body error, e_lin is the linear
+part of log(T⁻¹T_d), equal to the position error up to second order in the rotation error.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import build as b
+from .config import models as m
+from .config.models import QpkinConfig
+from .controller import Controller
+from .errors import QpkinError
+from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from .sim import IdealPlant, MujocoPlant, make_plant
+from .status import Status
+
+Array = NDArray[np.float64]
+Progress = Callable[[int, int], None]
+
+#: Task kinds whose error is reported (the others are objectives without a target).
+TRACKED_KINDS = ("frame", "relative_frame", "position", "orientation", "posture")
+
+
+@dataclass(frozen=True)
+class ErrorChannel:
+    """One reported error: task, quantity ("position", "orientation", "joint"), unit, scale."""
+
+    task: str
+    quantity: str
+    unit: str
+    rows: tuple[int, ...]
+    scale: float
+
+    @property
+    def label(self) -> str:
+        """e.g. ``"tcp position"``."""
+        return f"{self.task} {self.quantity}"
+
+
+@dataclass
+class RunLog:
+    """Everything one run recorded, one row per tick (only the first ``ticks`` rows are valid)."""
+
+    joint_names: tuple[str, ...]
+    dt: float
+    t: Array
+    q: Array
+    qdot_cmd: Array
+    qdot_meas: Array
+    solve_time_s: Array
+    tick_time_s: Array
+    status: list[str]
+    errors: dict[str, Array]
+    ticks: int = 0
+
+    @classmethod
+    def empty(cls, ctrl: Controller, n_ticks: int) -> RunLog:
+        n = ctrl.robot.n
+        return cls(
+            joint_names=ctrl.robot.joint_names,
+            dt=ctrl.dt,
+            t=np.zeros(n_ticks),
+            q=np.zeros((n_ticks, n)),
+            qdot_cmd=np.zeros((n_ticks, n)),
+            qdot_meas=np.zeros((n_ticks, n)),
+            solve_time_s=np.zeros(n_ticks),
+            tick_time_s=np.zeros(n_ticks),
+            status=[],
+            errors={name: np.zeros((n_ticks, t.dim)) for name, t in ctrl.tasks.items()},
+        )
+
+    def trimmed(self) -> RunLog:
+        """A copy holding exactly the ticks that ran."""
+        k = self.ticks
+        return RunLog(
+            self.joint_names,
+            self.dt,
+            self.t[:k].copy(),
+            self.q[:k].copy(),
+            self.qdot_cmd[:k].copy(),
+            self.qdot_meas[:k].copy(),
+            self.solve_time_s[:k].copy(),
+            self.tick_time_s[:k].copy(),
+            list(self.status[:k]),
+            {name: e[:k].copy() for name, e in self.errors.items()},
+            k,
+        )
+
+
+@dataclass(frozen=True)
+class JointBounds:
+    """The bounds a run was held to, per joint (None where no such limit was configured)."""
+
+    q_min: Array
+    q_max: Array
+    margin: float | None
+    v_max: Array | None
+    a_max: Array | None
+
+
+@dataclass
+class RunResult:
+    """A finished (or interrupted) run: the log, the bounds, the error channels and metrics."""
+
+    config: QpkinConfig
+    plant: str
+    duration: float
+    log: RunLog
+    bounds: JointBounds
+    channels: tuple[ErrorChannel, ...]
+    wall_time_s: float
+    interrupted: bool = False
+    failure: str | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the run completed without a failure (an interruption is not ok either)."""
+        return self.failure is None and not self.interrupted
+
+
+def error_channels(ctrl: Controller, cfg: QpkinConfig) -> tuple[ErrorChannel, ...]:
+    """The reported errors of every tracked task, over its controlled axes."""
+    out: list[ErrorChannel] = []
+    kinds = {t.name: t.kind for t in cfg.tasks}
+    for name, task in ctrl.tasks.items():
+        kind = kinds[name]
+        if kind not in TRACKED_KINDS:
+            continue
+        mask = [bool(x) for x in task.mask]
+        if kind in ("frame", "relative_frame"):
+            groups = [("position", "mm", 1e3, range(0, 3)), ("orientation", "mrad", 1e3, range(3, 6))]
+        elif kind == "position":
+            groups = [("position", "mm", 1e3, range(0, 3))]
+        elif kind == "orientation":
+            groups = [("orientation", "mrad", 1e3, range(0, 3))]
+        else:
+            groups = [("joint", "mrad", 1e3, range(0, task.dim))]
+        for quantity, unit, scale, rng in groups:
+            rows = tuple(i for i in rng if mask[i])
+            if rows:
+                out.append(ErrorChannel(name, quantity, unit, rows, scale))
+    return tuple(out)
+
+
+def joint_bounds(ctrl: Controller) -> JointBounds:
+    """The position range, damper margin, velocity and acceleration bounds of a controller."""
+    r = ctrl.robot
+    margin = None
+    v_max = a_max = None
+    for lim in ctrl.limits:
+        if isinstance(lim, JointPositionLimit):
+            margin = lim.margin if margin is None else max(margin, lim.margin)
+        elif isinstance(lim, JointVelocityLimit):
+            v_max = lim.v_max.copy() if v_max is None else np.minimum(v_max, lim.v_max)
+        elif isinstance(lim, JointAccelerationLimit):
+            a_max = lim.a_max.copy() if a_max is None else np.minimum(a_max, lim.a_max)
+    return JointBounds(r.q_min.copy(), r.q_max.copy(), margin, v_max, a_max)
+
+
+def plant_spec(cfg: QpkinConfig, override: str | None) -> Any:
+    """The plant to use: the configured one, or the override (``ideal`` / ``mujoco``)."""
+    spec = cfg.plant
+    if override is None or override == spec.kind:
+        return spec
+    return m.IdealPlantSpec(kind="ideal") if override == "ideal" else m.MujocoPlantSpec(kind="mujoco")
+
+
+def build_plant(cfg: QpkinConfig, spec: Any, q0: Array) -> IdealPlant | MujocoPlant:
+    """The plant of ``spec`` at q0, on its own robot instance."""
+    robot = cfg.build_robot()
+    if isinstance(spec, m.IdealPlantSpec):
+        return make_plant("ideal", robot, q0)
+    params = spec.model_dump(exclude={"kind"})
+    params = {k: v for k, v in params.items() if v is not None}
+    if cfg.robot.model is not None:
+        params["model_path"] = b.model_path(cfg)
+    return make_plant("mujoco", robot, q0, **params)
+
+
+def run(
+    cfg: QpkinConfig,
+    duration: float | None = None,
+    plant: str | None = None,
+    progress: Progress | None = None,
+    progress_every: int = 50,
+) -> RunResult:
+    """Run the configuration's closed loop for ``duration`` s (default: ``run.duration``).
+
+    ``plant`` overrides the configured plant kind. ``progress(k, n_ticks)`` is called every
+    ``progress_every`` ticks and at the end. Never raises for a failure inside the loop: a
+    :class:`~qpkin.QpkinError` (e.g. an unstable simulation) ends the run with ``failure`` set,
+    a KeyboardInterrupt with ``interrupted`` set; the log holds every completed tick.
+    """
+    dur = cfg.run.duration if duration is None else float(duration)
+    if not (math.isfinite(dur) and dur > 0):
+        raise ValueError(f"duration must be a finite number of seconds > 0, got {duration!r}")
+    ctrl = cfg.build_controller()
+    dt = ctrl.dt
+    n_ticks = max(1, int(round(dur / dt)))
+    q0 = cfg.initial_q(ctrl.robot)
+    pspec = plant_spec(cfg, plant)
+    the_plant = build_plant(cfg, pspec, q0)
+    reference = cfg.build_reference(cfg.build_robot(), q0)
+    log = RunLog.empty(ctrl, n_ticks)
+    interrupted = False
+    failure: str | None = None
+    wall0 = time.perf_counter()
+    try:
+        for k in range(n_ticks):
+            t = k * dt
+            q = the_plant.q
+            if reference is not None:
+                reference.apply(ctrl, t)
+            t0 = time.perf_counter()
+            cmd = ctrl.step(q)
+            t1 = time.perf_counter()
+            log.t[k] = t
+            log.q[k] = q
+            log.qdot_meas[k] = the_plant.qdot
+            log.qdot_cmd[k] = cmd.qdot
+            log.solve_time_s[k] = cmd.solve_time_s
+            log.tick_time_s[k] = t1 - t0
+            log.status.append(cmd.status.value)
+            for name, e in cmd.errors.items():
+                log.errors[name][k] = e
+            log.ticks = k + 1
+            the_plant.apply(cmd.qdot, cmd.q_next, dt)
+            if progress is not None and (k + 1) % progress_every == 0:
+                progress(k + 1, n_ticks)
+    except KeyboardInterrupt:
+        interrupted = True
+    except QpkinError as exc:
+        failure = f"{type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(log.ticks, n_ticks)
+    result = RunResult(
+        config=cfg,
+        plant=pspec.kind,
+        duration=dur,
+        log=log.trimmed(),
+        bounds=joint_bounds(ctrl),
+        channels=error_channels(ctrl, cfg),
+        wall_time_s=wall,
+        interrupted=interrupted,
+        failure=failure,
+    )
+    result.metrics = metrics(result)
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# metrics
+# ---------------------------------------------------------------------------------------------
+
+
+def channel_values(log: RunLog, ch: ErrorChannel) -> Array:
+    """The error norm of one channel at every tick, in its unit (mm or mrad)."""
+    e = log.errors[ch.task][:, list(ch.rows)]
+    return np.asarray(np.linalg.norm(e, axis=1) * ch.scale, dtype=np.float64)
+
+
+def _stats(x: Array) -> tuple[float, float]:
+    if x.size == 0:
+        return math.nan, math.nan
+    return float(np.sqrt(np.mean(x * x))), float(np.max(x))
+
+
+def _pct(x: Array, p: float) -> float:
+    return float(np.percentile(x, p)) if x.size else math.nan
+
+
+def _none_if_nan(x: float) -> float | None:
+    return None if not math.isfinite(x) else x
+
+
+def qddot(log: RunLog) -> Array:
+    """Commanded joint acceleration (θ̇_k − θ̇_{k−1})/Δt, rad/s², with θ̇_{−1} = 0."""
+    prev = np.vstack((np.zeros((1, log.qdot_cmd.shape[1])), log.qdot_cmd[:-1]))
+    return np.asarray((log.qdot_cmd - prev) / log.dt, dtype=np.float64)
+
+
+def metrics(result: RunResult) -> dict[str, Any]:
+    """The numbers of the summary table (also written to metrics.json); NaN becomes null."""
+    log = result.log
+    cfg = result.config
+    tasks: dict[str, Any] = {}
+    for ch in result.channels:
+        rms, mx = _stats(channel_values(log, ch))
+        entry = tasks.setdefault(ch.task, {"kind": next(t.kind for t in cfg.tasks if t.name == ch.task)})
+        entry[f"{ch.quantity}_rms_{ch.unit}"] = _none_if_nan(rms)
+        entry[f"{ch.quantity}_max_{ch.unit}"] = _none_if_nan(mx)
+    bd = result.bounds
+    acc = qddot(log) if log.ticks else np.zeros((0, len(log.joint_names)))
+    joints: dict[str, Any] = {}
+    for i, name in enumerate(log.joint_names):
+        q = log.q[:, i]
+        lo = float(np.min(q - bd.q_min[i])) if log.ticks else math.nan
+        hi = float(np.min(bd.q_max[i] - q)) if log.ticks else math.nan
+        closest = min(lo, hi)
+        joints[name] = {
+            "q_min_rad": _none_if_nan(float(bd.q_min[i])),
+            "q_max_rad": _none_if_nan(float(bd.q_max[i])),
+            "closest_to_limit_rad": _none_if_nan(closest),
+            "closest_side": "lower" if lo <= hi else "upper",
+            "margin_rad": bd.margin,
+            "peak_abs_qdot_rad_s": _none_if_nan(float(np.max(np.abs(log.qdot_cmd[:, i]))) if log.ticks else math.nan),
+            "qdot_bound_rad_s": None if bd.v_max is None else float(bd.v_max[i]),
+            "peak_abs_qdot_measured_rad_s": _none_if_nan(
+                float(np.max(np.abs(log.qdot_meas[:, i]))) if log.ticks else math.nan
+            ),
+            "peak_abs_qddot_rad_s2": _none_if_nan(float(np.max(np.abs(acc[:, i]))) if log.ticks else math.nan),
+            "qddot_bound_rad_s2": None if bd.a_max is None else float(bd.a_max[i]),
+        }
+    statuses: dict[str, int] = {s.value: 0 for s in Status}
+    for s in log.status:
+        statuses[s] += 1
+    us = 1e6
+    return {
+        "config": {"name": cfg.name, "source": cfg.source, "sha256": cfg.hash},
+        "run": {
+            "plant": result.plant,
+            "dt_s": log.dt,
+            "duration_s": result.duration,
+            "simulated_s": log.ticks * log.dt,
+            "ticks": log.ticks,
+            "wall_time_s": result.wall_time_s,
+            "solver": cfg.controller.solver,
+            "interrupted": result.interrupted,
+            "failure": result.failure,
+        },
+        "tasks": tasks,
+        "joints": joints,
+        "solve_time_us": {
+            "p50": _none_if_nan(_pct(log.solve_time_s, 50) * us),
+            "p99": _none_if_nan(_pct(log.solve_time_s, 99) * us),
+            "max": _none_if_nan(float(np.max(log.solve_time_s)) * us if log.ticks else math.nan),
+        },
+        "tick_time_us": {
+            "p50": _none_if_nan(_pct(log.tick_time_s, 50) * us),
+            "p99": _none_if_nan(_pct(log.tick_time_s, 99) * us),
+        },
+        "status": {k: v for k, v in statuses.items() if v or k in ("ok", "constrained")},
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# files
+# ---------------------------------------------------------------------------------------------
+
+
+def write_csv(result: RunResult, path: Path) -> None:
+    """trajectory.csv: t, θ, commanded and measured θ̇, status, solve time, task errors."""
+    log = result.log
+    names = log.joint_names
+    chans = result.channels
+    header = ["t_s"]
+    header += [f"q_{j}_rad" for j in names]
+    header += [f"qdot_cmd_{j}_rad_s" for j in names]
+    header += [f"qdot_meas_{j}_rad_s" for j in names]
+    header += ["status", "solve_time_us"]
+    header += [f"err_{c.task}_{c.quantity}_{c.unit}" for c in chans]
+    errs = [channel_values(log, c) for c in chans]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for k in range(log.ticks):
+            row: list[Any] = [f"{log.t[k]:.6f}"]
+            row += [f"{x:.9g}" for x in log.q[k]]
+            row += [f"{x:.9g}" for x in log.qdot_cmd[k]]
+            row += [f"{x:.9g}" for x in log.qdot_meas[k]]
+            row += [log.status[k], f"{log.solve_time_s[k] * 1e6:.2f}"]
+            row += [f"{e[k]:.6g}" for e in errs]
+            w.writerow(row)
+
+
+def write_outputs(result: RunResult, out: Path) -> dict[str, Path]:
+    """Write report.png, metrics.json and trajectory.csv into ``out`` (created if needed)."""
+    import json
+
+    from .report import write_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "metrics": out / "metrics.json",
+        "trajectory": out / "trajectory.csv",
+        "report": out / "report.png",
+    }
+    paths["metrics"].write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
+    write_csv(result, paths["trajectory"])
+    write_report(result, paths["report"])
+    return paths

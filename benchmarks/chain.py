@@ -125,7 +125,10 @@ def urdf(n_joints: int) -> str:
         '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1"/>'
         '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
     )
-    parts = [f'<?xml version="1.0"?>\n<robot name="chain{n_joints}">', f'  <link name="link0">{inertial}</link>']
+    parts = [
+        f'<?xml version="1.0"?>\n<robot name="chain{n_joints}">',
+        f'  <link name="link0">{inertial}</link>',
+    ]
     parent = "link0"
     for i, link in enumerate(ls):
         xyz = " ".join(_f(c) for c in link.pos)
@@ -173,5 +176,5 @@ def write(n_joints: int, directory: Path | None = None) -> RobotFiles:
     urdf_path = d / f"chain{n_joints}.urdf"
     xml_path.write_text(mjcf(n_joints))
     urdf_path.write_text(urdf(n_joints))
-    frames = tuple(f"s{i}" for i in range(1, n_joints + 1)) + ("tcp",)
+    frames = (*(f"s{i}" for i in range(1, n_joints + 1)), "tcp")
     return robot_files(f"chain{n_joints}", xml_path, urdf_path, frames)

@@ -244,7 +244,7 @@ def tracking_errors(poses: Array, targets: Array) -> dict[str, float]:
         return {"pos_rms_mm": math.nan, "pos_max_mm": math.nan, "rot_rms_mrad": math.nan,
                 "rot_max_mrad": math.nan}
     dp = np.linalg.norm(poses[:, :3, 3] - targets[:, :3, 3], axis=1)
-    rot = np.array([rotation_angle(T[:3, :3].T @ Td[:3, :3]) for T, Td in zip(poses, targets)])
+    rot = np.array([rotation_angle(T[:3, :3].T @ Td[:3, :3]) for T, Td in zip(poses, targets, strict=True)])
     return {
         "pos_rms_mm": float(np.sqrt(np.mean(dp**2)) * 1e3),
         "pos_max_mm": float(dp.max() * 1e3),

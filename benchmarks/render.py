@@ -131,7 +131,7 @@ def headline(data: dict[str, Any]) -> list[str]:
         out[0] += (f"; {ratio:.2f}× mink (target ≤ {TARGET_RATIO}×: "
                    + ("met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.1f}×")
                    + ").")
-    return out + [""]
+    return [*out, ""]
 
 
 def scaling_section(data: dict[str, Any]) -> list[str]:
@@ -161,20 +161,23 @@ def scaling_section(data: dict[str, Any]) -> list[str]:
             + f" | {_ratio(q / mink) if q and mink else '—'} | {s} |"
         )
     lines.append("")
-    lines.append("`!`: the variant stopped on an error (see the JSON). Growth of the median "
-                 "from 7 to 56 joints (1 frame task):")
-    lines.append("")
+    if any(r.get("failure") for c in cases for r in c["variants"]):
+        lines += ["`!`: the variant stopped on an error (see the JSON).", ""]
+    lines += ["Growth of the median with the chain (1 frame task):", ""]
     first = {c["info"]["n_joints"]: c for c in cases if c["info"]["n_tasks"] == min(
         cc["info"]["n_tasks"] for cc in cases)}
-    if len(first) >= 2:
-        lo, hi = min(first), max(first)
+    sizes = sorted(first)
+    for lo in sizes[:2] if len(sizes) > 2 else sizes[:1]:
+        hi = sizes[-1]
+        if lo == hi:
+            continue
         growth = []
         for lab in labels:
             a = next((r for r in first[lo]["variants"] if r["label"] == lab and "timing" in r), None)
             b = next((r for r in first[hi]["variants"] if r["label"] == lab and "timing" in r), None)
             if a and b and a["timing"]["median_us"] and b["timing"]["median_us"]:
                 growth.append(f"{lab} {b['timing']['median_us'] / a['timing']['median_us']:.1f}×")
-        lines.append(f"{lo} → {hi} joints: " + ", ".join(growth) + ".")
+        lines.append(f"- {lo} → {hi} joints: " + ", ".join(growth) + ".")
     return lines
 
 
@@ -183,7 +186,7 @@ def render_text(results: dict[str, dict[str, Any]]) -> str:
                         "`benchmarks/results/*.json`; do not edit by hand._", ""]
     first = next((results[k] for k in ORDER if k in results and "machine" in results[k]), None)
     if first is not None:
-        lines += ["### Machine", ""] + machine_section(first)
+        lines += ["### Machine", "", *machine_section(first)]
     for name in ORDER:
         data = results.get(name)
         if data is None:
@@ -192,7 +195,7 @@ def render_text(results: dict[str, dict[str, Any]]) -> str:
             lines += [f"### {data['title']}", "",
                       f"{data['ticks']} ticks per case (warm-up {data['warmup']}), "
                       "medians in µs.", ""]
-            lines += scaling_section(data) + [""]
+            lines += [*scaling_section(data), ""]
             continue
         lines += [f"### {data['title']}", "",
                   f"{data['robot']} ({data['n_joints']} joints), Δt = {data['dt_s'] * 1e3:g} ms, "
@@ -202,14 +205,14 @@ def render_text(results: dict[str, dict[str, Any]]) -> str:
                   f"{data['settle_ticks']} ticks.", ""]
         if name == "panda":
             lines += headline(data)
-        lines += variant_table(data) + [""]
+        lines += [*variant_table(data), ""]
         r = ratio_line(data)
         if r:
             lines += [r, ""]
         split = split_table(data)
         if split:
             lines += [f"Where qpkin's tick goes ({name}, medians in µs; `other` = set_target, "
-                      "validation, the command and integration):", ""] + split + [""]
+                      "validation, the command and integration):", "", *split, ""]
     lines.append(END)
     return "\n".join(lines) + "\n"
 

@@ -62,8 +62,8 @@ from benchmarks.common import (
 
 SERVICE = Path(__file__).resolve().parent / "service.py"
 #: (ticks, warm-up) per mode; the scaling cases run fewer ticks each.
-TICKS = {"quick": (3000, 300), "full": (10000, 1000)}
-SCALING_TICKS = {"quick": (400, 80), "full": (2000, 300)}
+TICKS = {"quick": (5000, 500), "full": (20000, 2000)}
+SCALING_TICKS = {"quick": (1000, 200), "full": (4000, 400)}
 DEFAULT_BLOCK = 25
 QPKIN_BACKENDS = ("proxqp", "osqp", "quadprog", "qpsolvers:daqp")
 
@@ -99,10 +99,14 @@ def variants_for(name: str) -> list[Variant]:
 
 
 # ---------------------------------------------------------------------------- the run
-def fk_gate(scenario: Scenario, libraries: Sequence[str]) -> dict[str, Any]:
-    """Run the FK agreement check on the scenario's robot; raise FkDisagreement if it fails."""
+def fk_gate(scenario: Scenario) -> dict[str, Any]:
+    """FK agreement of every installed library on the scenario's robot and frames.
+
+    All installed libraries are checked, not only those of the variants: a chain on which
+    any two of them disagree is not benchmarked. Raises FkDisagreement.
+    """
     frames = sorted({f.frame for f in scenario.frames} | {"tcp"})
-    report = fk_check.check_robot(scenario.robot, libraries, frames=frames)
+    report = fk_check.check_robot(scenario.robot, frames=frames)
     print("  " + fk_check.format_report(report), flush=True)
     if not report["ok"]:
         raise FkDisagreement(fk_check.format_report(report))
@@ -203,8 +207,7 @@ def add_ratios(results: list[dict[str, Any]]) -> dict[str, float]:
 
 def run_scenario(scenario: Scenario, variants: Sequence[Variant], warmup: int, block: int
                  ) -> dict[str, Any]:
-    libraries = sorted({v.library for v in variants})
-    fk = fk_gate(scenario, libraries)
+    fk = fk_gate(scenario)
     t0 = time.perf_counter()
     results = run_variants(scenario, variants, warmup, block)
     ratios = add_ratios(results)

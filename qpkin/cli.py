@@ -93,15 +93,32 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
             if key.endswith("_rms_mm") or key.endswith("_rms_mrad"):
                 quantity, _, unit = key.partition("_rms_")
                 t.add_row(
-                    name, entry["kind"], quantity, _fmt(entry[key]),
-                    _fmt(entry[f"{quantity}_max_{unit}"]), unit,
+                    name,
+                    entry["kind"],
+                    quantity,
+                    _fmt(entry[key]),
+                    _fmt(entry[f"{quantity}_max_{unit}"]),
+                    unit,
                 )
     tables.append(t)
-    j = Table(title="Joints: closest approach to a limit, peak velocity and acceleration", title_justify="left")
-    for col in ("joint", "range [rad]", "closest [rad]", "side", "peak |q̇| [rad/s]", "bound", "%",
-                "peak |q̈| [rad/s²]", "bound", "%"):
+    j = Table(
+        title="Joints: closest approach to a limit, peak velocity and acceleration", title_justify="left"
+    )
+    for col in (
+        "joint",
+        "range [rad]",
+        "closest [rad]",
+        "side",
+        "peak |q̇| [rad/s]",
+        "bound",
+        "%",
+        "peak |q̈| [rad/s²]",
+        "bound",
+        "%",
+    ):
         j.add_column(col, justify="left" if col in ("joint", "side", "range [rad]") else "right")
     for name, e in metrics["joints"].items():
+
         def pct(x: Any, bound: Any) -> str:
             return "—" if x is None or bound is None else f"{100 * x / bound:.0f}"
 
@@ -150,7 +167,9 @@ Exit codes: 0 ok, 1 run failed, 2 invalid config or usage, 130 interrupted (file
 
 @app.command("run", help=_RUN_HELP)
 def run_cmd(
-    config: Annotated[Path | None, typer.Argument(help="YAML file or packaged name.", show_default=False)] = None,
+    config: Annotated[
+        Path | None, typer.Argument(help="YAML file or packaged name.", show_default=False)
+    ] = None,
     duration: Annotated[
         float | None, typer.Option("--duration", min=1e-6, help="Length in s (default: run.duration).")
     ] = None,
@@ -168,7 +187,7 @@ def run_cmd(
     )
 
     from . import config as cfgmod
-    from .runner import run, write_outputs
+    from .runner import plant_spec, resolved_servo, run, write_outputs
 
     console = _console()
     try:
@@ -179,9 +198,11 @@ def run_cmd(
             _fail_config(exc)
             raise typer.Exit(EXIT_INVALID) from None
         dur = duration if duration is not None else cfg.run.duration
+        pspec = plant_spec(cfg, plant.value if plant else None)
+        servo = f" ({resolved_servo(cfg, pspec)} servo)" if pspec.kind == "mujoco" else ""
         console.print(
             f"qpkin run [bold]{cfg.name or path}[/] ({path}) — {dur:g} s, plant "
-            f"{plant.value if plant else cfg.plant.kind}, solver {cfg.controller.solver}",
+            f"{pspec.kind}{servo}, solver {cfg.controller.solver}",
             highlight=False,
         )
         with Progress(
@@ -229,7 +250,7 @@ def run_cmd(
         raise typer.Exit(EXIT_INTERRUPTED) from None
 
 
-_VALIDATE_HELP = """Check configuration files: exit 0 if every one is valid, else 2 with one message per problem.
+_VALIDATE_HELP = """Check configuration files: exit 0 if all are valid, else 2 with one message per problem.
 
 \b
 Each message is "<field.path> (line N): <what is wrong>", e.g.
@@ -257,7 +278,11 @@ def validate_cmd(
             _fail_config(exc)
             bad += 1
             continue
-        console.print(f"ok {path} ({len(cfg.tasks)} tasks, {len(cfg.limits)} limits, sha256 {cfg.hash and cfg.hash[:12]})", highlight=False)
+        console.print(
+            f"ok {path} ({len(cfg.tasks)} tasks, {len(cfg.limits)} limits, "
+            f"sha256 {cfg.hash and cfg.hash[:12]})",
+            highlight=False,
+        )
     if bad:
         raise typer.Exit(EXIT_INVALID)
 

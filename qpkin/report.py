@@ -33,7 +33,8 @@ def _figure(n_joints: int) -> tuple[Any, Any, Any, list[Any], list[Any]]:
 
     cols = max(n_joints, 3)
     fig = plt.figure(figsize=(max(14.0, 2.3 * cols), 11.0), layout="constrained")
-    top, mid, bot = fig.subfigures(3, 1, height_ratios=[1.35, 1.0, 1.0])
+    subs: Any = fig.subfigures(3, 1, height_ratios=[1.35, 1.0, 1.0])
+    top, mid, bot = subs[0], subs[1], subs[2]
     ax_err, ax_hist = top.subplots(1, 2, width_ratios=[2.2, 1.0])
     ax_q = list(np.atleast_1d(mid.subplots(1, n_joints, sharex=True)))
     ax_v = list(np.atleast_1d(bot.subplots(1, n_joints, sharex=True)))
@@ -53,7 +54,8 @@ def write_report(result: RunResult, path: Path) -> None:
     counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
     state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
     fig.suptitle(
-        f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}, "
+        f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"
+        f"{f' ({result.servo} servo)' if result.servo else ''}, "
         f"dt {log.dt * 1e3:g} ms, {log.ticks * log.dt:.2f} s simulated; status: {counts}",
         fontsize=13,
     )
@@ -91,7 +93,8 @@ def write_report(result: RunResult, path: Path) -> None:
         ax_hist.text(
             0.98,
             0.95,
-            f"solve p50 {np.percentile(solve, 50):.0f} µs (—)\nsolve p99 {np.percentile(solve, 99):.0f} µs (--)"
+            f"solve p50 {np.percentile(solve, 50):.0f} µs (—)\n"
+            f"solve p99 {np.percentile(solve, 99):.0f} µs (--)"
             f"\ntick p50 {np.percentile(tick, 50):.0f} µs",
             transform=ax_hist.transAxes,
             ha="right",

@@ -15,8 +15,9 @@ what was computed so far, flagged ``interrupted`` / ``failure``.
 
 Errors are reported per task as norms over the task's controlled (masked) axes:
 position in mm (frame, relative_frame, position tasks: ‖e_lin‖), orientation in mrad
-(‖e_ang‖), posture (quantity "joint") in mrad (‖θ_d − θ‖). For a frame task with a body error, e_lin is the linear
-part of log(T⁻¹T_d), equal to the position error up to second order in the rotation error.
+(‖e_ang‖), posture (quantity "joint") in mrad (‖θ_d − θ‖). For a frame task with a body
+error, e_lin is the linear part of log(T⁻¹T_d), equal to the position error up to second order
+in the rotation error.
 """
 
 from __future__ import annotations
@@ -131,6 +132,7 @@ class RunResult:
 
     config: QpkinConfig
     plant: str
+    servo: str | None
     duration: float
     log: RunLog
     bounds: JointBounds
@@ -193,6 +195,15 @@ def plant_spec(cfg: QpkinConfig, override: str | None) -> Any:
     return m.IdealPlantSpec(kind="ideal") if override == "ideal" else m.MujocoPlantSpec(kind="mujoco")
 
 
+def resolved_servo(cfg: QpkinConfig, spec: m.MujocoPlantSpec) -> str:
+    """The servo of a mujoco plant: ``auto`` is velocity for integrate_from=measured (the
+    command is a velocity from the measured state) and position for reference (the command is
+    the integrated reference θ_d)."""
+    if spec.servo != "auto":
+        return spec.servo
+    return "velocity" if cfg.controller.integrate_from == "measured" else "position"
+
+
 def build_plant(cfg: QpkinConfig, spec: Any, q0: Array) -> IdealPlant | MujocoPlant:
     """The plant of ``spec`` at q0, on its own robot instance."""
     robot = cfg.build_robot()
@@ -200,6 +211,7 @@ def build_plant(cfg: QpkinConfig, spec: Any, q0: Array) -> IdealPlant | MujocoPl
         return make_plant("ideal", robot, q0)
     params = spec.model_dump(exclude={"kind"})
     params = {k: v for k, v in params.items() if v is not None}
+    params["servo"] = resolved_servo(cfg, spec)
     if cfg.robot.model is not None:
         params["model_path"] = b.model_path(cfg)
     return make_plant("mujoco", robot, q0, **params)
@@ -224,7 +236,7 @@ def run(
         raise ValueError(f"duration must be a finite number of seconds > 0, got {duration!r}")
     ctrl = cfg.build_controller()
     dt = ctrl.dt
-    n_ticks = max(1, int(round(dur / dt)))
+    n_ticks = max(1, round(dur / dt))
     q0 = cfg.initial_q(ctrl.robot)
     pspec = plant_spec(cfg, plant)
     the_plant = build_plant(cfg, pspec, q0)
@@ -265,6 +277,7 @@ def run(
     result = RunResult(
         config=cfg,
         plant=pspec.kind,
+        servo=resolved_servo(cfg, pspec) if isinstance(pspec, m.MujocoPlantSpec) else None,
         duration=dur,
         log=log.trimmed(),
         bounds=joint_bounds(ctrl),
@@ -332,12 +345,16 @@ def metrics(result: RunResult) -> dict[str, Any]:
             "closest_to_limit_rad": _none_if_nan(closest),
             "closest_side": "lower" if lo <= hi else "upper",
             "margin_rad": bd.margin,
-            "peak_abs_qdot_rad_s": _none_if_nan(float(np.max(np.abs(log.qdot_cmd[:, i]))) if log.ticks else math.nan),
+            "peak_abs_qdot_rad_s": _none_if_nan(
+                float(np.max(np.abs(log.qdot_cmd[:, i]))) if log.ticks else math.nan
+            ),
             "qdot_bound_rad_s": None if bd.v_max is None else float(bd.v_max[i]),
             "peak_abs_qdot_measured_rad_s": _none_if_nan(
                 float(np.max(np.abs(log.qdot_meas[:, i]))) if log.ticks else math.nan
             ),
-            "peak_abs_qddot_rad_s2": _none_if_nan(float(np.max(np.abs(acc[:, i]))) if log.ticks else math.nan),
+            "peak_abs_qddot_rad_s2": _none_if_nan(
+                float(np.max(np.abs(acc[:, i]))) if log.ticks else math.nan
+            ),
             "qddot_bound_rad_s2": None if bd.a_max is None else float(bd.a_max[i]),
         }
     statuses: dict[str, int] = {s.value: 0 for s in Status}
@@ -348,6 +365,7 @@ def metrics(result: RunResult) -> dict[str, Any]:
         "config": {"name": cfg.name, "source": cfg.source, "sha256": cfg.hash},
         "run": {
             "plant": result.plant,
+            "servo": result.servo,
             "dt_s": log.dt,
             "duration_s": result.duration,
             "simulated_s": log.ticks * log.dt,

@@ -139,9 +139,7 @@ def random_qp(seed: int, n: int, n_ineq: int, n_eq: int, inf_frac: float = 0.2) 
     return _random_qp(seed, n, n_ineq, n_eq, inf_frac)[0]
 
 
-def _random_qp(
-    seed: int, n: int, n_ineq: int, n_eq: int, inf_frac: float = 0.2
-) -> tuple[QP, Array]:
+def _random_qp(seed: int, n: int, n_ineq: int, n_eq: int, inf_frac: float = 0.2) -> tuple[QP, Array]:
     """The QP, and a point x0 strictly inside its box and G rows that satisfies C x0 = d."""
     rng = np.random.default_rng(seed)
     M = rng.standard_normal((n, n))
@@ -184,7 +182,7 @@ def test_available_lists_direct_then_qpsolvers() -> None:
 
     direct = [n for n in INSTALLED if ":" not in n]
     adapted = [n for n in INSTALLED if ":" in n]
-    assert INSTALLED == direct + adapted
+    assert direct + adapted == INSTALLED
     assert direct == [n for n in ("proxqp", "osqp", "daqp", "quadprog") if n in direct]
     assert adapted == [f"qpsolvers:{s}" for s in qpsolvers.available_solvers]
 
@@ -223,9 +221,7 @@ def test_importing_qpkin_solvers_imports_no_solver_library() -> None:
         "libs = ['proxsuite', 'osqp', 'daqp', 'quadprog', 'qpsolvers']\n"
         "print(','.join(m for m in libs if m in sys.modules))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True
-    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
 
 
@@ -276,8 +272,12 @@ def _hand_problems() -> Iterator[tuple[str, QP, Array]]:
     yield (
         "active general inequality",
         QP(
-            H=np.eye(3), g=-np.ones(3), lb=np.full(3, -2.0), ub=np.full(3, 2.0),
-            G=np.array([[1.0, 1.0, 1.0], [1.0, -1.0, 0.0]]), h=np.array([1.5, 3.0]),
+            H=np.eye(3),
+            g=-np.ones(3),
+            lb=np.full(3, -2.0),
+            ub=np.full(3, 2.0),
+            G=np.array([[1.0, 1.0, 1.0], [1.0, -1.0, 0.0]]),
+            h=np.array([1.5, 3.0]),
         ),
         np.full(3, 0.5),
     )
@@ -285,8 +285,12 @@ def _hand_problems() -> Iterator[tuple[str, QP, Array]]:
     yield (
         "equality",
         QP(
-            H=np.eye(3), g=-np.array([1.0, 2.0, 3.0]), lb=np.full(3, -INF), ub=np.full(3, INF),
-            C=np.ones((1, 3)), d=np.array([3.0]),
+            H=np.eye(3),
+            g=-np.array([1.0, 2.0, 3.0]),
+            lb=np.full(3, -INF),
+            ub=np.full(3, INF),
+            C=np.ones((1, 3)),
+            d=np.array([3.0]),
         ),
         np.array([0.0, 1.0, 2.0]),
     )
@@ -295,8 +299,12 @@ def _hand_problems() -> Iterator[tuple[str, QP, Array]]:
     yield (
         "equality and active bound",
         QP(
-            H=np.eye(3), g=-np.array([1.0, 2.0, 3.0]), lb=np.full(3, -INF),
-            ub=np.array([-0.5, INF, INF]), C=np.ones((1, 3)), d=np.array([3.0]),
+            H=np.eye(3),
+            g=-np.array([1.0, 2.0, 3.0]),
+            lb=np.full(3, -INF),
+            ub=np.array([-0.5, INF, INF]),
+            C=np.ones((1, 3)),
+            d=np.array([3.0]),
         ),
         np.array([-0.5, 1.25, 2.25]),
     )
@@ -304,16 +312,24 @@ def _hand_problems() -> Iterator[tuple[str, QP, Array]]:
     yield (
         "±inf bounds",
         QP(
-            H=np.diag([1.0, 2.0, 4.0, 1.0]), g=np.array([-1.0, 2.0, -4.0, 2.0]),
-            lb=np.array([-INF, 0.0, -INF, -INF]), ub=np.array([0.5, INF, INF, INF]),
+            H=np.diag([1.0, 2.0, 4.0, 1.0]),
+            g=np.array([-1.0, 2.0, -4.0, 2.0]),
+            lb=np.array([-INF, 0.0, -INF, -INF]),
+            ub=np.array([0.5, INF, INF, INF]),
         ),
         np.array([0.5, 0.0, 1.0, -2.0]),
     )
     yield (
         "G with zero rows (shape (0, n))",
         QP(
-            H=H, g=g, lb=np.full(5, -INF), ub=np.full(5, INF),
-            G=np.zeros((0, 5)), h=np.zeros(0), C=np.zeros((0, 5)), d=np.zeros(0),
+            H=H,
+            g=g,
+            lb=np.full(5, -INF),
+            ub=np.full(5, INF),
+            G=np.zeros((0, 5)),
+            h=np.zeros(0),
+            C=np.zeros((0, 5)),
+            d=np.zeros(0),
         ),
         x_unc,
     )
@@ -321,8 +337,12 @@ def _hand_problems() -> Iterator[tuple[str, QP, Array]]:
     yield (
         "G with an all-zero row",
         QP(
-            H=np.eye(3), g=-np.ones(3), lb=np.full(3, -2.0), ub=np.full(3, 2.0),
-            G=np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]), h=np.array([1.0, 1.5]),
+            H=np.eye(3),
+            g=-np.ones(3),
+            lb=np.full(3, -2.0),
+            ub=np.full(3, 2.0),
+            G=np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]),
+            h=np.array([1.0, 1.5]),
         ),
         np.full(3, 0.5),
     )
@@ -349,7 +369,9 @@ RANDOM_CASES = [
 
 @pytest.mark.parametrize(("name", "tol"), BACKENDS)
 @pytest.mark.parametrize(
-    ("seed", "n", "n_ineq", "n_eq"), RANDOM_CASES, ids=[f"s{c[0]}-n{c[1]}-m{c[2]}-p{c[3]}" for c in RANDOM_CASES]
+    ("seed", "n", "n_ineq", "n_eq"),
+    RANDOM_CASES,
+    ids=[f"s{c[0]}-n{c[1]}-m{c[2]}-p{c[3]}" for c in RANDOM_CASES],
 )
 def test_random_problem(name: str, tol: float, seed: int, n: int, n_ineq: int, n_eq: int) -> None:
     qp = random_qp(1000 + seed * 17 + n_ineq, n, n_ineq, n_eq)
@@ -398,8 +420,14 @@ def drifting(n: int, n_ineq: int, n_eq: int, ticks: int, seed: int = 3) -> Itera
         G = base.G + s * dG
         C = base.C + s * dC
         yield QP(
-            H=base.H + s * dH, g=base.g + 2.0 * s * dg, lb=base.lb, ub=base.ub,
-            G=G, h=G @ x0 + slack * (1 + 0.5 * s), C=C, d=C @ x0,
+            H=base.H + s * dH,
+            g=base.g + 2.0 * s * dg,
+            lb=base.lb,
+            ub=base.ub,
+            G=G,
+            h=G @ x0 + slack * (1 + 0.5 * s),
+            C=C,
+            d=C @ x0,
         )
 
 
@@ -411,7 +439,10 @@ KNOWN_BAD_SEQUENCES = {
 }
 SEQUENCES = [
     pytest.param(
-        *backend.values, n_ineq, n_eq, id=f"{backend.id}-m{n_ineq}-p{n_eq}",
+        *backend.values,
+        n_ineq,
+        n_eq,
+        id=f"{backend.id}-m{n_ineq}-p{n_eq}",
         marks=[
             *backend.marks,
             *(
@@ -427,9 +458,7 @@ SEQUENCES = [
 
 
 @pytest.mark.parametrize(("name", "tol", "n_ineq", "n_eq"), SEQUENCES)
-def test_warm_started_sequence_matches_fresh_solves(
-    name: str, tol: float, n_ineq: int, n_eq: int
-) -> None:
+def test_warm_started_sequence_matches_fresh_solves(name: str, tol: float, n_ineq: int, n_eq: int) -> None:
     persistent = new(name)
     active_sets = set()
     for qp in drifting(7, n_ineq, n_eq, ticks=60):
@@ -446,9 +475,7 @@ PROXSUITE_FALSE_INFEASIBLE = [(3, 4, 0, 39), (35, 3, 1, 31), (35, 8, 2, 4)]
 
 
 @pytest.mark.parametrize(("seed", "n_ineq", "n_eq", "tick"), PROXSUITE_FALSE_INFEASIBLE)
-def test_proxqp_double_checks_infeasibility_claims(
-    seed: int, n_ineq: int, n_eq: int, tick: int
-) -> None:
+def test_proxqp_double_checks_infeasibility_claims(seed: int, n_ineq: int, n_eq: int, tick: int) -> None:
     from proxsuite import proxqp
 
     qp = list(drifting(7, n_ineq, n_eq, ticks=60, seed=seed))[tick]
@@ -457,8 +484,15 @@ def test_proxqp_double_checks_infeasibility_claims(
     raw = proxqp.dense.QP(7, n_eq, n_ineq, True)
     raw.settings.eps_abs = 1e-9
     raw.init(
-        qp.H, qp.g, qp.C if n_eq else None, qp.d if n_eq else None, qp.G if n_ineq else None,
-        np.full(n_ineq, -1e20) if n_ineq else None, qp.h if n_ineq else None, qp.lb, qp.ub,
+        qp.H,
+        qp.g,
+        qp.C if n_eq else None,
+        qp.d if n_eq else None,
+        qp.G if n_ineq else None,
+        np.full(n_ineq, -1e20) if n_ineq else None,
+        qp.h if n_ineq else None,
+        qp.lb,
+        qp.ub,
     )
     raw.solve()
     assert raw.results.info.status == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
@@ -480,7 +514,11 @@ def test_backend_object_reused_while_dims_stay_and_rebuilt_when_they_change(name
     # one more inequality row: new dimensions → a new backend object, and a correct answer
     qp = qps[-1]
     grown = QP(
-        H=qp.H, g=qp.g, lb=qp.lb, ub=qp.ub, G=np.vstack([qp.G, np.ones(6)]),
+        H=qp.H,
+        g=qp.g,
+        lb=qp.lb,
+        ub=qp.ub,
+        G=np.vstack([qp.G, np.ones(6)]),
         h=np.append(qp.h, -0.5),
     )
     sol = solver.solve(grown)
@@ -505,8 +543,13 @@ def _infeasible() -> Iterator[tuple[str, QP]]:
     yield "lb > ub", QP(H=np.eye(3), g=np.zeros(3), lb=np.array([1.0, -1, -1]), ub=np.array([0.0, 1, 1]))
     yield (
         "contradictory G rows",  # x₀ ≤ −1 and x₀ ≥ 1
-        QP(H=np.eye(3), g=np.zeros(3), G=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
-           h=np.array([-1.0, -1.0]), **box),
+        QP(
+            H=np.eye(3),
+            g=np.zeros(3),
+            G=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
+            h=np.array([-1.0, -1.0]),
+            **box,
+        ),
     )
     yield (
         "equality outside the box",  # x₀ = 20 with |x₀| ≤ 10

@@ -64,7 +64,7 @@ class MinkAdapter:
         self.tasks = task_list
         lims: list[Any] = [mink.ConfigurationLimit(model, gain=scenario.position_limit_gain)]
         if scenario.velocity_limits:
-            lims.append(mink.VelocityLimit(model, dict(zip(robot.joints, robot.v_max.tolist()))))
+            lims.append(mink.VelocityLimit(model, dict(zip(robot.joints, robot.v_max.tolist(), strict=True))))
         self.limits = lims
         self.dt = scenario.dt
         self.damping = scenario.damping

@@ -75,7 +75,7 @@ class PlacoAdapter:
                 self._moving.append((task, f.poses))
         if post is not None:
             joints = solver.add_joints_task()
-            joints.set_joints(dict(zip(robot.joints, post.q.tolist())))
+            joints.set_joints(dict(zip(robot.joints, post.q.tolist(), strict=True)))
             w2 = post.weight**2
             a_post = post.gain * scenario.dt if self.gain == "matched" else 1.0
             joints.configure("posture", "soft", w2 * a_post)

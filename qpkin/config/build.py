@@ -129,9 +129,7 @@ def build_task(spec: Any, robot: Robot) -> Task:
         "mask": mask_bools(spec, robot),
     }
     if isinstance(spec, m.FrameTaskSpec):
-        return FrameTask(
-            spec.name, frame=spec.frame, error=spec.error, twist_frame=spec.twist_frame, **kw
-        )
+        return FrameTask(spec.name, frame=spec.frame, error=spec.error, twist_frame=spec.twist_frame, **kw)
     if isinstance(spec, m.PositionTaskSpec):
         return PositionTask(spec.name, frame=spec.frame, **kw)
     if isinstance(spec, m.OrientationTaskSpec):
@@ -266,9 +264,7 @@ def build_trajectory(spec: Any, start: Array, base_dir: Path) -> Trajectory:
             else q0
             for pt in spec.points
         ]
-        return Waypoints(
-            [pt.t for pt in spec.points], [pt.position for pt in spec.points], quats
-        )
+        return Waypoints([pt.t for pt in spec.points], [pt.position for pt in spec.points], quats)
     if isinstance(spec, m.MinJerkSequenceTrajectorySpec):
         corners = [start[:3, 3] + np.asarray(o) for o in spec.offsets]
         return MinJerkSequence(start, corners, spec.segment_duration, spec.dwell, spec.repeat)

@@ -12,6 +12,7 @@ and ``run``; the gRPC service reads ``service``. See docs/yaml.md for a tour.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -42,9 +43,7 @@ AXIS_NAMES_POSE = ("x", "y", "z", "rx", "ry", "rz")
 class _Model(BaseModel):
     """Base of every section: unknown keys are errors, types are strict, no NaN/Inf."""
 
-    model_config = ConfigDict(
-        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False
-    )
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, validate_default=False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -59,7 +58,7 @@ def _number(v: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _per_axis(positive: bool) -> Any:
+def _per_axis_check(positive: bool) -> Callable[[Any], float | list[float]]:
     word = "> 0" if positive else "≥ 0"
 
     def check(v: Any) -> float | list[float]:
@@ -80,18 +79,25 @@ def _per_axis(positive: bool) -> Any:
             f"must be a finite number {word} or a non-empty list of them (one per axis), got {v!r}"
         )
 
+    return check
+
+
+def _per_axis_schema(positive: bool) -> dict[str, Any]:
     item: dict[str, Any] = {"type": "number", ("exclusiveMinimum" if positive else "minimum"): 0}
-    schema = {"anyOf": [item, {"type": "array", "items": item, "minItems": 1}]}
-    return Annotated[float | list[float], PlainValidator(check), WithJsonSchema(schema)]
+    return {"anyOf": [item, {"type": "array", "items": item, "minItems": 1}]}
 
 
 #: A scalar ≥ 0 or one value ≥ 0 per axis.
-PerAxis = _per_axis(False)
+PerAxis = Annotated[
+    float | list[float], PlainValidator(_per_axis_check(False)), WithJsonSchema(_per_axis_schema(False))
+]
 #: A scalar > 0 or one value > 0 per axis.
-PerAxisPositive = _per_axis(True)
+PerAxisPositive = Annotated[
+    float | list[float], PlainValidator(_per_axis_check(True)), WithJsonSchema(_per_axis_schema(True))
+]
 
 
-def _vector(n: int, what: str) -> Any:
+def _vector_check(n: int, what: str) -> Callable[[Any], list[float]]:
     def check(v: Any) -> list[float]:
         if not isinstance(v, list) or len(v) != n:
             raise ValueError(f"must be a list of {n} numbers ({what}), got {v!r}")
@@ -103,13 +109,24 @@ def _vector(n: int, what: str) -> Any:
             out.append(y)
         return out
 
-    schema = {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
-    return Annotated[list[float], PlainValidator(check), WithJsonSchema(schema)]
+    return check
 
 
-Vec3 = _vector(3, "x, y, z")
-Quaternion = _vector(4, "qw, qx, qy, qz, scalar first")
-Twist = _vector(6, "vx, vy, vz, wx, wy, wz")
+def _vector_schema(n: int) -> dict[str, Any]:
+    return {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
+
+
+Vec3 = Annotated[list[float], PlainValidator(_vector_check(3, "x, y, z")), WithJsonSchema(_vector_schema(3))]
+Quaternion = Annotated[
+    list[float],
+    PlainValidator(_vector_check(4, "qw, qx, qy, qz, scalar first")),
+    WithJsonSchema(_vector_schema(4)),
+]
+Twist = Annotated[
+    list[float],
+    PlainValidator(_vector_check(6, "vx, vy, vz, wx, wy, wz")),
+    WithJsonSchema(_vector_schema(6)),
+]
 
 
 def _joint_values(v: Any) -> list[float] | dict[str, float]:
@@ -129,9 +146,7 @@ def _joint_values(v: Any) -> list[float] | dict[str, float]:
                 raise ValueError(f"joint {k!r} must map to a finite number, got {item!r}")
             d[k] = y
         return d
-    raise ValueError(
-        f"must be a non-empty list (one value per joint) or a mapping joint → value, got {v!r}"
-    )
+    raise ValueError(f"must be a non-empty list (one value per joint) or a mapping joint → value, got {v!r}")
 
 
 #: Joint values: a list with one entry per joint, or a mapping joint name → value.
@@ -155,8 +170,7 @@ def _mask(v: Any) -> list[bool] | list[str]:
     if isinstance(v, list) and v and all(isinstance(x, str) and x for x in v):
         return list(v)
     raise ValueError(
-        "must be a non-empty list of booleans (one per axis) or of axis names "
-        f"(e.g. [x, y]), got {v!r}"
+        f"must be a non-empty list of booleans (one per axis) or of axis names (e.g. [x, y]), got {v!r}"
     )
 
 
@@ -177,24 +191,34 @@ Mask = Annotated[
 Name = Annotated[str, Field(min_length=1, max_length=200)]
 Gain = Annotated[
     PerAxis,
-    Field(description="Gain K in 1/s (≥ 0), a scalar or one value per axis: ė = −K e; 1/K is "
-          "the closed-loop time constant and does not depend on dt."),
+    Field(
+        description="Gain K in 1/s (≥ 0), a scalar or one value per axis: ė = −K e; 1/K is "
+        "the closed-loop time constant and does not depend on dt."
+    ),
 ]
 Weight = Annotated[
     PerAxis,
-    Field(description="Weight w (≥ 0, dimensionless), a scalar or one value per axis: the cost "
-          "is ½‖w (A θ̇ − b)‖² within the task's priority level."),
+    Field(
+        description="Weight w (≥ 0, dimensionless), a scalar or one value per axis: the cost "
+        "is ½‖w (A θ̇ − b)‖² within the task's priority level."
+    ),
 ]
 Priority = Annotated[
     int,
-    Field(ge=0, le=100, description="Priority level, 0 is the highest (0 to 100). A lower "
-          "level acts only in the null space of the levels above it."),
+    Field(
+        ge=0,
+        le=100,
+        description="Priority level, 0 is the highest (0 to 100). A lower "
+        "level acts only in the null space of the levels above it.",
+    ),
 ]
 MaskField = Annotated[
     Mask | None,
-    Field(description="Controlled axes: booleans per axis or the axis names (frame: x y z rx "
-          "ry rz; position: x y z; orientation: rx ry rz; joint tasks: joint names). "
-          "Default: every axis."),
+    Field(
+        description="Controlled axes: booleans per axis or the axis names (frame: x y z rx "
+        "ry rz; position: x y z; orientation: rx ry rz; joint tasks: joint names). "
+        "Default: every axis."
+    ),
 ]
 
 
@@ -202,10 +226,10 @@ class _Rotation(_Model):
     """A rotation given as a unit quaternion or roll-pitch-yaw angles (at most one)."""
 
     quaternion: Quaternion | None = Field(
-        None, description="Unit quaternion (qw, qx, qy, qz), scalar first (norm 1 ± 1e-3)."
+        default=None, description="Unit quaternion (qw, qx, qy, qz), scalar first (norm 1 ± 1e-3)."
     )
     rpy: Vec3 | None = Field(
-        None, description="Roll, pitch, yaw in rad: R = Rz(yaw) Ry(pitch) Rx(roll)."
+        default=None, description="Roll, pitch, yaw in rad: R = Rz(yaw) Ry(pitch) Rx(roll)."
     )
 
     @model_validator(mode="after")
@@ -228,15 +252,15 @@ class RobotSpec(_Model):
     """The robot model: a builtin or an MJCF/URDF file, the controlled joints and their limits."""
 
     builtin: Literal[BUILTINS] | None = Field(  # type: ignore[valid-type]
-        None, description=f"A packaged robot: one of {', '.join(BUILTINS)} (`qpkin robots`)."
+        default=None, description=f"A packaged robot: one of {', '.join(BUILTINS)} (`qpkin robots`)."
     )
     model: str | None = Field(
-        None,
+        default=None,
         min_length=1,
         description="Path of an MJCF (.xml) or URDF (.urdf) file, relative to this YAML file.",
     )
     joints: list[Name] | None = Field(
-        None,
+        default=None,
         min_length=1,
         description="The controlled joints (a subset of the model's hinge/slide joints, in "
         "this order). Default: every 1-DoF joint. The others stay at their reference position.",
@@ -247,14 +271,14 @@ class RobotSpec(_Model):
         "model's (URDF <limit velocity>, MJCF numeric qpkin/v_max/<joint>).",
     )
     default_v_max: float = Field(
-        DEFAULT_V_MAX,
+        default=DEFAULT_V_MAX,
         gt=0,
         le=1000,
         description="Velocity limit in rad/s (> 0) for a joint that has none in the model or "
         "in velocity_limits.",
     )
     q0: JointValues | None = Field(
-        None,
+        default=None,
         description="Initial joint positions in rad for `qpkin run` and for filling partial "
         "initial targets: a list (one per controlled joint) or a mapping joint → rad (the "
         "other joints at home). Default: the model's `home` keyframe.",
@@ -270,29 +294,27 @@ class RobotSpec(_Model):
 class ControllerSpec(_Model):
     """The control tick."""
 
-    dt: float = Field(
-        0.002, gt=0, le=1.0, description="Control period Δt in s (0 < dt ≤ 1)."
-    )
+    dt: float = Field(default=0.002, gt=0, le=1.0, description="Control period Δt in s (0 < dt ≤ 1).")
     solver: str = Field(
-        "daqp",
+        default="daqp",
         min_length=1,
         description="QP solver backend: one of `qpkin solvers` (e.g. daqp, proxqp, osqp, "
         "quadprog, qpsolvers:<name>).",
     )
     damping: float = Field(
-        1e-6,
+        default=1e-6,
         ge=0,
         le=1e3,
         description="Regularisation λ ≥ 0 added to every level's Hessian (λ‖θ̇‖², "
         "(rad/s)⁻² relative to the task cost); 1e-6 keeps redundant levels well posed.",
     )
     integrate_from: Literal["measured", "reference"] = Field(
-        "measured",
+        default="measured",
         description="measured: q_next = θ_measured + θ̇ Δt (closed loop); reference: "
         "q_next = θ_ref + θ̇ Δt (for robots that take positions only).",
     )
     singular_threshold: float = Field(
-        1e-3,
+        default=1e-3,
         ge=0,
         description="Smallest singular value (≥ 0; m/rad or 1) of a top-level Cartesian "
         "Jacobian below which the status is near_singular; 0 disables the check.",
@@ -325,9 +347,9 @@ class _TaskSpec(_Model):
 class PoseTarget(_Rotation):
     """An initial pose target. A part that is left out is taken from the frame at robot.q0."""
 
-    position: Vec3 | None = Field(None, description="Target position (x, y, z) in m.")
+    position: Vec3 | None = Field(default=None, description="Target position (x, y, z) in m.")
     twist: Twist | None = Field(
-        None,
+        default=None,
         description="Feedforward twist (v in m/s, ω in rad/s) in the task's twist_frame.",
     )
 
@@ -338,23 +360,23 @@ class FrameTaskSpec(_TaskSpec):
     kind: Literal["frame"] = Field(description="frame: a full pose (6 axes).")
     frame: Name = Field(description="The controlled frame (site or body; `qpkin robots`).")
     error: Literal["body", "space"] = Field(
-        "body", description="Where the error lives: body e_b = log(T⁻¹T_d)^∨ or space Ad_T e_b."
+        default="body", description="Where the error lives: body e_b = log(T⁻¹T_d)^∨ or space Ad_T e_b."
     )
     twist_frame: Literal["world", "body"] = Field(
-        "world",
+        default="world",
         description="How a target twist is expressed: world (ṗ_d, ω_d in world coordinates) "
         "or body (the desired frame's body twist).",
     )
     target: PoseTarget | None = Field(
-        None, description="Initial target. Default: hold the pose at the first tick."
+        default=None, description="Initial target. Default: hold the pose at the first tick."
     )
 
 
 class PositionTarget(_Model):
     """An initial position target (world coordinates)."""
 
-    position: Vec3 | None = Field(None, description="Target position (x, y, z) in m, world.")
-    velocity: Vec3 | None = Field(None, description="Feedforward velocity in m/s, world.")
+    position: Vec3 | None = Field(default=None, description="Target position (x, y, z) in m, world.")
+    velocity: Vec3 | None = Field(default=None, description="Feedforward velocity in m/s, world.")
 
 
 class PositionTaskSpec(_TaskSpec):
@@ -363,7 +385,7 @@ class PositionTaskSpec(_TaskSpec):
     kind: Literal["position"] = Field(description="position: the origin of a frame (3 axes).")
     frame: Name = Field(description="The controlled frame (site or body).")
     target: PositionTarget | None = Field(
-        None, description="Initial target. Default: hold the position at the first tick."
+        default=None, description="Initial target. Default: hold the position at the first tick."
     )
 
 
@@ -371,7 +393,7 @@ class OrientationTarget(_Rotation):
     """An initial orientation target."""
 
     angular_velocity: Vec3 | None = Field(
-        None, description="Feedforward angular velocity ω_d in rad/s, world."
+        default=None, description="Feedforward angular velocity ω_d in rad/s, world."
     )
 
 
@@ -381,7 +403,7 @@ class OrientationTaskSpec(_TaskSpec):
     kind: Literal["orientation"] = Field(description="orientation: a frame's rotation (3 axes).")
     frame: Name = Field(description="The controlled frame (site or body).")
     target: OrientationTarget | None = Field(
-        None, description="Initial target. Default: hold the orientation at the first tick."
+        default=None, description="Initial target. Default: hold the orientation at the first tick."
     )
 
 
@@ -389,12 +411,12 @@ class PostureTarget(_Model):
     """An initial posture target."""
 
     q: JointValues | None = Field(
-        None,
+        default=None,
         description="Target joint positions in rad: a list (one per task joint) or a mapping "
         "joint → rad (the other task joints at robot.q0).",
     )
     qdot: JointValues | None = Field(
-        None, description="Feedforward joint velocities in rad/s (list or mapping, default 0)."
+        default=None, description="Feedforward joint velocities in rad/s (list or mapping, default 0)."
     )
 
 
@@ -403,10 +425,10 @@ class PostureTaskSpec(_TaskSpec):
 
     kind: Literal["posture"] = Field(description="posture: joint positions (one axis per joint).")
     joints: list[Name] | None = Field(
-        None, min_length=1, description="The task's joints (default: every controlled joint)."
+        default=None, min_length=1, description="The task's joints (default: every controlled joint)."
     )
     target: PostureTarget | None = Field(
-        None, description="Initial target. Default: hold the posture of the first tick."
+        default=None, description="Initial target. Default: hold the posture of the first tick."
     )
 
 
@@ -417,9 +439,8 @@ class RelativeFrameTaskSpec(_TaskSpec):
     frame: Name = Field(description="The controlled frame.")
     root: Name = Field(description="The frame the pose is expressed in (must differ from frame).")
     target: PoseTarget | None = Field(
-        None,
-        description="Initial target T_rd (twist: relative body twist). Default: hold at the "
-        "first tick.",
+        default=None,
+        description="Initial target T_rd (twist: relative body twist). Default: hold at the first tick.",
     )
 
 
@@ -430,7 +451,7 @@ class JointLimitCenteringTaskSpec(_TaskSpec):
         description="joint_limit_centering: e = (c − θ)(r̄/r)² per joint."
     )
     joints: list[Name] | None = Field(
-        None, min_length=1, description="The task's joints (default: every controlled joint)."
+        default=None, min_length=1, description="The task's joints (default: every controlled joint)."
     )
 
 
@@ -446,7 +467,7 @@ class DampingTaskSpec(_TaskSpec):
 
     kind: Literal["damping"] = Field(description="damping: minimise weighted ‖θ̇‖².")
     joints: list[Name] | None = Field(
-        None, min_length=1, description="The damped joints (default: every controlled joint)."
+        default=None, min_length=1, description="The damped joints (default: every controlled joint)."
     )
 
 
@@ -484,10 +505,10 @@ class JointPositionLimitSpec(_Model):
 
     kind: Literal["joint_position"] = Field(description="joint_position: the model's ranges.")
     margin: float = Field(
-        0.0, ge=0, le=3.2, description="Band inside each limit where the damper acts, rad (≥ 0)."
+        default=0.0, ge=0, le=3.2, description="Band inside each limit where the damper acts, rad (≥ 0)."
     )
     gain: float = Field(
-        0.5,
+        default=0.5,
         gt=0,
         le=1,
         description="Velocity-damper gain γ in (0, 1]: θ̇ ≤ γ(θ_max − m − θ)/Δt.",
@@ -499,7 +520,7 @@ class JointVelocityLimitSpec(_Model):
 
     kind: Literal["joint_velocity"] = Field(description="joint_velocity: a box on θ̇.")
     v_max: PerAxisPositive | None = Field(
-        None,
+        default=None,
         description="θ̇_max in rad/s (> 0), a scalar or one per joint. Default: the robot's "
         "limits (robot.velocity_limits, the model, robot.default_v_max).",
     )
@@ -509,9 +530,7 @@ class JointAccelerationLimitSpec(_Model):
     """|θ̇ − θ̇_prev| ≤ θ̈_max Δt."""
 
     kind: Literal["joint_acceleration"] = Field(description="joint_acceleration: a box on Δθ̇.")
-    a_max: PerAxisPositive = Field(
-        description="θ̈_max in rad/s² (> 0), a scalar or one per joint."
-    )
+    a_max: PerAxisPositive = Field(description="θ̈_max in rad/s² (> 0), a scalar or one per joint.")
 
 
 class FrameSpeedLimitSpec(_Model):
@@ -538,7 +557,7 @@ LIMIT_KINDS = ("joint_position", "joint_velocity", "joint_acceleration", "frame_
 class _TrajectorySpec(_Model):
     task: Name = Field(description="The name of the task this trajectory drives.")
     feedforward: bool = Field(
-        True,
+        default=True,
         description="Send the analytic derivative (twist / velocity) as feedforward; false "
         "sends only the pose and leaves the error to the gain K.",
     )
@@ -558,9 +577,9 @@ class MinJerkTrajectorySpec(_TrajectorySpec, _Rotation):
 
     kind: Literal["min_jerk"] = Field(description="min_jerk: point to point, zero end velocity.")
     duration: float = Field(gt=0, le=3600, description="Motion time T in s (> 0).")
-    t0: float = Field(0.0, ge=0, description="Start time of the motion in s (≥ 0).")
-    position: Vec3 | None = Field(None, description="Goal position in m, world.")
-    offset: Vec3 | None = Field(None, description="Goal displacement from the start in m, world.")
+    t0: float = Field(default=0.0, ge=0, description="Start time of the motion in s (≥ 0).")
+    position: Vec3 | None = Field(default=None, description="Goal position in m, world.")
+    offset: Vec3 | None = Field(default=None, description="Goal displacement from the start in m, world.")
 
     @model_validator(mode="after")
     def _one_goal(self) -> MinJerkTrajectorySpec:
@@ -576,10 +595,10 @@ class CircleTrajectorySpec(_TrajectorySpec):
     radius: float = Field(gt=0, le=10, description="Radius in m (> 0).")
     period: float = Field(gt=0, le=3600, description="Time of one revolution in s (> 0).")
     axis: Literal["x", "y", "z"] = Field(
-        "z", description="World axis normal to the circle's plane (counter-clockwise about it)."
+        default="z", description="World axis normal to the circle's plane (counter-clockwise about it)."
     )
     center: Vec3 | None = Field(
-        None, description="Centre in m, world. Default: the circle passes through the start."
+        default=None, description="Centre in m, world. Default: the circle passes through the start."
     )
 
 
@@ -589,9 +608,9 @@ class FigureEightTrajectorySpec(_TrajectorySpec):
     kind: Literal["figure_eight"] = Field(description="figure_eight: a 1:2 Lissajous figure.")
     amplitude: float = Field(gt=0, le=10, description="Half-width along e1 in m (> 0).")
     period: float = Field(gt=0, le=3600, description="Time of one figure in s (> 0).")
-    axis: Literal["x", "y", "z"] = Field("z", description="World axis normal to the plane.")
+    axis: Literal["x", "y", "z"] = Field(default="z", description="World axis normal to the plane.")
     center: Vec3 | None = Field(
-        None, description="Crossing point in m, world. Default: the start position."
+        default=None, description="Crossing point in m, world. Default: the start position."
     )
 
 
@@ -607,13 +626,13 @@ class WaypointsTrajectorySpec(_TrajectorySpec):
 
     kind: Literal["waypoints"] = Field(description="waypoints: a cubic spline through points.")
     path: str | None = Field(
-        None,
+        default=None,
         min_length=1,
         description="CSV file (header t,x,y,z,qw,qx,qy,qz; s, m, unit quaternion), relative "
         "to this YAML file.",
     )
     points: list[WaypointSpec] | None = Field(
-        None,
+        default=None,
         min_length=2,
         description="Inline waypoints (≥ 2). A point without rotation keeps the start rotation.",
     )
@@ -637,8 +656,8 @@ class MinJerkSequenceTrajectorySpec(_TrajectorySpec):
         "path goes start → offsets[0] → offsets[1] → …; orientation is held.",
     )
     segment_duration: float = Field(gt=0, le=3600, description="Time of each segment in s (> 0).")
-    dwell: float = Field(0.0, ge=0, le=3600, description="Pause at each corner in s (≥ 0).")
-    repeat: bool = Field(False, description="Start over at the first corner after the last one.")
+    dwell: float = Field(default=0.0, ge=0, le=3600, description="Pause at each corner in s (≥ 0).")
+    repeat: bool = Field(default=False, description="Start over at the first corner after the last one.")
 
 
 class JointSineTrajectorySpec(_TrajectorySpec):
@@ -688,45 +707,46 @@ class MujocoPlantSpec(_Model):
     """The arm simulated by MuJoCo physics, with joint servos tracking the command (qpkin.sim)."""
 
     kind: Literal["mujoco"] = Field(description="mujoco: rigid-body dynamics with joint servos.")
-    servo: Literal["position", "velocity"] = Field(
-        "position",
+    servo: Literal["auto", "position", "velocity"] = Field(
+        default="auto",
         description="position: τ = kp(q_cmd − q) − kv q̇ (tracks q_next); velocity: "
-        "τ = kv(q̇_cmd − q̇) (tracks qdot).",
+        "τ = kv(q̇_cmd − q̇) (tracks qdot); auto: velocity when controller.integrate_from is "
+        "measured, position when it is reference (docs/plant.md explains why).",
     )
     kp: PerAxisPositive | None = Field(
-        None,
+        default=None,
         description="Position gain in N·m/rad (> 0), scalar or per joint; position servo only. "
         "Default: bandwidth² × the joint's inertia at q0.",
     )
     kv: PerAxisPositive | None = Field(
-        None,
+        default=None,
         description="Velocity gain in N·m·s/rad (> 0), scalar or per joint. Default: "
         "2 ζ bandwidth × inertia (position servo), bandwidth × inertia (velocity servo).",
     )
     bandwidth: float = Field(
-        200.0,
+        default=200.0,
         gt=0,
         le=1e5,
         description="Servo natural frequency ω_n in rad/s (> 0) used for the default gains.",
     )
     damping_ratio: float = Field(
-        1.0, gt=0, le=100, description="Servo damping ratio ζ (> 0) used for the default kv."
+        default=1.0, gt=0, le=100, description="Servo damping ratio ζ (> 0) used for the default kv."
     )
     velocity_feedforward: bool = Field(
-        False,
+        default=False,
         description="Position servo: also track q̇_cmd (τ = kp(q_cmd − q) + kv(q̇_cmd − q̇)).",
     )
     timestep: float = Field(
-        0.0005,
+        default=0.0005,
         gt=0,
         le=0.1,
         description="Physics timestep in s (> 0, ≤ controller.dt; round(dt/timestep) physics "
         "steps per tick).",
     )
     gravity_compensation: bool = Field(
-        True, description="Cancel gravity with a passive force (as the robot's own servo does)."
+        default=True, description="Cancel gravity with a passive force (as the robot's own servo does)."
     )
-    contacts: bool = Field(False, description="Simulate contacts (the controller ignores them).")
+    contacts: bool = Field(default=False, description="Simulate contacts (the controller ignores them).")
 
 
 PlantSpec = Annotated[IdealPlantSpec | MujocoPlantSpec, Field(discriminator="kind")]
@@ -735,34 +755,34 @@ PlantSpec = Annotated[IdealPlantSpec | MujocoPlantSpec, Field(discriminator="kin
 class RunSpec(_Model):
     """Defaults for `qpkin run` (the command line overrides them)."""
 
-    duration: float = Field(10.0, gt=0, le=86400, description="Length of the run in s (> 0).")
+    duration: float = Field(default=10.0, gt=0, le=86400, description="Length of the run in s (> 0).")
 
 
 class ServiceSpec(_Model):
     """Settings of the gRPC service (`qpkin serve`)."""
 
     target_timeout_s: float = Field(
-        0.1,
+        default=0.1,
         gt=0,
         le=3600,
         description="A target older than this (s, > 0) makes the tick stale_target.",
     )
     state_timeout_s: float = Field(
-        0.1,
+        default=0.1,
         gt=0,
         le=3600,
         description="A measured state older than this (s, > 0) makes the tick stale_state.",
     )
     telemetry_decimation: int = Field(
-        10, ge=1, le=100000, description="Publish telemetry every N ticks (N ≥ 1)."
+        default=10, ge=1, le=100000, description="Publish telemetry every N ticks (N ≥ 1)."
     )
 
 
 class QpkinConfig(_Model):
     """A qpkin task stack: the robot, the controller, its tasks and limits, and a run."""
 
-    name: str | None = Field(None, description="A short name for reports.")
-    description: str | None = Field(None, description="What this configuration does.")
+    name: str | None = Field(default=None, description="A short name for reports.")
+    description: str | None = Field(default=None, description="What this configuration does.")
     robot: RobotSpec = Field(description="The robot model and its joints.")
     controller: ControllerSpec = Field(
         default_factory=ControllerSpec, description="The control tick (dt, solver, ...)."
@@ -772,10 +792,11 @@ class QpkinConfig(_Model):
         default_factory=list, description="Limits on θ̇ (position, velocity, acceleration, ...)."
     )
     trajectory: TrajectorySpec | None = Field(
-        None, description="For `qpkin run`: a reference that drives one task over time."
+        default=None, description="For `qpkin run`: a reference that drives one task over time."
     )
     plant: PlantSpec = Field(
-        default_factory=IdealPlantSpec, description="For `qpkin run`: what executes the command."
+        default_factory=lambda: IdealPlantSpec(kind="ideal"),
+        description="For `qpkin run`: what executes the command.",
     )
     run: RunSpec = Field(default_factory=RunSpec, description="For `qpkin run`: its defaults.")
     service: ServiceSpec = Field(

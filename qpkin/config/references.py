@@ -62,7 +62,7 @@ class MinJerkSequence:
         def pose(p: Array) -> Array:
             return se3.make_pose(R, p)
 
-        points = [self.start[:3, 3]] + self.corners
+        points = [self.start[:3, 3], *self.corners]
         self._segments = [
             MinJerk(pose(points[k]), pose(points[k + 1]), self.segment_duration)
             for k in range(len(self.corners))

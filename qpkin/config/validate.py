@@ -20,9 +20,8 @@ import inspect
 import math
 import types
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Union, get_args, get_origin
 
-import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError, InvalidInput, QpkinError, UnknownFrame
@@ -149,8 +148,8 @@ def _message(err: Any, path: Path_, data: Any) -> tuple[Path_, str]:
     if typ in ("union_tag_invalid", "union_tag_not_found") and pat in _UNIONS:
         kinds = ", ".join(_UNIONS[pat])
         if typ == "union_tag_invalid":
-            return path + ("kind",), f"unknown kind {err['ctx']['tag']!r}; kinds: {kinds}"
-        return path + ("kind",), f"missing key 'kind'; kinds: {kinds}"
+            return (*path, "kind"), f"unknown kind {err['ctx']['tag']!r}; kinds: {kinds}"
+        return (*path, "kind"), f"missing key 'kind'; kinds: {kinds}"
     if typ == "extra_forbidden":
         model = model_at(path[:-1], data)
         key = path[-1]
@@ -201,7 +200,7 @@ def _count(value: Any, n: int, names: tuple[str, ...], path: Path_, what: str) -
 
 def _joint_values(value: Any, names: tuple[str, ...], path: Path_) -> list[Problem]:
     if isinstance(value, dict):
-        return [(path + (k,), _known("joint", k, names)) for k in value if k not in names]
+        return [((*path, k), _known("joint", k, names)) for k in value if k not in names]
     if isinstance(value, list) and len(value) != len(names):
         return [(path, f"expected {len(names)} values ({', '.join(names)}), got {len(value)}")]
     return []
@@ -248,43 +247,45 @@ def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
     for i, t in enumerate(cfg.tasks):
         at: Path_ = ("tasks", i)
         if t.name in first:
-            out.append((at + ("name",), f"task name {t.name!r} is already used by tasks[{first[t.name]}]"))
+            out.append(((*at, "name"), f"task name {t.name!r} is already used by tasks[{first[t.name]}]"))
         first.setdefault(t.name, i)
         for key in ("frame", "root"):
             f = getattr(t, key, None)
             if f is not None and f not in frames:
-                out.append((at + (key,), _known("frame", f, frames)))
+                out.append(((*at, key), _known("frame", f, frames)))
         if isinstance(t, m.RelativeFrameTaskSpec) and t.frame == t.root:
-            out.append((at + ("root",), "must differ from frame"))
+            out.append(((*at, "root"), "must differ from frame"))
         tj = getattr(t, "joints", None)
         if tj is not None:
             bad = [(k, j) for k, j in enumerate(tj) if j not in joints]
-            out += [(at + ("joints", k), _known("joint", j, joints)) for k, j in bad]
+            out += [((*at, "joints", k), _known("joint", j, joints)) for k, j in bad]
             dup = sorted({j for j in tj if tj.count(j) > 1})
             if dup:
-                out.append((at + ("joints",), f"joint listed twice: {', '.join(dup)}"))
+                out.append(((*at, "joints"), f"joint listed twice: {', '.join(dup)}"))
             if bad or dup:
                 continue
         axes = b.task_axes(t, robot)
         n = len(axes)
-        out += _count(t.gain, n, axes, at + ("gain",), "one gain per axis")
-        out += _count(t.weight, n, axes, at + ("weight",), "one weight per axis")
+        out += _count(t.gain, n, axes, (*at, "gain"), "one gain per axis")
+        out += _count(t.weight, n, axes, (*at, "weight"), "one weight per axis")
         if t.mask is not None:
             if all(isinstance(x, bool) for x in t.mask):
                 if len(t.mask) != n:
-                    out.append((at + ("mask",), f"expected {n} booleans ({', '.join(axes)}), got {len(t.mask)}"))
+                    out.append(
+                        ((*at, "mask"), f"expected {n} booleans ({', '.join(axes)}), got {len(t.mask)}")
+                    )
                 elif not any(t.mask):
-                    out.append((at + ("mask",), "masks out every axis"))
+                    out.append(((*at, "mask"), "masks out every axis"))
             else:
                 for k, a in enumerate(t.mask):
                     if a not in axes:
-                        out.append((at + ("mask", k), _known("axis", str(a), axes)))
+                        out.append(((*at, "mask", k), _known("axis", str(a), axes)))
         tgt = getattr(t, "target", None)
         if isinstance(tgt, m.PostureTarget):
             for key in ("q", "qdot"):
                 v = getattr(tgt, key)
                 if v is not None:
-                    out += _joint_values(v, axes, at + ("target", key))
+                    out += _joint_values(v, axes, (*at, "target", key))
     return out
 
 
@@ -294,17 +295,17 @@ def _limit_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     for i, lim in enumerate(cfg.limits):
         at: Path_ = ("limits", i)
         if isinstance(lim, m.FrameSpeedLimitSpec) and lim.frame not in robot.frames:
-            out.append((at + ("frame",), _known("frame", lim.frame, robot.frames)))
+            out.append(((*at, "frame"), _known("frame", lim.frame, robot.frames)))
         if isinstance(lim, m.JointVelocityLimitSpec):
-            out += _count(lim.v_max, n, names, at + ("v_max",), "one v_max per joint")
+            out += _count(lim.v_max, n, names, (*at, "v_max"), "one v_max per joint")
         if isinstance(lim, m.JointAccelerationLimitSpec):
-            out += _count(lim.a_max, n, names, at + ("a_max",), "one a_max per joint")
+            out += _count(lim.a_max, n, names, (*at, "a_max"), "one a_max per joint")
         if isinstance(lim, m.JointPositionLimitSpec):
             width = robot.q_max - robot.q_min
             narrow = [names[k] for k in range(n) if math.isfinite(width[k]) and width[k] <= 2 * lim.margin]
             if narrow:
                 out.append(
-                    (at + ("margin",), f"margin {lim.margin} rad leaves no range on {', '.join(narrow)}")
+                    ((*at, "margin"), f"margin {lim.margin} rad leaves no range on {', '.join(narrow)}")
                 )
     return out
 
@@ -320,12 +321,25 @@ def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     out: list[Problem] = []
     if isinstance(spec, m.JointSineTrajectorySpec):
         if not isinstance(task, m.PostureTaskSpec):
-            return [(("trajectory", "kind"), f"joint_sine drives a posture task; task {spec.task!r} is {task.kind}")]
+            return [
+                (
+                    ("trajectory", "kind"),
+                    f"joint_sine drives a posture task; task {spec.task!r} is {task.kind}",
+                )
+            ]
         axes = b.task_axes(task, robot)
         for k, j in enumerate(spec.joints):
             if j not in axes:
-                out.append((("trajectory", "joints", k), _known("joint", j, axes) + f" (of task {spec.task!r})"))
-        out += _count(spec.amplitude, len(spec.joints), tuple(spec.joints), ("trajectory", "amplitude"), "one amplitude per listed joint")
+                out.append(
+                    (("trajectory", "joints", k), _known("joint", j, axes) + f" (of task {spec.task!r})")
+                )
+        out += _count(
+            spec.amplitude,
+            len(spec.joints),
+            tuple(spec.joints),
+            ("trajectory", "amplitude"),
+            "one amplitude per listed joint",
+        )
     elif task.kind not in m.CARTESIAN_TASK_KINDS:
         out.append(
             (
@@ -343,7 +357,12 @@ def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
         ts = [pt.t for pt in spec.points]
         for k in range(1, len(ts)):
             if not ts[k] > ts[k - 1]:
-                out.append((("trajectory", "points", k, "t"), f"time {ts[k]} s is not after the previous {ts[k - 1]} s"))
+                out.append(
+                    (
+                        ("trajectory", "points", k, "t"),
+                        f"time {ts[k]} s is not after the previous {ts[k - 1]} s",
+                    )
+                )
     return out
 
 
@@ -352,13 +371,29 @@ def _plant_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     out: list[Problem] = []
     if isinstance(p, m.MujocoPlantSpec):
         if p.timestep > cfg.controller.dt:
-            out.append((("plant", "timestep"), f"{p.timestep} s is coarser than controller.dt = {cfg.controller.dt} s"))
-        if p.servo == "velocity" and p.kp is not None:
-            out.append((("plant", "kp"), "a velocity servo has no position gain; give kv only"))
+            out.append(
+                (
+                    ("plant", "timestep"),
+                    f"{p.timestep} s is coarser than controller.dt = {cfg.controller.dt} s",
+                )
+            )
+        velocity = p.servo == "velocity" or (
+            p.servo == "auto" and cfg.controller.integrate_from == "measured"
+        )
+        if velocity and p.kp is not None:
+            out.append(
+                (
+                    ("plant", "kp"),
+                    "a velocity servo has no position gain (servo auto is velocity "
+                    "with integrate_from measured); give kv only, or servo: position",
+                )
+            )
         for key in ("kp", "kv"):
             out += _count(getattr(p, key), robot.n, robot.joint_names, ("plant", key), f"one {key} per joint")
     if cfg.run.duration < cfg.controller.dt:
-        out.append((("run", "duration"), f"{cfg.run.duration} s is shorter than one tick ({cfg.controller.dt} s)"))
+        out.append(
+            (("run", "duration"), f"{cfg.run.duration} s is shorter than one tick ({cfg.controller.dt} s)")
+        )
     return out
 
 
@@ -407,8 +442,11 @@ def semantic_problems(cfg: m.QpkinConfig) -> list[Problem]:
                 if not robot.q_min[k] <= q0[k] <= robot.q_max[k]:
                     key: str | int = j if isinstance(cfg.robot.q0, dict) else k
                     problems.append(
-                        (("robot", "q0", key), f"{q0[k]} rad is outside the range of {j}: "
-                         f"[{robot.q_min[k]:.4g}, {robot.q_max[k]:.4g}] rad")
+                        (
+                            ("robot", "q0", key),
+                            f"{q0[k]} rad is outside the range of {j}: "
+                            f"[{robot.q_min[k]:.4g}, {robot.q_max[k]:.4g}] rad",
+                        )
                     )
     problems += _task_problems(cfg, robot, q0)
     problems += _limit_problems(cfg, robot)
@@ -442,7 +480,13 @@ def validate_text(text: str, source: str = "<string>", base_dir: Path | None = N
     if parsed.data is None:
         located.append(((), 1, "the document is empty; expected a mapping with robot and tasks"))
     elif not isinstance(parsed.data, dict):
-        located.append(((), parsed.line_of(()), f"expected a mapping with robot and tasks, got a {type(parsed.data).__name__}"))
+        located.append(
+            (
+                (),
+                parsed.line_of(()),
+                f"expected a mapping with robot and tasks, got a {type(parsed.data).__name__}",
+            )
+        )
     if located:
         raise ConfigError(_render(located), source)
     cfg, problems = schema_problems(parsed)
@@ -455,4 +499,3 @@ def validate_text(text: str, source: str = "<string>", base_dir: Path | None = N
         raise ConfigError(_render([(p, parsed.line_of(p), msg) for p, msg in problems]), source)
     assert cfg is not None
     return cfg
-

@@ -69,17 +69,15 @@ def _walk(loader: _Loader, node: yaml.Node, path: Path_, out: Parsed) -> None:
             key = _hashable(loader.construct_object(k_node, deep=True))
             line = k_node.start_mark.line + 1
             if key in seen:
-                out.problems.append(
-                    (path + (key,), line, f"duplicate key (first given on line {seen[key]})")
-                )
+                out.problems.append(((*path, key), line, f"duplicate key (first given on line {seen[key]})"))
                 continue
             seen[key] = line
-            out.lines[path + (key,)] = line
-            _walk(loader, v_node, path + (key,), out)
+            out.lines[(*path, key)] = line
+            _walk(loader, v_node, (*path, key), out)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            out.lines[path + (i,)] = item.start_mark.line + 1
-            _walk(loader, item, path + (i,), out)
+            out.lines[(*path, i)] = item.start_mark.line + 1
+            _walk(loader, item, (*path, i), out)
 
 
 class YamlSyntaxError(Exception):

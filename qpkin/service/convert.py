@@ -92,10 +92,12 @@ def _check_finite_bounded(arr: Array, field: str, bound: float) -> None:
 
 def array(values: Sequence[float], n: int, field: str, bound: float = MAX_ABS) -> Array:
     """A repeated double field as a finite length-``n`` vector with |x| ≤ ``bound``."""
-    if len(values) != n:
-        raise InvalidInput(field, f"expected {n} values, got {len(values)}")
-    arr = np.array(values, dtype=np.float64)
-    _check_finite_bounded(arr, field, bound)
+    vals = list(values)
+    if len(vals) != n:
+        raise InvalidInput(field, f"expected {n} values, got {len(vals)}")
+    arr = np.array(vals, dtype=np.float64)
+    if not all(-bound <= v <= bound for v in vals):  # fast path; NaN fails every comparison
+        _check_finite_bounded(arr, field, bound)
     return arr
 
 
@@ -110,29 +112,30 @@ def scalar(value: float, field: str, *, lo: float = -math.inf, hi: float = math.
 
 def vector3(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> Array:
     """A Vector3 as a finite (3,) array with |x| ≤ bound."""
-    v = np.array((msg.x, msg.y, msg.z), dtype=np.float64)
-    for i, axis in enumerate("xyz"):
-        if not math.isfinite(v[i]):
-            raise InvalidInput(f"{field}.{axis}", f"is {v[i]!r} (NaN or Inf)")
-        if abs(v[i]) > bound:
-            raise InvalidInput(
-                f"{field}.{axis}", f"|{v[i]:.6g}| exceeds the largest accepted value {bound:g}"
-            )
-    return v
+    xyz = (msg.x, msg.y, msg.z)
+    if not all(-bound <= c <= bound for c in xyz):
+        for axis, c in zip("xyz", xyz, strict=True):
+            if not math.isfinite(c):
+                raise InvalidInput(f"{field}.{axis}", f"is {c!r} (NaN or Inf)")
+            if abs(c) > bound:
+                raise InvalidInput(
+                    f"{field}.{axis}", f"|{c:.6g}| exceeds the largest accepted value {bound:g}"
+                )
+    return np.array(xyz, dtype=np.float64)
 
 
 def quaternion(msg: pb.Quaternion, field: str) -> Array:
     """A unit quaternion (w, x, y, z), checked to :data:`QUAT_TOL` and then normalised."""
-    qv = np.array((msg.w, msg.x, msg.y, msg.z), dtype=np.float64)
-    for i, c in enumerate("wxyz"):
-        if not math.isfinite(qv[i]):
-            raise InvalidInput(f"{field}.{c}", f"is {qv[i]!r} (NaN or Inf)")
-    norm = float(np.sqrt(qv @ qv))
-    if abs(norm - 1.0) > QUAT_TOL:
+    wxyz = (msg.w, msg.x, msg.y, msg.z)
+    for name, c in zip("wxyz", wxyz, strict=True):
+        if not math.isfinite(c):
+            raise InvalidInput(f"{field}.{name}", f"is {c!r} (NaN or Inf)")
+    norm = math.sqrt(math.fsum(c * c for c in wxyz))
+    if not abs(norm - 1.0) <= QUAT_TOL:
         raise InvalidInput(
             field, f"not a unit quaternion: norm {norm:.9g} (must be 1 within {QUAT_TOL:g})"
         )
-    return qv / norm
+    return np.array(wxyz, dtype=np.float64) / norm
 
 
 def quat_to_matrix(qv: Array) -> Array:

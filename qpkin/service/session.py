@@ -40,7 +40,8 @@ import enum
 import math
 import secrets
 from collections.abc import Callable
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -126,7 +127,7 @@ class TickResult:
     status: Status
     message: str = ""
     field: str = ""
-    errors: dict[str, Array] = field(default_factory=dict)
+    errors: dict[str, Array] = dataclasses.field(default_factory=dict)
     solve_time_s: float = 0.0
     active_limits: tuple[str, ...] = ()
     final: bool = False
@@ -525,9 +526,7 @@ class Session:
 
 
 def _with(r: TickResult, **changes: object) -> TickResult:
-    from dataclasses import replace
-
-    return replace(r, **changes)  # type: ignore[arg-type]
+    return dataclasses.replace(r, **changes)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------- all sessions

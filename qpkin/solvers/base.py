@@ -40,9 +40,7 @@ class Solver(Protocol):
 
 def no_solution(qp: QP, status: SolveStatus, solver: str, iterations: int = -1) -> Solution:
     """A :class:`Solution` that carries no primal point (x all NaN)."""
-    return Solution(
-        x=np.full(qp.n, np.nan), status=status, iterations=iterations, solver=solver
-    )
+    return Solution(x=np.full(qp.n, np.nan), status=status, iterations=iterations, solver=solver)
 
 
 def solved(qp: QP, x: Array, solver: str, iterations: int = -1) -> Solution:

@@ -45,9 +45,7 @@ class DAQPSolver:
 
     name = NAME
 
-    def __init__(
-        self, *, primal_tol: float = 1e-9, iter_limit: int = 1000, **settings: Any
-    ) -> None:
+    def __init__(self, *, primal_tol: float = 1e-9, iter_limit: int = 1000, **settings: Any) -> None:
         import daqp  # lazy: a missing daqp must not break `import qpkin`
 
         self._daqp: Any = daqp

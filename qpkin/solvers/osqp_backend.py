@@ -51,7 +51,7 @@ class OSQPSolver:
         *,
         eps_abs: float = 1e-9,
         eps_rel: float = 1e-9,
-        polishing: bool = True,
+        polishing: bool = False,  # OSQP 1.1 prints "Polishing not needed" on every polished solve
         max_iter: int = 10_000,
         **settings: Any,
     ) -> None:

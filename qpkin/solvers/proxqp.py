@@ -18,8 +18,9 @@ infeasibility take ~10⁴ iterations to certify. So on PRIMAL_INFEASIBLE the pro
 cold with ``primal_infeasibility_solving`` (the closest feasible problem), capped at
 ``confirm_max_iter`` iterations: if the resulting x satisfies the *original* constraints to
 ``feasibility_tol`` (checked here, not by proxsuite) it is the optimum and is returned as SOLVED;
-otherwise the problem is reported INFEASIBLE. That costs one extra cold solve on such ticks
-(≈0.1 ms on a false alarm, ≈1–3 ms on a genuinely infeasible problem).
+if it needed a real shift, or the claim is repeated, the problem is reported INFEASIBLE. That
+costs one extra cold solve on such ticks (≈0.1 ms on a false alarm, ≈1–3 ms on a genuinely
+infeasible problem).
 
 ``lb > ub`` is checked before calling proxsuite, which does not detect it and runs to its
 iteration limit (millions of inner iterations).
@@ -147,7 +148,8 @@ class ProxQPSolver:
         res = solver.results
         out = self._proxqp.QPSolverOutput
         iters = int(res.info.iter)
-        if res.info.status in (out.PROXQP_SOLVED, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
+        status = res.info.status
+        if status in (out.PROXQP_SOLVED, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
             x = np.array(res.x)
             if qp.primal_residual(x) <= self._feasibility_tol:
                 # warm-start the next tick from this (correct) solution, with normal settings
@@ -156,7 +158,12 @@ class ProxQPSolver:
                 self._qp = solver
                 return solved(qp, x, NAME, iters)
         self.reset()
-        return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
+        # Infeasible if the closest feasible problem needed a real shift, or if the claim is made
+        # again (proxsuite keeps PRIMAL_INFEASIBLE when the closest-problem solve runs out of
+        # iterations). Anything else (e.g. MAX_ITER) confirms nothing.
+        if status in (out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE, out.PROXQP_PRIMAL_INFEASIBLE):
+            return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
+        return no_solution(qp, SolveStatus.FAILED, NAME, iters)
 
     def solve(self, qp: QP) -> Solution:
         if box_infeasible(qp):

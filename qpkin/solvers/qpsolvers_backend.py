@@ -62,9 +62,7 @@ class QpsolversSolver:
         G, h = (qp.G, qp.h) if qp.n_ineq else (None, None)
         A, b = (qp.C, qp.d) if qp.n_eq else (None, None)
         try:
-            x = self._solve_qp(
-                qp.H, qp.g, G, h, A, b, qp.lb, qp.ub, solver=self._solver, **self._options
-            )
+            x = self._solve_qp(qp.H, qp.g, G, h, A, b, qp.lb, qp.ub, solver=self._solver, **self._options)
         except self._solver_error:
             return no_solution(qp, SolveStatus.FAILED, self.name)
         except self._problem_error as err:

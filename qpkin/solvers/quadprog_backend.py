@@ -11,8 +11,8 @@ no-op); the constraint buffer is preallocated per dimension set.
 quadprog needs a strictly positive-definite H and nothing is added to make it so: it raises
 ``ValueError("matrix G is not positive definite")``, reported as FAILED, and
 ``ValueError("constraints are inconsistent, no solution")``, reported as INFEASIBLE (which it also
-says for linearly dependent active constraints, and for lb > ub). Any other exception, including other ValueErrors
-such as shape mismatches, is a programming error and propagates.
+says for linearly dependent active constraints, and for lb > ub). Any other exception, including
+other ValueErrors such as shape mismatches, is a programming error and propagates.
 """
 
 from __future__ import annotations

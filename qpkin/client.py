@@ -1,0 +1,356 @@
+"""A synchronous client of the qpkin service.
+
+>>> with Client("127.0.0.1:50051", config_name="panda_circle", name="driver") as c:  # doctest: +SKIP
+...     cmd = c.tick(q)                      # the first reply holds q
+...     cmd = c.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
+...     send_to_robot(cmd.qdot)
+
+Targets use the keyword arguments of :meth:`qpkin.Controller.set_target` per task; the client
+packs them by the task kinds the server announced. A commander on the same session:
+
+>>> with Client(addr, session_id=c.session_id, role="commander") as cmdr:  # doctest: +SKIP
+...     cmdr.set_targets({"tcp": {"pose": T_d}})
+
+The Control stream is lockstep: :meth:`Client.tick` writes one request and waits for its reply.
+Internally the client runs a private grpc.aio event loop on the calling thread, so a tick costs
+no thread hand-off. A Client is not thread-safe: use one per thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import grpc
+import numpy as np
+
+from .errors import InvalidInput, QpkinError
+from .proto.qpkin.v1 import controller_pb2 as pb
+from .proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
+from .service import convert
+from .status import Status
+
+Array = convert.Array
+Targets = Mapping[str, Mapping[str, Any]]
+
+_ROLES = {"writer": pb.ROLE_WRITER, "observer": pb.ROLE_OBSERVER, "commander": pb.ROLE_COMMANDER}
+
+
+class ServiceClosed(QpkinError):
+    """The server ended the Control stream (it sent its final reply, or the call failed)."""
+
+
+@dataclass(frozen=True)
+class RemoteCommand:
+    """The reply to one tick, shaped like :class:`qpkin.Command` plus the service's fields.
+
+    ``q_next`` is empty when the server never had a valid measured q (hold where you are).
+    """
+
+    qdot: Array
+    q_next: Array
+    status: Status
+    errors: dict[str, Array]
+    active_limits: tuple[str, ...] = ()
+    solve_time_s: float = 0.0
+    message: str = ""
+    seq: int = 0
+    tick: int = 0
+    field: str = ""
+    final: bool = False
+
+    @classmethod
+    def from_proto(cls, r: pb.ControlReply) -> RemoteCommand:
+        return cls(
+            qdot=convert.as_array(r.qdot),
+            q_next=convert.as_array(r.q_next),
+            status=convert.PB_TO_STATUS.get(r.status, Status.INVALID_INPUT),
+            errors=convert.errors_from_proto(r.errors),
+            active_limits=tuple(r.active_limits),
+            solve_time_s=r.solve_time_us * 1e-6,
+            message=r.message,
+            seq=r.seq,
+            tick=r.tick,
+            field=r.field,
+            final=r.final,
+        )
+
+
+@dataclass(frozen=True)
+class SessionInfo:
+    """What OpenSession returned."""
+
+    session_id: str
+    client_id: str
+    role: str
+    robot: str
+    joint_names: tuple[str, ...]
+    dt: float
+    task_names: tuple[str, ...]
+    task_kinds: dict[str, str]
+    config_hash: str
+    q_min: Array
+    q_max: Array
+    v_max: Array
+    a_max: Array
+    target_timeout_s: float
+    state_timeout_s: float
+    telemetry_decimation: int
+    raw: pb.OpenSessionResponse = field(repr=False, compare=False, default_factory=pb.OpenSessionResponse)
+
+
+_KIND = {
+    "FrameTask": "frame",
+    "RelativeFrameTask": "frame",
+    "PositionTask": "position",
+    "OrientationTask": "orientation",
+    "PostureTask": "posture",
+}
+
+
+class Client:
+    """A session handle on a qpkin server (a context manager).
+
+    Args:
+        address: ``host:port`` of the server.
+        config_yaml: the YAML text of a new session's config, or
+        config_name: a packaged config (e.g. ``"panda_circle"``); neither: the server's default.
+        name: this client's name (shown in GetStatus and the logs).
+        role: ``"writer"`` (streams ticks), ``"commander"`` (sets targets) or ``"observer"``.
+        session_id: join this existing session instead of creating one.
+        timeout: seconds to wait for the server and for each unary call.
+
+    Raises ``grpc.RpcError`` when the server refuses (INVALID_ARGUMENT for a bad config,
+    FAILED_PRECONDITION when the session already has a writer).
+    """
+
+    def __init__(
+        self,
+        address: str,
+        config_yaml: str | None = None,
+        config_name: str | None = None,
+        *,
+        name: str = "qpkin-client",
+        role: str = "writer",
+        session_id: str | None = None,
+        timeout: float = 10.0,
+    ) -> None:
+        if role not in _ROLES:
+            raise InvalidInput("role", f"must be one of {', '.join(_ROLES)}, got {role!r}")
+        self.address = address
+        self.timeout = timeout
+        self._loop = asyncio.new_event_loop()
+        self._channel: Any = None
+        self._call: Any = None
+        self._seq = 0
+        self._closed = False
+        try:
+            self._run(self._open(config_yaml, config_name, name, role, session_id))
+        except BaseException:
+            self._shutdown_loop()
+            raise
+
+    # ------------------------------------------------------------------ plumbing
+    def _run(self, coro: Any) -> Any:
+        return self._loop.run_until_complete(coro)
+
+    async def _open(
+        self, config_yaml: str | None, config_name: str | None, name: str, role: str, session_id: str | None
+    ) -> None:
+        self._channel = grpc.aio.insecure_channel(self.address)
+        self._stub = pb_grpc.ControllerServiceStub(self._channel)
+        await asyncio.wait_for(self._channel.channel_ready(), self.timeout)
+        req = pb.OpenSessionRequest(client_name=name, role=_ROLES[role], session_id=session_id or "")  # type: ignore[arg-type]
+        if config_yaml is not None:
+            req.config_yaml = config_yaml
+        elif config_name is not None:
+            req.config_name = config_name
+        r = await self._stub.OpenSession(req, timeout=self.timeout)
+        roles = {v: k for k, v in _ROLES.items()}
+        self.info = SessionInfo(
+            session_id=r.session_id,
+            client_id=r.client_id,
+            role=roles.get(r.role, role),
+            robot=r.robot,
+            joint_names=tuple(r.joint_names),
+            dt=r.dt,
+            task_names=tuple(r.task_names),
+            task_kinds={t.name: t.kind for t in r.tasks},
+            config_hash=r.config_hash,
+            q_min=convert.as_array(r.limits.q_min),
+            q_max=convert.as_array(r.limits.q_max),
+            v_max=convert.as_array(r.limits.v_max),
+            a_max=convert.as_array(r.limits.a_max),
+            target_timeout_s=r.target_timeout_s,
+            state_timeout_s=r.state_timeout_s,
+            telemetry_decimation=r.telemetry_decimation,
+            raw=r,
+        )
+
+    @property
+    def session_id(self) -> str:
+        return self.info.session_id
+
+    @property
+    def client_id(self) -> str:
+        return self.info.client_id
+
+    def _ids(self) -> dict[str, str]:
+        return {"session_id": self.info.session_id, "client_id": self.info.client_id}
+
+    def pack_targets(self, targets: Targets) -> list[pb.TaskTarget]:
+        """``{task: set_target kwargs}`` → TaskTarget messages (kind from the session's tasks)."""
+        out = []
+        for task, kw in targets.items():
+            kind = _KIND.get(self.info.task_kinds.get(task, ""), "")
+            if not kind:
+                known = ", ".join(self.info.task_names)
+                raise InvalidInput(f"targets.{task}", f"unknown task or a task without targets; tasks: {known}")
+            out.append(convert.target_to_proto(task, kind, kw))
+        return out
+
+    # ------------------------------------------------------------------ the tick
+    async def _exchange(self, req: pb.ControlRequest) -> pb.ControlReply | None:
+        if self._call is None:
+            self._call = self._stub.Control()
+        await self._call.write(req)
+        reply = await self._call.read()
+        return None if reply is grpc.aio.EOF else reply  # type: ignore[no-any-return]
+
+    def send(self, request: pb.ControlRequest) -> pb.ControlReply:
+        """Send one raw ControlRequest (ids filled in when empty) and return the raw reply."""
+        if self._closed:
+            raise ServiceClosed("the Control stream has ended")
+        if not request.session_id:
+            request.session_id = self.info.session_id
+        if not request.client_id:
+            request.client_id = self.info.client_id
+        try:
+            reply = self._run(self._exchange(request))
+        except grpc.RpcError:
+            self._closed = True
+            raise
+        if reply is None:
+            self._closed = True
+            raise ServiceClosed("the server ended the Control stream")
+        if reply.final:
+            self._closed = True
+        return reply
+
+    def tick(
+        self,
+        q: Any,
+        qdot: Any | None = None,
+        targets: Targets | None = None,
+        *,
+        seq: int | None = None,
+        timestamp_s: float | None = None,
+    ) -> RemoteCommand:
+        """Send the measured q (rad), optionally q̇ (rad/s) and targets; return the command.
+
+        ``seq`` defaults to the previous + 1 (starting at 1); ``timestamp_s`` to
+        ``time.monotonic()``. After a reply with ``final`` set, further ticks raise
+        :class:`ServiceClosed`.
+        """
+        self._seq = self._seq + 1 if seq is None else int(seq)
+        req = pb.ControlRequest(
+            seq=self._seq,
+            timestamp_s=time.monotonic() if timestamp_s is None else timestamp_s,
+            q=np.asarray(q, dtype=np.float64).ravel().tolist(),
+        )
+        if qdot is not None:
+            req.qdot.extend(np.asarray(qdot, dtype=np.float64).ravel().tolist())
+        if targets:
+            req.targets.extend(self.pack_targets(targets))
+        return RemoteCommand.from_proto(self.send(req))
+
+    # ------------------------------------------------------------------ unary calls
+    def set_targets(self, targets: Targets | None = None, **by_task: Mapping[str, Any]) -> int:
+        """Latest-value targets (``{task: set_target kwargs}``); returns the targets version.
+
+        Raises :class:`qpkin.InvalidInput` naming the field when the server rejects them
+        (nothing is applied).
+        """
+        all_targets = dict(targets or {}, **by_task)
+        req = pb.SetTargetsRequest(targets=self.pack_targets(all_targets), **self._ids())
+        r = self._run(self._stub.SetTargets(req, timeout=self.timeout))
+        if r.status != pb.STATUS_OK:
+            msg = r.message
+            prefix = f"{r.field}: "
+            raise InvalidInput(r.field or "targets", msg[len(prefix):] if msg.startswith(prefix) else msg)
+        return int(r.targets_version)
+
+    def status(self) -> pb.GetStatusResponse:
+        """A snapshot of the session (GetStatus)."""
+        return self._run(self._stub.GetStatus(pb.GetStatusRequest(**self._ids()), timeout=self.timeout))  # type: ignore[no-any-return]
+
+    def telemetry(self, decimation: int = 0, max_frames: int | None = None) -> Iterator[pb.Telemetry]:
+        """Telemetry frames (one every ``decimation`` ticks; 0: the config's), until the stream
+        ends or ``max_frames`` frames were read."""
+        call = self._stub.WatchTelemetry(
+            pb.WatchTelemetryRequest(decimation=decimation, **self._ids())
+        )
+        count = 0
+        try:
+            while max_frames is None or count < max_frames:
+                frame = self._run(call.read())
+                if frame is grpc.aio.EOF:
+                    return
+                count += 1
+                yield frame
+        finally:
+            call.cancel()
+
+    # ------------------------------------------------------------------ closing
+    async def _close(self) -> None:
+        if self._call is not None:
+            try:
+                await self._call.done_writing()
+                while await self._call.read() is not grpc.aio.EOF:
+                    pass
+            except (grpc.RpcError, grpc.aio.UsageError, asyncio.InvalidStateError):
+                pass
+            self._call = None
+        if self._channel is not None:
+            try:
+                await self._stub.CloseSession(pb.CloseSessionRequest(**self._ids()), timeout=self.timeout)
+            except grpc.RpcError:
+                pass
+            await self._channel.close()
+            self._channel = None
+
+    def close(self) -> None:
+        """End the stream, detach from the session (CloseSession) and close the channel."""
+        if self._loop.is_closed():
+            return
+        try:
+            self._run(self._close())
+        finally:
+            self._closed = True
+            self._shutdown_loop()
+
+    def _shutdown_loop(self) -> None:
+        if self._loop.is_closed():
+            return
+        try:
+            if self._channel is not None:
+                self._loop.run_until_complete(self._channel.close())
+        finally:
+            self._loop.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # best effort; close() is the way
+        loop = getattr(self, "_loop", None)
+        if loop is not None and not loop.is_closed() and not loop.is_running():
+            try:
+                self.close()
+            except Exception:  # noqa: BLE001 - never raise from a finaliser
+                pass

@@ -1,0 +1,11 @@
+"""The qpkin controller as a gRPC service (``qpkin serve``).
+
+- :mod:`.session`: sessions, the writer lease, the watchdog, the tick (pure logic);
+- :mod:`.convert`: protobuf ↔ numpy and the validation of client input;
+- :mod:`.server`: the grpc.aio server, health, reflection, shutdown;
+- :mod:`.metrics`, :mod:`.logs`: Prometheus metrics, structured rate-limited logs;
+- :mod:`.commands`: ``serve`` and ``health``;
+- :mod:`.configs`: the hook to ``qpkin.config``.
+
+The client is :class:`qpkin.client.Client`. See docs/service.md.
+"""

@@ -1,0 +1,475 @@
+"""The gRPC server (grpc.aio): the ControllerService, health, reflection, metrics, shutdown.
+
+Everything runs on one asyncio loop; a tick runs inline (the solve is a few hundred µs and a
+thread hop would cost as much). Configs are loaded and controllers built in a worker thread,
+so opening a session does not stall the other sessions' ticks.
+
+Each Control stream has a reader task that moves requests into a queue; the handler takes them
+one by one and writes one reply per request. On shutdown every handler is sent a sentinel
+through its queue, answers with a final hold (``final = true``) and returns, so the stream ends
+with status OK.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from pathlib import Path
+from typing import Any, NoReturn
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+from ..errors import ConfigError, InvalidInput, QpkinError
+from ..proto.qpkin.v1 import controller_pb2 as pb
+from ..proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
+from ..status import Status
+from . import convert
+from .configs import SessionConfig, load_session_config, packaged_names
+from .logs import EventLog
+from .metrics import Metrics
+from .session import (
+    Client,
+    ControlStream,
+    Registry,
+    Role,
+    ServiceError,
+    Session,
+    TickResult,
+)
+
+SERVICE_NAME: str = pb.DESCRIPTOR.services_by_name["ControllerService"].full_name
+#: Requests a client may pipeline before the reader stops reading (gRPC flow control then
+#: pushes back).
+MAX_PIPELINE = 64
+#: Period of the lease / idle-client sweep (s).
+SWEEP_PERIOD_S = 0.05
+
+_ROLE_FROM_PB = {
+    pb.ROLE_UNSPECIFIED: Role.WRITER,
+    pb.ROLE_WRITER: Role.WRITER,
+    pb.ROLE_OBSERVER: Role.OBSERVER,
+    pb.ROLE_COMMANDER: Role.COMMANDER,
+}
+ROLE_TO_PB = {Role.WRITER: pb.ROLE_WRITER, Role.OBSERVER: pb.ROLE_OBSERVER, Role.COMMANDER: pb.ROLE_COMMANDER}
+
+
+class InvalidArgument(ServiceError):
+    """A malformed request that is not tick input (config, ids, role)."""
+
+    code = "INVALID_ARGUMENT"
+
+
+class Unavailable(ServiceError):
+    """The server is shutting down."""
+
+    code = "UNAVAILABLE"
+
+
+_EOF = object()
+_SHUTDOWN = object()
+
+
+class ControllerService(pb_grpc.ControllerServiceServicer):
+    """The qpkin.v1.ControllerService on top of a :class:`Registry`."""
+
+    def __init__(
+        self,
+        metrics: Metrics,
+        log: EventLog,
+        default_config: Path | None = None,
+        registry: Registry | None = None,
+    ) -> None:
+        self.metrics = metrics
+        self.log = log
+        self.default_config = default_config
+        self.registry = registry or Registry()
+        self.closing = False
+        self._inboxes: set[asyncio.Queue[object]] = set()
+        self._telemetry: dict[tuple[str, str], set[asyncio.Queue[pb.Telemetry | None]]] = {}
+        self._handlers_done = asyncio.Event()
+        self._active_handlers = 0
+
+    # ------------------------------------------------------------------ helpers
+    async def _abort(self, context: Any, method: str, exc: ServiceError) -> NoReturn:
+        self.metrics.rpc_errors.labels(method, exc.code).inc()
+        self.log.warning(f"rpc_error:{method}:{exc.code}", "rpc_error", method=method, code=exc.code, detail=str(exc))
+        await context.abort(getattr(grpc.StatusCode, exc.code), str(exc))
+        raise AssertionError("context.abort returned")  # pragma: no cover - abort raises
+
+    def _resolve(self, session_id: str, client_id: str, now: float) -> tuple[Session, Client]:
+        if not session_id or not client_id:
+            raise InvalidArgument("session_id and client_id are required (from OpenSession)")
+        session = self.registry.get(session_id)
+        return session, session.client(client_id, now)
+
+    def _load(self, request: pb.OpenSessionRequest) -> SessionConfig:
+        which = request.WhichOneof("config")
+        if which == "config_yaml":
+            return load_session_config(yaml_text=request.config_yaml)
+        if which == "config_name":
+            return load_session_config(name=request.config_name)
+        if self.default_config is None:
+            raise ConfigError(
+                [
+                    "no config given and the server has no default (serve --config FILE); "
+                    f"send config_yaml or one of the packaged names: {', '.join(packaged_names())}"
+                ]
+            )
+        return load_session_config(path=self.default_config)
+
+    def _update_gauges(self) -> None:
+        self.metrics.sessions.set(len(self.registry.sessions))
+        counts = dict.fromkeys(Role, 0)
+        for s in self.registry.sessions.values():
+            for c in s.clients.values():
+                counts[c.role] += 1
+        for role, k in counts.items():
+            self.metrics.clients.labels(role.value).set(k)
+
+    def _session_info(self, session: Session, client: Client) -> pb.OpenSessionResponse:
+        ctrl = session.ctrl
+        robot = ctrl.robot
+        out = pb.OpenSessionResponse(
+            session_id=session.session_id,
+            client_id=client.client_id,
+            role=ROLE_TO_PB[client.role],
+            robot=robot.name,
+            dt=ctrl.dt,
+            config_hash=session.config.config_hash,
+            target_timeout_s=session.settings.target_timeout_s,
+            state_timeout_s=session.settings.state_timeout_s,
+            telemetry_decimation=session.settings.telemetry_decimation,
+        )
+        out.joint_names.extend(robot.joint_names)
+        out.task_names.extend(ctrl.tasks)
+        for t in ctrl.tasks.values():
+            out.tasks.add(name=t.name, kind=type(t).__name__, priority=t.priority, axes=list(t.axes))
+        lim = out.limits
+        lim.q_min.extend(robot.q_min.tolist())
+        lim.q_max.extend(robot.q_max.tolist())
+        v_max = robot.v_max.copy()
+        for limit in ctrl.limits:
+            vm = getattr(limit, "v_max", None)
+            if limit.name == "joint_velocity" and vm is not None and len(vm) == robot.n:
+                v_max = v_max.clip(max=vm)
+        lim.v_max.extend(v_max.tolist())
+        if session.a_max is not None:
+            lim.a_max.extend(session.a_max.tolist())
+        return out
+
+    # ------------------------------------------------------------------ OpenSession
+    async def OpenSession(self, request: pb.OpenSessionRequest, context: Any) -> pb.OpenSessionResponse:
+        try:
+            if self.closing:
+                raise Unavailable("the server is shutting down")
+            role = _ROLE_FROM_PB.get(request.role)
+            if role is None:
+                raise InvalidArgument(f"role: unknown Role value {request.role}")
+            if request.session_id:
+                if request.WhichOneof("config") is not None:
+                    raise InvalidArgument("give a session_id to join or a config to create, not both")
+                session = self.registry.get(request.session_id)
+            else:
+                try:
+                    cfg = await asyncio.to_thread(self._load, request)
+                    ctrl = await asyncio.to_thread(cfg.build)
+                except ConfigError as exc:
+                    head = f"{exc.source}: " if exc.source else ""
+                    raise InvalidArgument(head + "invalid config\n" + "\n".join(exc.problems)) from None
+                except QpkinError as exc:
+                    raise InvalidArgument(f"invalid config: {exc}") from None
+                session = self.registry.create(cfg, ctrl, time.monotonic())
+                self.log.info("session_created", session=session.session_id, source=cfg.source,
+                              config_hash=cfg.config_hash)
+            client = session.attach(request.client_name, role, time.monotonic())
+        except ServiceError as exc:
+            await self._abort(context, "OpenSession", exc)
+        self.log.info("client_attached", session=session.session_id, client=client.name,
+                      client_id=client.client_id, role=role.value)
+        self._update_gauges()
+        return self._session_info(session, client)
+
+    # ------------------------------------------------------------------ Control
+    async def _read_into(self, context: Any, inbox: asyncio.Queue[object]) -> None:
+        try:
+            while True:
+                req = await context.read()
+                if req is grpc.aio.EOF:
+                    break
+                inbox.put_nowait(req)
+                while inbox.qsize() > MAX_PIPELINE and not self.closing:
+                    await asyncio.sleep(0.001)
+        finally:
+            inbox.put_nowait(_EOF)
+
+    def _bind(self, req: pb.ControlRequest, now: float) -> tuple[Session, ControlStream]:
+        if not req.session_id or not req.client_id:
+            raise InvalidArgument(
+                "the first ControlRequest of a stream must carry session_id and client_id"
+            )
+        session = self.registry.get(req.session_id)
+        stream = session.open_stream(req.client_id, now)
+        session.client(req.client_id).streams += 1
+        self.log.info("stream_opened", session=session.session_id, client_id=req.client_id)
+        return session, stream
+
+    async def Control(self, request_iterator: Any, context: Any) -> None:
+        inbox: asyncio.Queue[object] = asyncio.Queue()
+        reader = asyncio.create_task(self._read_into(context, inbox))
+        self._inboxes.add(inbox)
+        self._active_handlers += 1
+        self._handlers_done.clear()
+        session: Session | None = None
+        stream: ControlStream | None = None
+        try:
+            if self.closing:
+                raise Unavailable("the server is shutting down")
+            while True:
+                item = await inbox.get()
+                if item is _EOF:
+                    return
+                if item is _SHUTDOWN:
+                    if session is not None and stream is not None and not stream.closed:
+                        final = session.final_hold(stream, "server shutting down: hold")
+                        await context.write(convert.control_reply(final))
+                    return
+                t0 = time.perf_counter()
+                now = time.monotonic()
+                req: pb.ControlRequest = item  # type: ignore[assignment]
+                if session is None or stream is None:
+                    session, stream = self._bind(req, now)
+                inp = convert.parse_control(req, session.ctrl)
+                if inp.error is None and (
+                    (req.session_id and req.session_id != session.session_id)
+                    or (req.client_id and req.client_id != stream.client_id)
+                ):
+                    fld = "session_id" if req.session_id != session.session_id else "client_id"
+                    inp = convert.ControlInput(
+                        inp.seq, 0.0, inp.q, None, (),
+                        InvalidInput(fld, "differs from the first message of this stream"),
+                    )
+                result = session.tick(stream, inp, now)
+                await context.write(convert.control_reply(result))
+                self._observe(session, result, time.perf_counter() - t0)
+        except ServiceError as exc:
+            await self._abort(context, "Control", exc)
+        finally:
+            self._inboxes.discard(inbox)
+            reader.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await reader
+            if session is not None and stream is not None:
+                session.close_stream(stream)
+                c = session.clients.get(stream.client_id)
+                if c is not None:
+                    c.streams = max(0, c.streams - 1)
+                self.log.info("stream_closed", session=session.session_id, client_id=stream.client_id)
+            self._active_handlers -= 1
+            if self._active_handlers == 0:
+                self._handlers_done.set()
+
+    def _observe(self, session: Session, r: TickResult, tick_s: float) -> None:
+        solved = r.status in (Status.OK, Status.CONSTRAINED, Status.NEAR_SINGULAR, Status.FALLBACK) and r.solve_time_s > 0
+        self.metrics.observe_tick(r.status, tick_s, r.solve_time_s if solved else None)
+        sid = session.session_id
+        if r.status is Status.INVALID_INPUT:
+            self.metrics.rejected_input(r.field)
+            self.log.warning(f"invalid_input:{sid}", "invalid_input", session=sid, seq=r.seq,
+                             field=r.field, detail=r.message)
+        elif r.trip:
+            self.metrics.trip(r.watchdog)
+            self.log.warning(f"{r.watchdog}:{sid}", r.watchdog, session=sid, seq=r.seq, detail=r.message)
+        elif r.status is Status.FALLBACK:
+            self.log.warning(f"fallback:{sid}", "fallback", session=sid, seq=r.seq, detail=r.message)
+
+    # ------------------------------------------------------------------ SetTargets
+    async def SetTargets(self, request: pb.SetTargetsRequest, context: Any) -> pb.SetTargetsResponse:
+        now = time.monotonic()
+        try:
+            session, _client = self._resolve(request.session_id, request.client_id, now)
+            try:
+                updates = convert.parse_targets(request.targets, session.ctrl)
+                version = session.set_targets(request.client_id, updates, now)
+            except ServiceError:
+                raise
+            except QpkinError as exc:  # InvalidInput, UnknownTask: bad targets, not a fault
+                fld = exc.field if isinstance(exc, InvalidInput) else "targets"
+                self.metrics.rejected_input(fld)
+                self.log.warning(f"invalid_targets:{session.session_id}", "invalid_input",
+                                 session=session.session_id, field=fld, detail=str(exc))
+                return pb.SetTargetsResponse(
+                    status=pb.STATUS_INVALID_INPUT, message=str(exc), field=fld,
+                    targets_version=session.targets_version,
+                )
+        except ServiceError as exc:
+            await self._abort(context, "SetTargets", exc)
+        return pb.SetTargetsResponse(status=pb.STATUS_OK, targets_version=version)
+
+    # ------------------------------------------------------------------ GetStatus
+    async def GetStatus(self, request: pb.GetStatusRequest, context: Any) -> pb.GetStatusResponse:
+        now = time.monotonic()
+        try:
+            session, _ = self._resolve(request.session_id, request.client_id, now)
+        except ServiceError as exc:
+            await self._abort(context, "GetStatus", exc)
+        return convert.status_response(session.snapshot(now), ROLE_TO_PB)
+
+    # ------------------------------------------------------------------ CloseSession
+    async def CloseSession(self, request: pb.CloseSessionRequest, context: Any) -> pb.CloseSessionResponse:
+        now = time.monotonic()
+        try:
+            self._resolve(request.session_id, request.client_id, now)
+            ended = self.registry.detach(request.session_id, request.client_id)
+        except ServiceError as exc:
+            await self._abort(context, "CloseSession", exc)
+        for q in self._telemetry.pop((request.session_id, request.client_id), set()):
+            q.put_nowait(None)
+        self.log.info("client_detached", session=request.session_id, client_id=request.client_id,
+                      session_ended=ended)
+        if ended:
+            self.log.limiter.forget(f":{request.session_id}")
+        self._update_gauges()
+        return pb.CloseSessionResponse(session_ended=ended)
+
+    # ------------------------------------------------------------------ WatchTelemetry
+    async def WatchTelemetry(self, request: pb.WatchTelemetryRequest, context: Any) -> None:
+        now = time.monotonic()
+        try:
+            if self.closing:
+                raise Unavailable("the server is shutting down")
+            session, client = self._resolve(request.session_id, request.client_id, now)
+        except ServiceError as exc:
+            await self._abort(context, "WatchTelemetry", exc)
+        queue: asyncio.Queue[pb.Telemetry | None] = asyncio.Queue(maxsize=16)
+
+        def sink(r: TickResult, s: Session) -> None:
+            frame = convert.telemetry(r, s, time.monotonic())
+            if queue.full():  # latest value wins: drop the oldest frame
+                queue.get_nowait()
+            queue.put_nowait(frame)
+
+        key = session.subscribe(sink, request.decimation)
+        ident = (session.session_id, client.client_id)
+        self._telemetry.setdefault(ident, set()).add(queue)
+        client.streams += 1
+        try:
+            while True:
+                frame = await queue.get()
+                if frame is None:
+                    return
+                await context.write(frame)
+                client.last_seen = time.monotonic()
+        finally:
+            session.unsubscribe(key)
+            self._telemetry.get(ident, set()).discard(queue)
+            client.streams = max(0, client.streams - 1)
+
+    # ------------------------------------------------------------------ lifecycle
+    def sweep(self, now: float) -> None:
+        """Expire leases, detach idle clients, refresh the gauges."""
+        detached, expired = self.registry.sweep(now)
+        for sid in expired:
+            self.metrics.trip("lease_expired")
+            self.log.warning(f"lease_expired:{sid}", "lease_expired", session=sid)
+        for sid, cid in detached:
+            self.log.info("client_expired", session=sid, client_id=cid)
+        self._update_gauges()
+
+    async def shutdown(self, timeout: float) -> None:
+        """Send every open stream its final reply and wait (≤ timeout s) for the handlers."""
+        self.closing = True
+        for inbox in list(self._inboxes):
+            inbox.put_nowait(_SHUTDOWN)
+        for queues in self._telemetry.values():
+            for q in queues:
+                if q.full():
+                    q.get_nowait()
+                q.put_nowait(None)
+        if self._active_handlers:
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._handlers_done.wait(), timeout)
+
+
+class Server:
+    """A serving process: gRPC (service, health, reflection) and the metrics endpoint.
+
+    Args:
+        host: interface to bind (both gRPC and metrics).
+        port: gRPC port (0: any free port; see :attr:`port` after :meth:`start`).
+        metrics_port: HTTP port of ``/metrics`` (0: any free port; negative: no endpoint).
+        config: the default config (a YAML file) for sessions that name none; validated at
+            start (a bad file raises :class:`qpkin.ConfigError`).
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 50051,
+        metrics_port: int = 9100,
+        config: Path | None = None,
+        log: EventLog | None = None,
+    ) -> None:
+        import logging
+
+        self.host = host
+        self.requested_port = port
+        self.requested_metrics_port = metrics_port
+        self.config = config
+        self.log = log or EventLog(logging.getLogger("qpkin.service"))
+        self.metrics = Metrics()
+        self.port = 0
+        self.metrics_port: int | None = None
+        self.health = health.aio.HealthServicer()
+        self.service: ControllerService | None = None
+        self._grpc: Any = None
+        self._sweeper: asyncio.Task[None] | None = None
+
+    async def start(self) -> None:
+        """Validate the default config, bind, start serving, mark health SERVING."""
+        if self.config is not None:
+            cfg = await asyncio.to_thread(load_session_config, path=self.config)
+            await asyncio.to_thread(cfg.build)
+        self.service = ControllerService(self.metrics, self.log, self.config)
+        server = grpc.aio.server(options=[("grpc.so_reuseport", 0)])
+        pb_grpc.add_ControllerServiceServicer_to_server(self.service, server)
+        health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
+        reflection.enable_server_reflection(
+            (SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server
+        )
+        self.port = server.add_insecure_port(f"{self.host}:{self.requested_port}")
+        if self.port == 0:
+            raise OSError(f"cannot bind {self.host}:{self.requested_port}")
+        await server.start()
+        self._grpc = server
+        if self.requested_metrics_port >= 0:
+            self.metrics_port = await asyncio.to_thread(
+                self.metrics.serve, self.host, self.requested_metrics_port
+            )
+        for name in ("", SERVICE_NAME):
+            await self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
+        self._sweeper = asyncio.create_task(self._sweep_forever())
+        self.log.info("serving", host=self.host, port=self.port, metrics_port=self.metrics_port,
+                      config=str(self.config) if self.config else None)
+
+    async def _sweep_forever(self) -> None:
+        while True:
+            await asyncio.sleep(SWEEP_PERIOD_S)
+            if self.service is not None:
+                self.service.sweep(time.monotonic())
+
+    async def stop(self, grace: float = 2.0) -> None:
+        """Health NOT_SERVING, final hold on every open stream, then stop (≤ grace s)."""
+        await self.health.enter_graceful_shutdown()
+        if self._sweeper is not None:
+            self._sweeper.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._sweeper
+        if self.service is not None:
+            await self.service.shutdown(grace)
+        if self._grpc is not None:
+            await self._grpc.stop(grace)
+        self.metrics.stop()
+        self.log.info("stopped")

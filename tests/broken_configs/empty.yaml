@@ -1,0 +1,1 @@
+# fault: the document is empty (only this comment)

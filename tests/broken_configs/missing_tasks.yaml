@@ -1,0 +1,5 @@
+# fault: the task list is missing
+robot:
+  builtin: panda
+controller:
+  dt: 0.002

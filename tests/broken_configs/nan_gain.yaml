@@ -1,0 +1,8 @@
+# fault: a NaN gain
+robot:
+  builtin: panda
+tasks:
+  - name: tcp
+    kind: frame
+    frame: tcp
+    gain: .nan

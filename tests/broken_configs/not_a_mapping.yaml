@@ -1,0 +1,2 @@
+# fault: the document is a list, not a mapping
+- robot: panda

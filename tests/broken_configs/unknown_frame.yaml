@@ -1,0 +1,7 @@
+# fault: an unknown frame
+robot:
+  builtin: panda
+tasks:
+  - name: tcp
+    kind: frame
+    frame: gripper

@@ -156,12 +156,12 @@ def format_report(report: dict[str, Any]) -> str:
            f"{report['n_configs']} q): " + "; ".join(parts)
 
 
-def resolve(name: str) -> RobotFiles:
-    """A builtin robot name, or ``chain<n>`` (generated into a temp dir)."""
+def resolve(name: str, directory: Path | None = None) -> RobotFiles:
+    """A builtin robot name, or ``chain<n>`` (generated into ``directory``, default a temp dir)."""
     if name.startswith("chain"):
         from benchmarks import chain
 
-        return chain.write(int(name[len("chain"):]))
+        return chain.write(int(name[len("chain"):]), directory)
     return builtin_files(name)
 
 
@@ -171,7 +171,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--configs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    ok, reports = check([resolve(r) for r in args.robots], n_configs=args.configs, seed=args.seed)
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="qpkin-chain-") as tmp:
+        robots = [resolve(r, Path(tmp)) for r in args.robots]
+        ok, reports = check(robots, n_configs=args.configs, seed=args.seed)
     for report in reports:
         print(format_report(report))
     print("fk_check: all libraries agree" if ok else "fk_check: DISAGREEMENT (benchmark refused)")

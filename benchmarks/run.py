@@ -124,7 +124,12 @@ def run_variants(scenario: Scenario, variants: Sequence[Variant], warmup: int,
             results[v.label] = {"label": v.label, "library": v.library, "skipped": "not installed"}
             continue
         adapter = v.make()
-        adapter.setup(scenario.robot, scenario)
+        try:
+            adapter.setup(scenario.robot, scenario)
+        except Exception as exc:  # a peer that cannot state the problem: reported, not fatal
+            results[v.label] = {"label": v.label, "library": v.library,
+                                "skipped": f"setup failed: {type(exc).__name__}: {exc}"}
+            continue
         active.append((v, adapter))
     times: dict[str, list[int]] = {v.label: [] for v, _ in active}
     splits: dict[str, list[tuple[dict[str, float], int]]] = {v.label: [] for v, _ in active}
@@ -354,18 +359,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run_scaling(args: argparse.Namespace, ticks: int, warmup: int) -> dict[str, Any]:
+    import tempfile
+
     from benchmarks import chain
 
     cases = []
     t0 = time.perf_counter()
-    for n_joints in args.scaling_joints:
-        robot = chain.write(n_joints)
-        for n_tasks in args.scaling_tasks:
-            scenario = scenarios.scaling(n_joints, n_tasks, ticks, warmup, robot=robot)
-            print(f"[{scenario.name}] {ticks} ticks, warm-up {warmup}", flush=True)
-            result = run_scenario(scenario, variants_for("scaling"), warmup, args.block)
-            _print(result)
-            cases.append(result)
+    with tempfile.TemporaryDirectory(prefix="qpkin-chain-") as tmp:
+        cases = _scaling_cases(args, ticks, warmup, Path(tmp), chain)
     return {
         "scenario": "scaling",
         "title": "scaling: chain of 7/14/28/56 panda-like joints × 1/3/6 frame tasks + posture",
@@ -375,6 +376,21 @@ def _run_scaling(args: argparse.Namespace, ticks: int, warmup: int) -> dict[str,
         "cases": cases,
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _scaling_cases(args: argparse.Namespace, ticks: int, warmup: int, tmp: Path, chain: Any
+                   ) -> list[dict[str, Any]]:
+    """One run_scenario per (chain size, number of frame tasks); models written into tmp."""
+    cases = []
+    for n_joints in args.scaling_joints:
+        robot = chain.write(n_joints, tmp)
+        for n_tasks in args.scaling_tasks:
+            scenario = scenarios.scaling(n_joints, n_tasks, ticks, warmup, robot=robot)
+            print(f"[{scenario.name}] {ticks} ticks, warm-up {warmup}", flush=True)
+            result = run_scenario(scenario, variants_for("scaling"), warmup, args.block)
+            _print(result)
+            cases.append(result)
+    return cases
 
 
 if __name__ == "__main__":

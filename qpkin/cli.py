@@ -49,11 +49,10 @@ def _console(stderr: bool = False) -> Console:
 
 
 def _fail_config(exc: ConfigError) -> None:
-    err = _console(stderr=True)
-    head = f"{exc.source}: " if exc.source else ""
-    err.print(f"[bold red]invalid configuration[/] {head}{len(exc.problems)} problem(s)", highlight=False)
-    for p in exc.problems:
-        err.print(f"  {p}", markup=False, highlight=False)
+    head = f" {exc.source}:" if exc.source else ""
+    lines = [f"invalid configuration{head} {len(exc.problems)} problem(s)"]
+    lines += [f"  {p}" for p in exc.problems]
+    sys.stderr.write("\n".join(lines) + "\n")
 
 
 def _resolve_config(config: Path | None) -> Path:

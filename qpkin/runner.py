@@ -273,7 +273,10 @@ def run(
         failure = f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - wall0
     if progress is not None:
-        progress(log.ticks, n_ticks)
+        try:
+            progress(log.ticks, n_ticks)
+        except KeyboardInterrupt:
+            interrupted = True
     result = RunResult(
         config=cfg,
         plant=pspec.kind,

@@ -61,11 +61,12 @@ def test_fk_check_builtin(robot: str, lib: str) -> None:
 
 @pytest.mark.parametrize("n_joints", [7, 14])
 def test_fk_check_chain(n_joints: int, tmp_path: Path) -> None:
-    for lib in PEERS:
-        pytest.importorskip(PEER_MODULE[lib])
+    present = {lib for lib in PEERS if fk_check.installed(lib)}
+    if not present:
+        pytest.skip("no peer installed")
     report = fk_check.check_robot(chain.write(n_joints, tmp_path), n_configs=5)
     assert report["ok"], fk_check.format_report(report)
-    assert set(report["libraries"]) == set(PEERS)
+    assert set(report["libraries"]) == present
 
 
 def test_chain7_is_the_panda(tmp_path: Path) -> None:

@@ -305,8 +305,8 @@ class ControllerSpec(_Model):
         default=1e-6,
         ge=0,
         le=1e3,
-        description="Regularisation λ ≥ 0 added to every level's Hessian (λ‖θ̇‖², "
-        "(rad/s)⁻² relative to the task cost); 1e-6 keeps redundant levels well posed.",
+        description="Regularisation λ (0 to 1e3, dimensionless): every level adds λ‖θ̇‖² "
+        "(θ̇ in rad/s) to its cost; 1e-6 keeps redundant levels well posed.",
     )
     integrate_from: Literal["measured", "reference"] = Field(
         default="measured",

@@ -189,7 +189,8 @@ def schema_problems(parsed: Parsed) -> tuple[m.QpkinConfig | None, list[Problem]
 def _known(kind: str, name: str, known: tuple[str, ...]) -> str:
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
     hint = f"; did you mean {close[0]!r}?" if close else ";"
-    return f"unknown {kind} {name!r}{hint} {kind}s: {', '.join(known)}"
+    plural = "axes" if kind == "axis" else kind + "s"
+    return f"unknown {kind} {name!r}{hint} {plural}: {', '.join(known)}"
 
 
 def _count(value: Any, n: int, names: tuple[str, ...], path: Path_, what: str) -> list[Problem]:

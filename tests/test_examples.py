@@ -1,0 +1,72 @@
+"""Smoke tests: every example runs headless in seconds and prints its key line."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+# example -> a line (regex) its output must contain
+KEY_LINES = {
+    "redundant_nullspace.py": r"^tcp drift: [0-9.e+-]+ µm$",
+    "moving_target_feedforward.py": r"^feedforward reduces the error \d+x$",
+    "rrmc_drift.py": r"^open-loop drift after 5 revolutions: [0-9.]+ mm; closed loop: [0-9.]+ mm$",
+    "position_only_robot.py": r"^integrate_from=reference: tcp RMS +[0-9.]+ mm",
+    "strict_vs_weighted.py": r"^strict \(tcp level 0, posture level 1\): tcp +[0-9.]+ mm",
+}
+
+
+def _run(name: str) -> str:
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
+    env.pop("DISPLAY", None)
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / name)], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_the_five_examples_of_the_issue_exist() -> None:
+    assert set(KEY_LINES) <= {p.name for p in EXAMPLES.glob("*.py")}
+
+
+@pytest.mark.parametrize("name", sorted(KEY_LINES))
+def test_example_runs_and_prints_its_key_line(name: str) -> None:
+    out = _run(name)
+    assert re.search(KEY_LINES[name], out, re.MULTILINE), out
+
+
+def _number(out: str, pattern: str) -> float:
+    m = re.search(pattern, out, re.MULTILINE)
+    assert m, out
+    return float(m.group(1))
+
+
+def test_the_examples_show_what_they_claim() -> None:
+    out = _run("moving_target_feedforward.py")
+    with_ff = _number(out, r"^with feedforward: +RMS +([0-9.]+) mm")
+    without = _number(out, r"^without feedforward: +RMS +([0-9.]+) mm")
+    assert with_ff < 0.1 < 10.0 < without  # about v/K = 12 mm without
+
+    out = _run("rrmc_drift.py")
+    assert (
+        _number(out, r"closed loop: ([0-9.]+) mm")
+        < 1.0
+        < _number(out, r"drift after 5 revolutions: ([0-9.]+)")
+    )
+
+    out = _run("strict_vs_weighted.py")
+    assert _number(out, r"^strict .*: tcp +([0-9.]+) mm") < 1e-3
+    assert _number(out, r"^weighted, one level, posture weight 1 +: tcp +([0-9.]+) mm") > 10.0
+
+    out = _run("position_only_robot.py")
+    ref = _number(out, r"^integrate_from=reference: tcp RMS +([0-9.]+) mm")
+    meas = _number(out, r"^integrate_from=measured: +tcp RMS +([0-9.]+) mm")
+    assert ref < 1.0 and meas > 10 * ref

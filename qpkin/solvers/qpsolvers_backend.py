@@ -40,6 +40,15 @@ def solver_names() -> list[str]:
     return list(qpsolvers.available_solvers)
 
 
+#: Accuracy settings applied unless the caller overrides them: the controller checks feasibility
+#: of every answer, but only the backend can make it optimal. ProxQP in particular stops on
+#: primal/dual residuals alone unless asked to close the duality gap too.
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "check_duality_gap": True},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000},
+}
+
+
 class QpsolversSolver:
     """``qpsolvers.solve_qp`` with a fixed ``solver=``; see the module docstring."""
 
@@ -48,7 +57,7 @@ class QpsolversSolver:
 
         self.name = PREFIX + solver
         self._solver = solver
-        self._options = options
+        self._options = {**DEFAULT_OPTIONS.get(solver, {}), **options}
         self._solve_qp: Any = qpsolvers.solve_qp
         self._solver_error: Any = qpsolvers.SolverError
         self._problem_error: Any = qpsolvers.ProblemError

@@ -1,0 +1,654 @@
+"""The compiled kernels (qpkin.kernels) and the buffered tick compute what the numpy code did.
+
+Three layers:
+
+1. each kernel against the numpy / LAPACK / qpkin.se3 formula it replaced, at seeded random
+   inputs (tolerances in ``TOL``);
+2. the controller's tick against a frozen copy of the pre-optimisation tick (``_reference_step``
+   below: se3 + numpy + LAPACK ``dposv``, the backend when the unconstrained minimiser is
+   infeasible), on the same inputs, over a few thousand ticks of the panda circle with limits
+   active and not, body and space error, world and body feedforward, masks and both integration
+   modes;
+3. the controller's buffered tick against the generic public path (``Task.rows`` →
+   ``stack_levels`` → ``combine`` → ``solve_levels``) over every supported combination of task
+   kinds, limit sets and levels.
+
+Plus: ``import qpkin`` imports no numba, and the kernels run as plain Python (QPKIN_NO_NUMBA=1)
+with the same results.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+from scipy.spatial.transform import Rotation
+
+import qpkin
+from qpkin import kernels, limits, se3, tasks
+from qpkin.hierarchy import HierarchyResult, solve_levels, stack_levels
+from qpkin.limits import TickState, combine
+from qpkin.qp import ACTIVE_TOL, QP
+from qpkin.solvers import make
+
+Array = NDArray[np.float64]
+
+#: Tolerances (absolute, in the unit of the compared quantity) of each comparison.
+TOL = {
+    "se3_log": 1e-13,  # rad, m: one closed form, summed in another order
+    "rows": 1e-13,  # task rows e, A, b (m, rad, m/s)
+    "boxes": 1e-12,  # rad/s (the position boxes divide by Δt = 2 ms)
+    "normal_equations": 1e-13,
+    "solve": 1e-12,  # θ̇ of an unconstrained solve (rad/s)
+    "command": 1e-12,  # the bar of the optimisation: θ̇ (rad/s), q_next (rad), errors
+}
+
+
+def qdot_tol(H: Array, qdot: Array) -> float:
+    """Tolerance on θ̇ against the reference: 1e-12, or what one ulp of H can move θ̇ by.
+
+    θ̇ = −H⁻¹g moves by up to κ(H)·ε·‖θ̇‖ when H changes by one rounding (ε = 2.2e-16). With the
+    posture weight 1e-2 entering H squared, κ(H) ≈ 3e4 on the panda circle, so that floor is
+    ≈ 3e-12: a different summation order in H (BLAS vs the kernel) alone moves the *exact*
+    minimiser by up to 1e-12 (measured, 40-digit solves). Both implementations are within 8e-13
+    of the exact minimiser of their own H, g.
+    """
+    eps = np.finfo(np.float64).eps
+    return max(TOL["command"], eps * float(np.linalg.cond(H)) * max(1.0, float(np.abs(qdot).max())))
+
+
+# =============================================================================== helpers
+def _random_pose(rng: np.random.Generator, angle: float | None = None) -> Array:
+    T = np.eye(4)
+    if angle is None:
+        T[:3, :3] = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+    else:
+        axis = rng.normal(size=3)
+        T[:3, :3] = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
+    T[:3, 3] = rng.normal(size=3)
+    return T
+
+
+def _random_q(robot: qpkin.Robot, rng: np.random.Generator, margin: float = 0.1) -> Array:
+    lo = np.where(np.isfinite(robot.q_min), robot.q_min + margin, -np.pi)
+    hi = np.where(np.isfinite(robot.q_max), robot.q_max - margin, np.pi)
+    return rng.uniform(lo, hi)
+
+
+# =============================================================================== 1. kernels
+@pytest.mark.parametrize("angle", [None, 0.0, 1e-9, 1e-4, 0.2, 0.25, 0.3, 2.0, np.pi - 1e-6, np.pi])
+def test_se3_log_matches_qpkin_se3(angle: float | None) -> None:
+    rng = np.random.default_rng(1)
+    out = np.empty(6)
+    for _ in range(200):
+        T = _random_pose(rng, angle)
+        kernels.se3_log(T, out)
+        ref = se3.log(T)
+        if angle is not None and angle == np.pi:
+            # ω and −ω are both logarithms at θ = π: compare the exponentials instead
+            np.testing.assert_allclose(se3.exp(out), T, atol=1e-9)
+            continue
+        np.testing.assert_allclose(out, ref, rtol=0, atol=TOL["se3_log"])
+
+
+def _old_spatial_twist(Td: Array, V: Array, body: bool) -> Array:
+    if body:
+        return se3.adjoint_apply(Td, V)
+    vx, vy, vz, wx, wy, wz = V.tolist()
+    px, py, pz = Td[:3, 3].tolist()
+    return np.array((vx - (wy * pz - wz * py), vy - (wz * px - wx * pz), vz - (wx * py - wy * px),
+                     wx, wy, wz))  # fmt: skip
+
+
+def _old_frame_ejf(robot: qpkin.Robot, fid: tuple[int, int], Td: Array, V: Array,
+                   twist_body: bool, error_body: bool) -> tuple[Array, Array, Array]:
+    """The pre-optimisation FrameTask.error_jacobian_feedforward (se3 + numpy)."""
+    T = robot.pose(fid)
+    Jwa = robot.jac_world_aligned(fid)
+    T_inv = se3.inv(T)
+    e_b = se3.log(T_inv @ Td)
+    moving = bool(V.any())
+    Vs = _old_spatial_twist(Td, V, twist_body) if moving else np.zeros(6)
+    if error_body:
+        n = Jwa.shape[1]
+        J = np.matmul(T_inv[:3, :3], Jwa.reshape(2, 3, n)).reshape(6, n)
+        return e_b, J, se3.adjoint_apply(T_inv, Vs)
+    Js = Jwa.copy()
+    Js[:3] += se3.hat(T[:3, 3]) @ Js[3:]
+    return se3.adjoint_apply(T, e_b), Js, Vs
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "ur5e", "planar3r"])
+def test_frame_kernel_matches_the_se3_formulas(robot_name: str) -> None:
+    robot = qpkin.Robot.builtin(robot_name)
+    rng = np.random.default_rng(2)
+    fid = robot.frame_id("tcp")
+    n = robot.n
+    for k in range(300):
+        q = _random_q(robot, rng)
+        robot.update(q)
+        Td = robot.pose(fid) @ se3.exp(rng.normal(scale=[0.1] * 3 + [1.0] * 3))
+        V = rng.normal(size=6) if k % 3 else np.zeros(6)
+        for twist_body, error_body in itertools.product((False, True), repeat=2):
+            e, J, ff = np.empty(6), np.empty((6, n)), np.empty(6)
+            xpos, xmat, i = robot.frame_arrays(fid)
+            kernels.frame_error_jacobian_ff(xpos, xmat, i, robot.jac_world_aligned_model(fid),
+                                            robot.dof_index, Td, V, twist_body, error_body,
+                                            e, J, ff)
+            e0, J0, ff0 = _old_frame_ejf(robot, fid, Td, V, twist_body, error_body)
+            np.testing.assert_allclose(e, e0, rtol=0, atol=TOL["rows"])
+            np.testing.assert_allclose(J, J0, rtol=0, atol=TOL["rows"])
+            np.testing.assert_allclose(ff, ff0, rtol=0, atol=TOL["rows"])
+            np.testing.assert_allclose(
+                (out := np.empty(6), kernels.spatial_twist(Td, V, twist_body, out))[0],
+                _old_spatial_twist(Td, V, twist_body), rtol=0, atol=TOL["rows"])
+
+
+def test_task_law_is_the_masked_weighted_numpy_law() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        d, n = int(rng.integers(1, 8)), int(rng.integers(1, 9))
+        e, J, ff = rng.normal(size=d), rng.normal(size=(d, n)), rng.normal(size=d)
+        gain, weight = rng.uniform(0, 30, d), rng.uniform(0, 2, d)
+        mask = rng.random(d) < 0.7
+        mask[rng.integers(d)] = True
+        idx = np.flatnonzero(mask)
+        m = idx.size
+        A, b, Aw, bw = np.empty((m, n)), np.empty(m), np.empty((m, n)), np.empty(m)
+        kernels.task_law(e, J, ff, gain, weight, idx, A, b, Aw, bw)
+        b0 = (ff + gain * e)[idx]
+        np.testing.assert_array_equal(A, J[idx])
+        np.testing.assert_array_equal(b, b0)  # same operations, same order: bit-identical
+        np.testing.assert_array_equal(Aw, weight[idx][:, None] * J[idx])
+        np.testing.assert_array_equal(bw, weight[idx] * b0)
+
+
+def _old_position_boxes(lim: limits.JointPositionLimit, q_base: Array, dt: float
+                        ) -> tuple[Array, Array, Array, Array]:
+    """The pre-optimisation JointPositionLimit.constraints (numpy)."""
+    n = q_base.shape[0]
+    sign = np.concatenate((np.ones(n), -np.ones(n)))
+    hi_lo = np.concatenate((lim._q_max, -lim._q_min))
+    d = hi_lo - sign * np.concatenate((q_base, q_base))
+    hard = d / dt
+    if lim.a_brake is not None:
+        brake = np.concatenate((lim.a_brake, lim.a_brake))
+        adt = brake * dt
+        hard = np.minimum(hard, -adt + np.sqrt(adt * adt + 2.0 * brake * np.maximum(d, 0.0)))
+    damp = (lim.gain / dt) * (d - lim.margin)
+    hard_ub, hard_lb = hard[:n], -hard[n:]
+    damp_ub, damp_lb = damp[:n], -damp[n:]
+    return hard_lb, np.maximum(hard_ub, hard_lb), damp_lb, np.maximum(damp_ub, damp_lb)
+
+
+@pytest.mark.parametrize("accel", [False, True])
+@pytest.mark.parametrize("margin,gain", [(0.0, 0.5), (0.1, 1.0), (0.05, 0.2)])
+def test_position_boxes_match_numpy(accel: bool, margin: float, gain: float) -> None:
+    robot = qpkin.Robot.builtin("panda")
+    rng = np.random.default_rng(4)
+    lim = limits.JointPositionLimit(margin=margin, gain=gain)
+    sib: tuple[limits.Limit, ...] = (lim,)
+    if accel:
+        sib = (lim, limits.JointAccelerationLimit(rng.uniform(5, 30, robot.n)))
+    lim.bind(robot, sib)
+    out = np.empty((2, 2, robot.n))
+    for _ in range(300):
+        # inside, in the margin band, and outside the range
+        q = rng.uniform(robot.q_min - 0.2, robot.q_max + 0.2)
+        dt = float(rng.choice([0.001, 0.002, 0.01]))
+        lim.write_boxes(q, np.zeros(robot.n), dt, out)
+        old = _old_position_boxes(lim, q, dt)
+        for got, want in zip((out[0, 0], out[0, 1], out[1, 0], out[1, 1]), old, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-15, atol=TOL["boxes"])
+
+
+def test_braking_speed_broadcasts_like_numpy() -> None:
+    d = np.linspace(-1.0, 2.0, 12).reshape(3, 4)
+    a = np.array([1.0, 5.0, 10.0, 20.0])
+    adt = a * 0.002
+    want = -adt + np.sqrt(adt * adt + 2.0 * a * np.maximum(d, 0.0))
+    np.testing.assert_allclose(limits.braking_speed(d, a, 0.002), want, rtol=1e-15, atol=0)
+
+
+def test_combine_boxes_matches_the_rank_ordered_clip() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        k, n = int(rng.integers(1, 6)), 7
+        lo = rng.normal(size=(k, n))
+        boxes = np.stack((lo, lo + rng.normal(size=(k, n))), axis=1)  # some have ub < lb
+        order = rng.permutation(k).astype(np.intp)
+        lb, ub = np.empty(n), np.empty(n)
+        kernels.combine_boxes(boxes, order, lb, ub)
+        l0, u0 = boxes[order[0], 0], boxes[order[0], 1]
+        for j in order[1:]:
+            l0, u0 = (np.minimum(np.maximum(boxes[j, 0], l0), u0),
+                      np.minimum(np.maximum(boxes[j, 1], l0), u0))
+        np.testing.assert_array_equal(lb, l0)
+        np.testing.assert_array_equal(ub, u0)
+
+
+def test_normal_equations_and_unconstrained_solve_match_numpy_and_lapack() -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(300):
+        m, n = int(rng.integers(1, 15)), int(rng.integers(1, 9))
+        Aw, bw = rng.normal(size=(m, n)), rng.normal(size=m)
+        lam = float(rng.choice([0.0, 1e-6, 1e-2]))
+        H, g = np.empty((n, n)), np.empty(n)
+        kernels.normal_equations(Aw, bw, lam, H, g)
+        np.testing.assert_allclose(H, Aw.T @ Aw + lam * np.eye(n), rtol=0, atol=TOL["normal_equations"])
+        np.testing.assert_allclose(g, -(Aw.T @ bw), rtol=0, atol=TOL["normal_equations"])
+        _, x0, info = lapack.dposv(H, -g)
+        if np.linalg.cond(Aw.T @ Aw + lam * np.eye(n)) > 1e10:
+            continue  # singular normal equations (no damping, m < n): no unique minimiser
+        x, L = np.empty(n), np.empty((n, n))
+        box = rng.uniform(0.1, 3.0)
+        lb, ub = np.full(n, -box), np.full(n, box)
+        G = rng.normal(size=(2, n))
+        h = rng.uniform(0.0, 2.0, 2)
+        ok = kernels.unconstrained(H, g, lb, ub, G, h, L, x)
+        if info != 0:
+            assert not ok
+            continue
+        feasible = bool(np.all(x0 >= lb) and np.all(x0 <= ub) and np.all(G @ x0 <= h))
+        if abs(np.abs(x0).max() - box) > 1e-9 and np.all(np.abs(G @ x0 - h) > 1e-9):
+            assert ok == feasible
+        if ok:
+            scale = max(1.0, float(np.abs(x0).max())) * np.linalg.cond(H)
+            np.testing.assert_allclose(x, x0, rtol=0, atol=1e-15 * scale)
+
+
+def test_near_singularity_test_matches_lapack() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        m, n = int(rng.integers(1, 8)), int(rng.integers(1, 8))
+        A = rng.normal(size=(m, n)) * rng.uniform(0.0, 1.0, size=min(m, n)).repeat(
+            max(m, n) // min(m, n) + 1)[: m, None] if m <= n else rng.normal(size=(m, n))
+        s = float(rng.uniform(0.0, 1.0))
+        M = A @ A.T if m <= n else A.T @ A
+        M = M - s * s * np.eye(M.shape[0])
+        sv = np.linalg.svd(A, compute_uv=False)
+        smallest = sv.min() if m == n or True else 0.0
+        if abs(smallest - s) < 1e-9:
+            continue
+        assert kernels.not_positive_definite_shifted(A, s * s) == (lapack.dpotrf(M)[1] != 0)
+
+
+@pytest.mark.parametrize(
+    "value,field,message",
+    [
+        (np.eye(4), "", ""),
+        (np.diag([1.0, 1.0, 1.0, 2.0]), "T", "last row"),
+        (np.diag([1.0, 1.0, -1.0, 1.0]), "T rotation", "orthonormal"),
+        (np.full((4, 4), np.nan), "T", "NaN"),
+        ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "", ""),
+    ],
+)
+def test_pose_validation_keeps_its_messages(value: Any, field: str, message: str) -> None:
+    from qpkin.validation import pose
+
+    if not message:
+        np.testing.assert_array_equal(pose(value, "T"), np.eye(4))
+        return
+    with pytest.raises(qpkin.InvalidInput) as err:
+        pose(value, "T")
+    assert err.value.field == field and message in str(err.value)
+
+
+# =============================================================================== 2. reference tick
+@dataclass
+class _Ref:
+    """A frozen copy of the pre-optimisation tick (numpy, se3, LAPACK), for one controller."""
+
+    ctrl: qpkin.Controller
+    solver: Any
+
+    def rows(self, robot: qpkin.Robot, q: Array) -> list[tuple[str, int, Array, Array, Array, Array]]:
+        out = []
+        for t in self.ctrl.tasks.values():
+            if isinstance(t, tasks.FrameTask):
+                assert t.target_pose is not None
+                e, J, ff = _old_frame_ejf(robot, t._fid, t.target_pose, t.target_twist,
+                                          t.twist_frame == "body", t.error_frame == "body")
+            elif isinstance(t, tasks.PostureTask):
+                assert t.target_q is not None and t.target_qdot is not None
+                e, J, ff = t.target_q - q[t.joint_index], np.eye(robot.n)[t.joint_index], t.target_qdot
+            else:  # pragma: no cover - the reference scenarios use these two only
+                raise TypeError(type(t))
+            b = ff + t.gain * e
+            idx = t._rows_idx
+            out.append((t.name, t.priority, J[idx], b[idx], t.weight[idx], e))
+        return out
+
+    def bounds(self, q_base: Array, qdot_prev: Array, dt: float) -> tuple[Array, Array, list[Any]]:
+        boxes: list[tuple[str, Array, Array, int]] = []
+        for lim in self.ctrl.limits:
+            if isinstance(lim, limits.JointPositionLimit):
+                hl, hu, dl, du = _old_position_boxes(lim, q_base, dt)
+                boxes += [(lim.name, hl, hu, 1), (lim.name + "_damper", dl, du, 3)]
+            elif isinstance(lim, limits.JointVelocityLimit):
+                boxes.append((lim.name, -lim.v_max, lim.v_max, 0))
+            elif isinstance(lim, limits.JointAccelerationLimit):
+                step = lim.a_max * dt
+                boxes.append((lim.name, qdot_prev - step, qdot_prev + step, 2))
+        boxes.sort(key=lambda b: b[3])
+        n = q_base.shape[0]
+        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+        if boxes:
+            lb, ub = boxes[0][1], boxes[0][2]
+            for _, bl, bu, _ in boxes[1:]:
+                lb, ub = np.minimum(np.maximum(bl, lb), ub), np.minimum(np.maximum(bu, lb), ub)
+        return lb, ub, boxes
+
+    def step(self, q: Array, qdot_prev: Array, q_ref: Array | None) -> dict[str, Any]:
+        ctrl, robot = self.ctrl, self.ctrl.robot
+        robot.update(q)
+        q_base = q if ctrl.integrate_from == "measured" or q_ref is None else q_ref
+        rows = self.rows(robot, q)
+        lb, ub, boxes = self.bounds(q_base, qdot_prev, ctrl.dt)
+        A = np.vstack([r[2] for r in rows])
+        b = np.concatenate([r[3] for r in rows])
+        w = np.concatenate([r[4] for r in rows])
+        Aw, bw = w[:, None] * A, w * b
+        H = Aw.T @ Aw + ctrl.damping * np.eye(robot.n)
+        g = -(Aw.T @ bw)
+        _, x, info = lapack.dposv(H, -g)
+        if info != 0 or (x < lb).any() or (x > ub).any() or not math.isfinite(float(x @ x)):
+            sol = self.solver.solve(QP(H=H, g=g, lb=lb, ub=ub))
+            assert sol.ok and QP(H=H, g=g, lb=lb, ub=ub).primal_residual(sol.x) <= 1e-6
+            x = sol.x
+        qdot = np.minimum(np.maximum(x, lb), ub)
+        q_next = np.minimum(np.maximum(q_base + qdot * ctrl.dt, robot.q_min), robot.q_max)
+        # active bounds, named by the box that set them (Bounds.sources)
+        lo_src, hi_src = [""] * robot.n, [""] * robot.n
+        cl, cu = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
+        relaxed = []
+        for name, bl, bu, _ in boxes:
+            if np.any(bl > cu) or np.any(bu < cl):
+                relaxed.append(name)
+            nl, nu = np.clip(bl, cl, cu), np.clip(bu, cl, cu)
+            for i in np.flatnonzero(nl > cl):
+                lo_src[i] = name
+            for i in np.flatnonzero(nu < cu):
+                hi_src[i] = name
+            cl, cu = nl, nu
+        names = robot.joint_names
+        active = tuple(
+            [f"{lo_src[i]}:{names[i]}:lower" for i in np.flatnonzero(qdot - lb <= ACTIVE_TOL)]
+            + [f"{hi_src[i]}:{names[i]}:upper" for i in np.flatnonzero(ub - qdot <= ACTIVE_TOL)]
+        )
+        singular = False
+        if ctrl.singular_threshold > 0:
+            for name, p, At, *_ in rows:
+                if isinstance(ctrl.tasks[name], tasks.FrameTask) and p == 0:
+                    M = At @ At.T - ctrl.singular_threshold**2 * np.eye(At.shape[0])
+                    singular |= lapack.dpotrf(M)[1] != 0
+        status = qpkin.Status.CONSTRAINED if active else (
+            qpkin.Status.NEAR_SINGULAR if singular else qpkin.Status.OK)
+        return {"qdot": qdot, "q_next": q_next, "errors": {r[0]: r[5] for r in rows},
+                "active": active, "relaxed": tuple(relaxed) if active else (), "status": status,
+                "H": H, "g": g, "lb": lb, "ub": ub}
+
+
+@dataclass(frozen=True)
+class _Case:
+    id: str
+    error: str = "body"
+    twist_frame: str = "world"
+    limits: Callable[[], list[limits.Limit]] = lambda: [limits.JointPositionLimit(),
+                                                         limits.JointVelocityLimit()]
+    mask: tuple[bool, ...] | None = None
+    integrate_from: str = "measured"
+    radius: float = 0.1
+    start: str = "home"  # or "near_upper": joints 1 and 4 close to their upper limits
+    ticks: int = 600
+
+
+_CASES = [
+    _Case("body-free"),
+    _Case("space-free", error="space"),
+    _Case("body-velocity-and-acceleration-active", radius=0.4,
+          limits=lambda: [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(0.3),
+                          limits.JointAccelerationLimit(4.0)]),
+    _Case("space-body-twist-acceleration", error="space", twist_frame="body", radius=0.3,
+          limits=lambda: [limits.JointPositionLimit(), limits.JointVelocityLimit(),
+                          limits.JointAccelerationLimit(3.0)]),
+    _Case("position-limit-active-reference-integration", start="near_upper", radius=0.25,
+          integrate_from="reference",
+          limits=lambda: [limits.JointPositionLimit(margin=0.2, gain=0.3), limits.JointVelocityLimit()]),
+    _Case("masked-no-limits", mask=(True, True, True, False, False, True), limits=lambda: []),
+]
+
+
+def _circle(T0: Array, k: int, dt: float, radius: float) -> tuple[Array, Array]:
+    w, t = np.pi, k * dt
+    T = T0.copy()
+    T[0, 3] += radius * (np.cos(w * t) - 1.0)
+    T[1, 3] += radius * np.sin(w * t)
+    return T, np.array([-radius * w * np.sin(w * t), radius * w * np.cos(w * t), 0.0, 0.0, 0.0, 0.3])
+
+
+@pytest.mark.parametrize("case", _CASES, ids=[c.id for c in _CASES])
+def test_tick_matches_the_pre_optimisation_tick(case: _Case) -> None:
+    robot = qpkin.Robot.builtin("panda")
+    ctrl = qpkin.Controller(
+        robot,
+        tasks=[tasks.FrameTask("tcp", frame="tcp", gain=25.0, weight=1.0, error=case.error,
+                               twist_frame=case.twist_frame, mask=case.mask),
+               tasks.PostureTask("posture", gain=1.0, weight=1e-2)],
+        limits=case.limits(), dt=0.002, solver="daqp", integrate_from=case.integrate_from,
+    )
+    ref = _Ref(ctrl, make("daqp"))
+    q = robot.q_home.copy()
+    if case.start == "near_upper":
+        q[[1, 3]] = robot.q_max[[1, 3]] - 0.1
+    T0 = robot.fk(q, "tcp")
+    if case.start == "near_upper":
+        T0[:3, 3] += 0.05  # pulls the arm further into the limits
+    n_active = n_solver = 0
+    worst = 0.0
+    for k in range(case.ticks):
+        T, V = _circle(T0, k, ctrl.dt, case.radius)
+        if case.twist_frame == "body":
+            V = se3.adjoint(se3.inv(T)) @ np.concatenate((V[:3] - np.cross(V[3:], T[:3, 3]), V[3:]))
+        ctrl.set_target("tcp", pose=T, twist=V)
+        if k == 0:
+            ctrl.set_target("posture", q=q.copy())
+        qdot_prev = ctrl.qdot_prev.copy()
+        q_ref = None if ctrl.q_ref is None else ctrl.q_ref.copy()
+        cmd = ctrl.step(q)
+        want = ref.step(q, qdot_prev, q_ref)
+        np.testing.assert_allclose(cmd.qdot, want["qdot"], rtol=0, atol=qdot_tol(want["H"], want["qdot"]))
+        worst = max(worst, float(np.abs(cmd.qdot - want["qdot"]).max()))
+        np.testing.assert_allclose(cmd.q_next, want["q_next"], rtol=0, atol=TOL["command"])
+        for name, e in want["errors"].items():
+            np.testing.assert_allclose(cmd.errors[name], e, rtol=0, atol=TOL["command"])
+        assert cmd.active_limits == want["active"], k
+        assert cmd.relaxed_limits == want["relaxed"], k
+        assert cmd.status is want["status"], k
+        res = ctrl.last_result
+        bounds = ctrl.last_bounds
+        assert res is not None and bounds is not None
+        np.testing.assert_allclose(res.qps[0].H, want["H"], rtol=0, atol=TOL["command"])
+        np.testing.assert_allclose(res.qps[0].g, want["g"], rtol=0, atol=TOL["command"])
+        np.testing.assert_allclose(bounds.lb, want["lb"], rtol=0, atol=TOL["command"])
+        np.testing.assert_allclose(bounds.ub, want["ub"], rtol=0, atol=TOL["command"])
+        n_active += bool(cmd.active_limits)
+        n_solver += res.solutions[0].solver != "unconstrained"
+        # the plant: the robot follows q_next, with a small tracking error in reference mode
+        q = cmd.q_next if case.integrate_from == "measured" else cmd.q_next - 1e-4 * cmd.qdot
+    print(f"{case.id}: max |Δθ̇| = {worst:.2e} rad/s over {case.ticks} ticks")
+    if "free" in case.id or "no-limits" in case.id:
+        assert n_active == 0
+    else:
+        assert n_active > 20 and n_solver > 20, (n_active, n_solver)
+
+
+# =============================================================================== 3. generic path
+def _generic_step(ctrl: qpkin.Controller, q: Array, qdot_prev: Array, q_ref: Array | None,
+                  solvers: Sequence[Any]) -> tuple[HierarchyResult, Any, Array, list[Any]]:
+    """One tick through the public building blocks (Task.rows, combine, stack_levels, solve_levels)."""
+    robot = ctrl.robot
+    robot.update(q)
+    q_base = q if ctrl.integrate_from == "measured" or q_ref is None else q_ref
+    rows = [t.rows(robot, q) for t in ctrl.tasks.values()]
+    bounds = combine(ctrl.limits, TickState(robot, q, q_base, qdot_prev, ctrl.dt))
+    result = solve_levels(stack_levels(rows), bounds, ctrl.damping, solvers, shortcut=ctrl.shortcut)
+    return result, bounds, np.minimum(np.maximum(result.x, bounds.lb), bounds.ub), rows
+
+
+_TASK_SETS: dict[str, Callable[[], list[tasks.Task]]] = {
+    "frame-body+posture": lambda: [tasks.FrameTask("f", frame="tcp", gain=20.0),
+                                   tasks.PostureTask("p", weight=1e-2)],
+    "frame-space-masked+posture": lambda: [
+        tasks.FrameTask("f", frame="tcp", gain=[5, 5, 5, 2, 2, 2], error="space",
+                        weight=[1, 1, 1, 0.5, 0.5, 0.5], mask=(True, False, True, True, True, False)),
+        tasks.PostureTask("p", weight=1e-2, joints=["joint2", "joint4", "joint7"])],
+    "position+orientation+damping": lambda: [tasks.PositionTask("pos", frame="tcp", gain=10.0),
+                                             tasks.OrientationTask("rot", frame="tcp", gain=5.0),
+                                             tasks.DampingTask("d", weight=1e-2)],
+    "frame-body-on-a-body-frame+posture": lambda: [tasks.FrameTask("f", frame="link5", gain=10.0),
+                                                   tasks.PostureTask("p", weight=1e-1)],
+    "two-levels": lambda: [tasks.FrameTask("f", frame="tcp", gain=20.0),
+                           tasks.PostureTask("p", gain=2.0, priority=1)],
+    "three-levels": lambda: [tasks.PositionTask("pos", frame="tcp", gain=10.0),
+                             tasks.OrientationTask("rot", frame="tcp", gain=5.0, priority=1),
+                             tasks.PostureTask("p", gain=2.0, priority=2)],
+}
+_LIMIT_SETS: dict[str, Callable[[], list[limits.Limit]]] = {
+    "none": lambda: [],
+    "position": lambda: [limits.JointPositionLimit(margin=0.1)],
+    "velocity": lambda: [limits.JointVelocityLimit(0.4)],
+    "acceleration": lambda: [limits.JointAccelerationLimit(8.0)],
+    "position+velocity": lambda: [limits.JointPositionLimit(), limits.JointVelocityLimit(0.5)],
+    "all-joint": lambda: [limits.JointAccelerationLimit(6.0), limits.JointPositionLimit(margin=0.05),
+                          limits.JointVelocityLimit(0.5)],
+    "with-frame-speed": lambda: [limits.JointPositionLimit(), limits.JointVelocityLimit(),
+                                 limits.FrameSpeedLimit("tcp", 0.05)],
+}
+
+
+@pytest.mark.parametrize("shortcut", [True, False])
+@pytest.mark.parametrize("limit_set", list(_LIMIT_SETS))
+@pytest.mark.parametrize("task_set", list(_TASK_SETS))
+def test_buffered_tick_equals_the_generic_path(task_set: str, limit_set: str, shortcut: bool) -> None:
+    robot = qpkin.Robot.builtin("panda")
+    ts = _TASK_SETS[task_set]()
+    ctrl = qpkin.Controller(robot, ts, _LIMIT_SETS[limit_set](), dt=0.002, solver="daqp",
+                            shortcut=shortcut)
+    solvers = [make("daqp") for _ in ctrl._solvers]
+    rng = np.random.default_rng(8)
+    q = robot.q_home.copy()
+    targets = {}
+    for t in ts:
+        if isinstance(t, tasks.FrameTask):
+            T = robot.fk(q, t.frame) @ se3.exp(np.array([0.1, -0.05, 0.08, 0.2, -0.1, 0.3]))
+            targets[t.name] = lambda k, T=T: {"pose": T, "twist": np.array([0.1, 0, 0, 0, 0, 0.2])
+                                              * np.cos(k / 20)}
+        elif isinstance(t, tasks.PositionTask):
+            p = robot.fk(q, "tcp")[:3, 3] + np.array([0.1, -0.1, 0.05])
+            targets[t.name] = lambda k, p=p: {"position": p, "velocity": np.array([0.0, 0.05, 0.0])}
+        elif isinstance(t, tasks.OrientationTask):
+            R = robot.fk(q, "tcp")[:3, :3] @ se3.so3_exp(np.array([0.3, 0.0, -0.2]))
+            targets[t.name] = lambda k, R=R: {"rotation": R}
+        elif isinstance(t, tasks.PostureTask):
+            qd = q[t.joint_index] + 0.4
+            targets[t.name] = lambda k, qd=qd: {"q": qd}
+    n_active = 0
+    for k in range(60):
+        for name, f in targets.items():
+            ctrl.set_target(name, **f(k))
+        qdot_prev = ctrl.qdot_prev.copy()
+        q_ref = None if ctrl.q_ref is None else ctrl.q_ref.copy()
+        q_meas = q + rng.normal(scale=1e-4, size=robot.n)
+        cmd = ctrl.step(q_meas)
+        result, bounds, qdot, rows = _generic_step(ctrl, q_meas, qdot_prev, q_ref, solvers)
+        assert result.failed_level is None and cmd.status is not qpkin.Status.FALLBACK
+        np.testing.assert_allclose(cmd.qdot, qdot, rtol=0, atol=TOL["command"])
+        for r in rows:
+            np.testing.assert_allclose(cmd.errors[r.name], r.error, rtol=0, atol=TOL["command"])
+        got, want = ctrl.last_result, result
+        assert got is not None and len(got.qps) == len(want.qps)
+        for a, b in zip(got.qps, want.qps, strict=True):
+            for fld in ("H", "g", "lb", "ub", "G", "h"):
+                np.testing.assert_allclose(getattr(a, fld), getattr(b, fld), rtol=0,
+                                           atol=TOL["command"], err_msg=fld)
+        assert [s.solver for s in got.solutions] == [s.solver for s in want.solutions]
+        gb = ctrl.last_bounds
+        assert gb is not None
+        assert [(bx.name, bx.rank) for bx in gb.boxes] == [(bx.name, bx.rank) for bx in bounds.boxes]
+        for a, b in zip(gb.boxes, bounds.boxes, strict=True):
+            np.testing.assert_allclose(a.lb, b.lb, rtol=0, atol=TOL["command"])
+            np.testing.assert_allclose(a.ub, b.ub, rtol=0, atol=TOL["command"])
+        assert gb.sources() == bounds.sources() and gb.ineq_names == bounds.ineq_names
+        n_active += bool(cmd.active_limits)
+        q = cmd.q_next
+    if limit_set in ("velocity", "acceleration", "all-joint"):
+        assert n_active > 0
+
+
+def test_last_result_is_a_snapshot_of_its_tick() -> None:
+    robot = qpkin.Robot.builtin("panda")
+    ctrl = qpkin.Controller(robot, [tasks.FrameTask("f", frame="tcp", gain=10.0)])
+    q = robot.q_home.copy()
+    ctrl.set_target("f", pose=robot.fk(q, "tcp") @ se3.exp(np.full(6, 0.01)))
+    cmd = ctrl.step(q)
+    first = ctrl.last_result
+    assert first is not None and ctrl.last_result is first  # built once per tick
+    H = first.qps[0].H.copy()
+    x = first.solutions[0].x.copy()
+    ctrl.step(cmd.q_next)
+    assert ctrl.last_result is not first
+    np.testing.assert_array_equal(first.qps[0].H, H)  # not overwritten by the next tick
+    np.testing.assert_array_equal(first.solutions[0].x, x)
+    ctrl.last_result = None
+    assert ctrl.last_result is None
+
+
+# =============================================================================== import and plain Python
+_SCRIPT = """
+import sys, numpy as np, qpkin
+from qpkin import tasks, limits, kernels
+assert "numba" not in sys.modules, "import qpkin imported numba"
+robot = qpkin.Robot.builtin("panda")
+ctrl = qpkin.Controller(robot, [tasks.FrameTask("f", frame="tcp", gain=25.0, error="space"),
+                                tasks.PostureTask("p", weight=1e-2)],
+                        [limits.JointPositionLimit(), limits.JointVelocityLimit(0.3),
+                         limits.JointAccelerationLimit(5.0)])
+q = robot.q_home.copy()
+T = robot.fk(q, "tcp")
+out = []
+for k in range(40):
+    T[0, 3] += 5e-4
+    ctrl.set_target("f", pose=T, twist=np.array([0.25, 0, 0, 0, 0, 0.1]))
+    cmd = ctrl.step(q)
+    q = cmd.q_next
+    out.append(cmd.qdot)
+print(kernels.compiled())
+print(repr(np.array(out).tolist()))
+"""
+
+
+def _run(env_extra: dict[str, str]) -> tuple[bool, Array]:
+    env = {**os.environ, **env_extra}
+    res = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, env=env,
+                         timeout=240, check=False)
+    assert res.returncode == 0, res.stderr[-3000:]
+    flag, data = res.stdout.strip().splitlines()[-2:]
+    return flag == "True", np.array(eval(data))  # noqa: S307 - our own repr of floats
+
+
+def test_import_compiles_nothing_and_plain_python_kernels_agree() -> None:
+    compiled, a = _run({"QPKIN_NO_NUMBA": "0"})
+    plain, b = _run({"QPKIN_NO_NUMBA": "1"})
+    assert compiled and not plain
+    np.testing.assert_allclose(a, b, rtol=0, atol=TOL["command"])

@@ -30,6 +30,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -96,9 +97,8 @@ class MinkTick:
         import mink
         import mujoco
 
-        from qpkin.robot import builtin_model_path
-
         import qpkin
+        from qpkin.robot import builtin_model_path
 
         robot = qpkin.Robot.builtin("panda")
         model = mujoco.MjModel.from_xml_path(str(builtin_model_path("panda")))
@@ -164,12 +164,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             runners["mink"] = MinkTick(n).tick
         except ImportError as exc:
             print(f"mink not installed ({exc}); timing qpkin alone")
-    from qpkin import kernels
+    import qpkin
+    import qpkin.controller
 
+    kernels = getattr(qpkin.controller, "kernels", None)
+    if kernels is None:  # a qpkin from before the kernels
+        mode = "none (numpy tick)"
+    else:
+        mode = "compiled (numba)" if kernels.compiled() else "plain Python (QPKIN_NO_NUMBA)"
+    print(f"qpkin from {Path(qpkin.__file__).parent}; kernels: {mode}")
     print(f"panda circle, dt {DT * 1e3:g} ms, K {GAIN:g}/s, limits: position + velocity"
-          f"{' + acceleration' if args.accel else ''}; qpkin solver {args.solver}, kernels "
-          f"{'compiled (numba)' if kernels.compiled() else 'plain Python'}; first qpkin tick "
-          f"(incl. construction and kernel load/compile) {first:.2f} s")
+          f"{' + acceleration' if args.accel else ''}; qpkin solver {args.solver}; first qpkin "
+          f"tick (construction, kernel load or compile) {first:.2f} s")
     gc.collect()
     res = run(args.ticks, args.warmup, args.block, runners)
     med = {k: float(np.median(v)) for k, v in res.items()}

@@ -361,7 +361,9 @@ Example:
 @app.command("serve", help=_SERVE_HELP)
 def serve_cmd(
     config: Annotated[Path | None, typer.Option("--config", help="Default session config (YAML).")] = None,
-    host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+    host: Annotated[
+        str, typer.Option("--host", envvar="QPKIN_HOST", help="Address to listen on (env QPKIN_HOST).")
+    ] = "127.0.0.1",
     port: Annotated[int, typer.Option("--port", min=0, max=65535, help="gRPC port.")] = 50051,
     metrics_port: Annotated[
         int, typer.Option("--metrics-port", min=0, max=65535, help="Prometheus port.")

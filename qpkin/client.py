@@ -19,6 +19,7 @@ no thread hand-off. A Client is not thread-safe: use one per thread.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -157,13 +158,21 @@ class Client:
     def _run(self, coro: Any) -> Any:
         return self._loop.run_until_complete(coro)
 
+    def _unary(self, method: str, request: Any) -> Any:
+        """Call a unary RPC; the call object is created inside the client's own loop."""
+
+        async def call() -> Any:
+            return await getattr(self._stub, method)(request, timeout=self.timeout)
+
+        return self._run(call())
+
     async def _open(
         self, config_yaml: str | None, config_name: str | None, name: str, role: str, session_id: str | None
     ) -> None:
         self._channel = grpc.aio.insecure_channel(self.address)
         self._stub = pb_grpc.ControllerServiceStub(self._channel)
         await asyncio.wait_for(self._channel.channel_ready(), self.timeout)
-        req = pb.OpenSessionRequest(client_name=name, role=_ROLES[role], session_id=session_id or "")  # type: ignore[arg-type]
+        req = pb.OpenSessionRequest(client_name=name, role=_ROLES[role], session_id=session_id or "")
         if config_yaml is not None:
             req.config_yaml = config_yaml
         elif config_name is not None:
@@ -208,7 +217,9 @@ class Client:
             kind = _KIND.get(self.info.task_kinds.get(task, ""), "")
             if not kind:
                 known = ", ".join(self.info.task_names)
-                raise InvalidInput(f"targets.{task}", f"unknown task or a task without targets; tasks: {known}")
+                raise InvalidInput(
+                    f"targets.{task}", f"unknown task or a task without targets; tasks: {known}"
+                )
             out.append(convert.target_to_proto(task, kind, kw))
         return out
 
@@ -216,9 +227,25 @@ class Client:
     async def _exchange(self, req: pb.ControlRequest) -> pb.ControlReply | None:
         if self._call is None:
             self._call = self._stub.Control()
-        await self._call.write(req)
+        try:
+            await self._call.write(req)
+        except (grpc.RpcError, grpc.aio.UsageError, asyncio.InvalidStateError):
+            # The server ended the stream (shutdown) after a final reply we have not read yet:
+            # return that one (its seq is the last the server processed), else re-raise.
+            try:
+                leftover = await self._call.read()
+            except (grpc.RpcError, grpc.aio.UsageError, asyncio.InvalidStateError):
+                leftover = grpc.aio.EOF
+            if leftover is not grpc.aio.EOF and leftover.final:
+                return leftover  # type: ignore[no-any-return]
+            raise
         reply = await self._call.read()
-        return None if reply is grpc.aio.EOF else reply  # type: ignore[no-any-return]
+        if reply is grpc.aio.EOF:
+            return None
+        if reply.final:  # the server is shutting down: tell it we are done at once
+            with contextlib.suppress(grpc.RpcError, grpc.aio.UsageError, asyncio.InvalidStateError):
+                await self._call.done_writing()
+        return reply  # type: ignore[no-any-return]
 
     def send(self, request: pb.ControlRequest) -> pb.ControlReply:
         """Send one raw ControlRequest (ids filled in when empty) and return the raw reply."""
@@ -229,7 +256,7 @@ class Client:
         if not request.client_id:
             request.client_id = self.info.client_id
         try:
-            reply = self._run(self._exchange(request))
+            reply: pb.ControlReply | None = self._run(self._exchange(request))
         except grpc.RpcError:
             self._closed = True
             raise
@@ -252,7 +279,8 @@ class Client:
         """Send the measured q (rad), optionally q̇ (rad/s) and targets; return the command.
 
         ``seq`` defaults to the previous + 1 (starting at 1); ``timestamp_s`` to
-        ``time.monotonic()``. After a reply with ``final`` set, further ticks raise
+        ``time.monotonic()``. A reply with ``final`` set (the server is shutting down: a hold,
+        echoing the last seq the server processed) ends the stream; further ticks raise
         :class:`ServiceClosed`.
         """
         self._seq = self._seq + 1 if seq is None else int(seq)
@@ -276,7 +304,7 @@ class Client:
         """
         all_targets = dict(targets or {}, **by_task)
         req = pb.SetTargetsRequest(targets=self.pack_targets(all_targets), **self._ids())
-        r = self._run(self._stub.SetTargets(req, timeout=self.timeout))
+        r = self._unary("SetTargets", req)
         if r.status != pb.STATUS_OK:
             msg = r.message
             prefix = f"{r.field}: "
@@ -285,14 +313,17 @@ class Client:
 
     def status(self) -> pb.GetStatusResponse:
         """A snapshot of the session (GetStatus)."""
-        return self._run(self._stub.GetStatus(pb.GetStatusRequest(**self._ids()), timeout=self.timeout))  # type: ignore[no-any-return]
+        return self._unary("GetStatus", pb.GetStatusRequest(**self._ids()))  # type: ignore[no-any-return]
 
     def telemetry(self, decimation: int = 0, max_frames: int | None = None) -> Iterator[pb.Telemetry]:
         """Telemetry frames (one every ``decimation`` ticks; 0: the config's), until the stream
         ends or ``max_frames`` frames were read."""
-        call = self._stub.WatchTelemetry(
-            pb.WatchTelemetryRequest(decimation=decimation, **self._ids())
-        )
+        request = pb.WatchTelemetryRequest(decimation=decimation, **self._ids())
+
+        async def start() -> Any:
+            return self._stub.WatchTelemetry(request)
+
+        call = self._run(start())
         count = 0
         try:
             while max_frames is None or count < max_frames:
@@ -315,10 +346,8 @@ class Client:
                 pass
             self._call = None
         if self._channel is not None:
-            try:
+            with contextlib.suppress(grpc.RpcError):  # the server may be gone already
                 await self._stub.CloseSession(pb.CloseSessionRequest(**self._ids()), timeout=self.timeout)
-            except grpc.RpcError:
-                pass
             await self._channel.close()
             self._channel = None
 
@@ -346,11 +375,3 @@ class Client:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-    def __del__(self) -> None:  # best effort; close() is the way
-        loop = getattr(self, "_loop", None)
-        if loop is not None and not loop.is_closed() and not loop.is_running():
-            try:
-                self.close()
-            except Exception:  # noqa: BLE001 - never raise from a finaliser
-                pass

@@ -29,12 +29,12 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.linalg import lapack
 
+from . import kernels
 from .errors import InvalidInput, UnknownTask
-from .hierarchy import HierarchyResult, Level, add_to_diagonal, solve_levels, stack_levels
-from .limits import Bounds, Limit, TickState, combine
-from .qp import ACTIVE_TOL, Array
+from .hierarchy import HierarchyResult, Level, solve_levels
+from .limits import Bounds, Box, Limit, TickState, combine
+from .qp import ACTIVE_TOL, QP, Array, Solution, SolveStatus
 from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
 from .solvers import Solver, make
@@ -47,7 +47,10 @@ from .validation import positive
 IntegrateFrom = Literal["measured", "reference"]
 #: Damping of the fallback least-squares solve (λ of θ̇ = Jᵀ(JJᵀ + λI)⁻¹ b).
 FALLBACK_DAMPING = 1e-3
+#: Largest constraint violation of a backend's answer that still counts as solved (as solve_levels).
+RESIDUAL_TOL = 1e-6
 _CARTESIAN = (FrameTask, PositionTask, OrientationTask, RelativeFrameTask)
+_new_command = object.__new__
 
 
 @dataclass(frozen=True)
@@ -129,11 +132,101 @@ class Controller:
         self.qdot_prev = np.zeros(robot.n)
         self.q_ref: Array | None = None
         self.ticks = 0
-        self.last_result: HierarchyResult | None = None
-        self.last_bounds: Bounds | None = None
+        self._last_result: HierarchyResult | None = None
+        self._last_bounds: Bounds | None = None
+        self._lazy_result = False  # last_result / last_bounds still to be built from the buffers
+        self._lazy_bounds = False
         #: Seconds spent in the parts of the last tick: tasks (kinematics, errors, rows),
         #: limits (bounds and stacking), solve (all levels), post (checks, status).
         self.last_timing: dict[str, float] = {}
+        self._bind_buffers()
+
+    # ------------------------------------------------------------------ buffers (bind time)
+    def _bind_buffers(self) -> None:
+        """Preallocate what the tick writes into: per level the stacked rows (A, b) and weighted
+        rows (Aw, bw) with one slice per task; the limits' boxes (k, 2, n) in declaration order
+        with their rank order; H, g, the Cholesky factor and x of the top level."""
+        n = self.robot.n
+        by_level: dict[int, list[Task]] = {}
+        for t in self.tasks.values():
+            by_level.setdefault(t.priority, []).append(t)
+        self._levels: list[tuple[int, Array, Array, Array, Array]] = []
+        self._task_slots: list[tuple[Task, Array, Array, Array, Array]] = []
+        self._top_cartesian: list[Array] = []
+        for p in sorted(by_level):
+            m = sum(t.n_rows for t in by_level[p])
+            A, b, Aw, bw = np.empty((m, n)), np.empty(m), np.empty((m, n)), np.empty(m)
+            self._levels.append((p, A, b, Aw, bw))
+            r = 0
+            for t in by_level[p]:
+                k = r + t.n_rows
+                self._task_slots.append((t, A[r:k], b[r:k], Aw[r:k], bw[r:k]))
+                if t.name in self._top_cartesian_names:
+                    self._top_cartesian.append(A[r:k])
+                r = k
+        # Limits: every one that writes its boxes with a kernel, or the generic combine().
+        layouts = [lim.box_layout() for lim in self.limits]
+        self._box_plan: list[tuple[Limit, Array]] | None = None
+        self._box_names: list[tuple[str, int]] = []
+        if all(lay is not None for lay in layouts):
+            k = sum(len(lay) for lay in layouts if lay is not None)
+            self._boxes = np.empty((max(k, 1), 2, n))
+            self._box_plan = []
+            s = 0
+            for lim, lay in zip(self.limits, layouts, strict=True):
+                assert lay is not None
+                self._box_plan.append((lim, self._boxes[s : s + len(lay)]))
+                self._box_names += list(lay)
+                s += len(lay)
+            # stable sort by rank, as combine() does
+            self._box_order = np.array(
+                sorted(range(k), key=lambda j: self._box_names[j][1]), dtype=np.intp
+            )
+        self._lb, self._ub = np.full(n, -np.inf), np.full(n, np.inf)
+        self._G0, self._h0 = np.zeros((0, n)), np.zeros(0)
+        self._H, self._g = np.empty((n, n)), np.empty(n)
+        self._L, self._x = np.zeros((n, n)), np.empty(n)
+        self._G, self._h = self._G0, self._h0  # the inequalities of the last tick
+
+    # ------------------------------------------------------------------ results of the last tick
+    @property
+    def last_result(self) -> HierarchyResult | None:
+        """The levels' QPs and solutions of the last tick (None before the first tick)."""
+        if self._lazy_result:
+            self._lazy_result = False
+            x = self._x.copy()
+            lb, ub = self._lb.copy(), self._ub.copy()
+            qp = QP(H=self._H.copy(), g=self._g.copy(), lb=lb, ub=ub, G=self._G, h=self._h)
+            sol = Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver="unconstrained")
+            self._last_result = HierarchyResult(np.minimum(np.maximum(x, lb), ub), (qp,), (sol,), None)
+        return self._last_result
+
+    @last_result.setter
+    def last_result(self, value: HierarchyResult | None) -> None:
+        self._lazy_result = False
+        self._last_result = value
+
+    @property
+    def last_bounds(self) -> Bounds | None:
+        """The combined limits of the last tick (None before the first tick)."""
+        if self._lazy_bounds:
+            self._lazy_bounds = False
+            self._last_bounds = self._buffered_bounds()
+        return self._last_bounds
+
+    @last_bounds.setter
+    def last_bounds(self, value: Bounds | None) -> None:
+        self._lazy_bounds = False
+        self._last_bounds = value
+
+    def _buffered_bounds(self) -> Bounds:
+        """The Bounds value of what the tick's kernels wrote (copies; boxes in rank order)."""
+        boxes = tuple(
+            Box(self._box_names[j][0], self._boxes[j, 0].copy(), self._boxes[j, 1].copy(),
+                self._box_names[j][1])
+            for j in self._box_order.tolist()
+        )  # fmt: skip
+        return Bounds(self._lb.copy(), self._ub.copy(), self._G, self._h, boxes, ())
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> Controller:
@@ -165,62 +258,126 @@ class Controller:
 
     # ------------------------------------------------------------------ the tick
     def step(self, q_measured: Any) -> Command:
-        """One tick at the measured joint positions (rad). See the module docstring."""
-        q = self.robot.check_q(q_measured, "q_measured")
+        """One tick at the measured joint positions (rad). See the module docstring.
+
+        The tick writes every task's rows, the limits' boxes and the top level's H, g and x into
+        buffers preallocated at construction, with the kernels of :mod:`qpkin.kernels` (the same
+        ones behind ``Task.rows``, ``combine``, ``top_level_qp`` and
+        ``unconstrained_if_feasible``). ``last_result`` and ``last_bounds`` are built from
+        those buffers when read. Several levels go through :func:`qpkin.hierarchy.solve_levels`.
+        """
         robot = self.robot
+        q = robot.check_q(q_measured, "q_measured")
         robot.update(q)
         if self.ticks == 0:
             for t in self.tasks.values():
                 t.init_target(robot, q)
         q_base = q if self.integrate_from == "measured" or self.q_ref is None else self.q_ref
-        t0 = time.perf_counter()
-        rows = [t.rows(robot, q) for t in self.tasks.values()]
-        t1 = time.perf_counter()
-        state = TickState(robot, q, q_base, self.qdot_prev, self.dt)
-        bounds = combine(self.limits, state)
-        levels = stack_levels(rows)
-        t2 = time.perf_counter()
-        result = solve_levels(levels, bounds, self.damping, self._solvers, shortcut=self.shortcut)
-        t3 = time.perf_counter()
-        status, message = Status.OK, ""
-        if result.failed_level == 0:
-            qdot = self._fallback(levels[0], bounds)
-            status = Status.FALLBACK
-            message = f"solver {self.solver_name} failed at level 0: {result.solutions[0].status.value}"
+        qdot_prev = self.qdot_prev
+        dt = self.dt
+        clock = time.perf_counter
+        t0 = clock()
+        errors = {t.name: t.write_rows(robot, q, A, b, Aw, bw) for t, A, b, Aw, bw in self._task_slots}
+        t1 = clock()
+        lb, ub = self._lb, self._ub
+        bounds: Bounds | None = None
+        if self._box_plan is not None:
+            G, h = self._G0, self._h0
+            if self._box_plan:
+                for lim, out in self._box_plan:
+                    lim.write_boxes(q_base, qdot_prev, dt, out)
+                kernels.combine_boxes(self._boxes, self._box_order, lb, ub)
         else:
-            qdot = result.x
-            if result.failed_level is not None:
-                status = Status.FALLBACK
-                message = (
-                    f"solver failed at level {result.failed_level}; kept the levels above it"
-                )
-        qdot = np.minimum(np.maximum(qdot, bounds.lb), bounds.ub)
-        t4 = time.perf_counter()
-        solve_time = t3 - t2
+            bounds = combine(self.limits, TickState(robot, q, q_base, qdot_prev, dt))
+            lb[:], ub[:] = bounds.lb, bounds.ub
+            G, h = (bounds.G, bounds.h) if bounds.h.shape[0] else (self._G0, self._h0)
+        self._G, self._h = G, h
+        t2 = clock()
+        x = self._x
+        failed: int | None = None
+        result: HierarchyResult | None = None
+        if len(self._levels) == 1:
+            _, _, _, Aw, bw = self._levels[0]
+            if self.shortcut:
+                ok = kernels.solve_top(Aw, bw, self.damping, lb, ub, G, h, self._H, self._g, self._L, x)
+            else:
+                kernels.normal_equations(Aw, bw, self.damping, self._H, self._g)
+                ok = False
+            if not ok:
+                result = self._solve_top_with_backend(lb, ub, G, h)
+                failed = result.failed_level
+                x = result.x
+        else:
+            # the QPs keep lb/ub: give them copies (the boxes are built only if last_bounds is read)
+            box = bounds if bounds is not None else Bounds(lb.copy(), ub.copy(), G, h, (), ())
+            levels = [Level(p, Aw, bw, A) for p, A, _, Aw, bw in self._levels]
+            result = solve_levels(levels, box, self.damping, self._solvers, shortcut=self.shortcut)
+            failed = result.failed_level
+            x = result.x
+        t3 = clock()
+        status, message = Status.OK, ""
+        if failed == 0:
+            _, A0, _, Aw0, bw0 = self._levels[0]
+            x = self._fallback(Level(self._levels[0][0], Aw0, bw0, A0), Bounds(lb, ub, G, h, (), ()))
+            status = Status.FALLBACK
+            assert result is not None
+            message = f"solver {self.solver_name} failed at level 0: {result.solutions[0].status.value}"
+        elif failed is not None:
+            status = Status.FALLBACK
+            message = f"solver failed at level {failed}; kept the levels above it"
+        n = robot.n
+        qdot, q_next = np.empty(n), np.empty(n)
+        box_active = kernels.finish(
+            x, lb, ub, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
+        )
+        t4 = clock()
         self.last_timing = {"tasks": t1 - t0, "limits": t2 - t1, "solve": t3 - t2, "post": t4 - t3}
-        active = self._active(qdot, bounds)
-        relaxed = bounds.relaxed() if active else ()  # a relaxed box always leaves one active
+        if bounds is None:
+            self._last_bounds, self._lazy_bounds = None, True
+        else:
+            self._last_bounds, self._lazy_bounds = bounds, False
+        if result is None:
+            self._last_result, self._lazy_result = None, True
+        else:
+            self._last_result, self._lazy_result = result, False
+        active: tuple[str, ...] = ()
+        relaxed: tuple[str, ...] = ()
+        if box_active or h.shape[0]:
+            b_all = self.last_bounds
+            assert b_all is not None
+            active = self._active(qdot, b_all)
+            relaxed = b_all.relaxed() if active else ()  # a relaxed box always leaves one active
         if status is Status.OK:
             if active:
                 status = Status.CONSTRAINED
-            elif self._near_singular(rows):
+            elif self._near_singular():
                 status = Status.NEAR_SINGULAR
-        q_next = np.minimum(np.maximum(q_base + qdot * self.dt, robot.q_min), robot.q_max)
         self.qdot_prev = qdot
         self.q_ref = q_next
         self.ticks += 1
-        self.last_result = result
-        self.last_bounds = bounds
-        return Command(
-            qdot=qdot,
-            q_next=q_next,
-            status=status,
-            errors={r.name: r.error for r in rows},
-            active_limits=active,
-            solve_time_s=solve_time,
-            message=message,
-            relaxed_limits=relaxed,
-        )
+        # Command(qdot=…, …) without the frozen dataclass's per-field object.__setattr__ calls
+        # (≈1 µs a tick): the same instance, its fields set in its __dict__ directly.
+        cmd: Command = _new_command(Command)
+        fields = cmd.__dict__
+        fields["qdot"] = qdot
+        fields["q_next"] = q_next
+        fields["status"] = status
+        fields["errors"] = errors
+        fields["active_limits"] = active
+        fields["solve_time_s"] = t3 - t2
+        fields["message"] = message
+        fields["relaxed_limits"] = relaxed
+        return cmd
+
+    def _solve_top_with_backend(self, lb: Array, ub: Array, G: Array, h: Array) -> HierarchyResult:
+        """The single level's QP (H, g already in the buffers) on the backend, as solve_levels
+        does for level 0: failed when the solver fails or its answer violates the constraints."""
+        n = self.robot.n
+        qp = QP(H=self._H.copy(), g=self._g.copy(), lb=lb.copy(), ub=ub.copy(), G=G, h=h)
+        sol = self._solvers[0].solve(qp)
+        if not sol.ok or qp.primal_residual(sol.x) > RESIDUAL_TOL:
+            return HierarchyResult(np.full(n, np.nan), (qp,), (sol,), 0)
+        return HierarchyResult(np.minimum(np.maximum(sol.x, qp.lb), qp.ub), (qp,), (sol,), None)
 
     # ------------------------------------------------------------------ helpers
     def _fallback(self, top: Level, bounds: Bounds) -> Array:
@@ -257,16 +414,13 @@ class Controller:
             ]
         return tuple(out)
 
-    def _near_singular(self, rows: Sequence[Any]) -> bool:
-        if self.singular_threshold <= 0.0:
+    def _near_singular(self) -> bool:
+        """σ_min(A) < s for a top-level Cartesian task's rows A (s = ``singular_threshold``):
+        A Aᵀ − s² I is then not positive definite (its Cholesky fails)."""
+        s = self.singular_threshold
+        if s <= 0.0:
             return False
-        # σ_min(A) < s  ⇔  A Aᵀ − s² I is not positive definite  ⇔  its Cholesky fails.
-        s2 = self.singular_threshold**2
-        for r in rows:
-            if r.name in self._top_cartesian_names:
-                A = r.A
-                M = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
-                add_to_diagonal(M, -s2)
-                if lapack.dpotrf(M)[1] != 0:
-                    return True
+        for A in self._top_cartesian:  # noqa: SIM110 - a plain loop is cheaper than any(genexpr)
+            if kernels.not_positive_definite_shifted(A, s * s):
+                return True
         return False

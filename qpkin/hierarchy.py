@@ -17,13 +17,12 @@ Level 0 is the plain weighted problem in θ̇ with its box: the fast common case
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
+from . import kernels
 from .limits import Bounds
 from .qp import QP, Array, Solution, SolveStatus
 from .solvers import Solver
@@ -65,11 +64,12 @@ def add_to_diagonal(M: Array, value: float) -> None:
 
 
 def top_level_qp(level: Level, bounds: Bounds, damping: float) -> QP:
-    """The level-0 QP in θ̇: H = AwᵀAw + λI, g = −Awᵀbw, with the box and G θ̇ ≤ h."""
-    Aw = level.Aw
-    H = Aw.T @ Aw
-    add_to_diagonal(H, damping)
-    return QP(H=H, g=-(Aw.T @ level.bw), lb=bounds.lb, ub=bounds.ub, G=bounds.G, h=bounds.h)
+    """The level-0 QP in θ̇: H = AwᵀAw + λI, g = −Awᵀbw (:func:`qpkin.kernels.normal_equations`),
+    with the box and G θ̇ ≤ h."""
+    n = level.Aw.shape[1]
+    H, g = np.empty((n, n)), np.empty(n)
+    kernels.normal_equations(level.Aw, level.bw, float(damping), H, g)
+    return QP(H=H, g=g, lb=bounds.lb, ub=bounds.ub, G=bounds.G, h=bounds.h)
 
 
 def null_space_qp(level: Level, bounds: Bounds, damping: float, x_star: Array, Z: Array) -> QP:
@@ -122,15 +122,12 @@ def unconstrained_if_feasible(qp: QP) -> Solution | None:
     A convex QP whose unconstrained minimiser satisfies every constraint has that point as its
     optimum (KKT with all multipliers zero): the empty working set of an active-set method. It
     is exact, so most ticks, where no limit is active, need no iterative solve.
+    Cholesky solve and feasibility test in one kernel (:func:`qpkin.kernels.unconstrained`).
     """
-    _, x, info = lapack.dposv(qp.H, -qp.g)  # Cholesky solve; info > 0: H not positive definite
-    if info != 0:
-        return None
-    if (x < qp.lb).any() or (x > qp.ub).any():
-        return None
-    if qp.n_ineq and (qp.G @ x > qp.h).any():
-        return None
-    if not math.isfinite(float(x @ x)):
+    n = qp.n
+    x = np.empty(n)
+    G = qp.G if qp.n_ineq else np.zeros((0, n))
+    if not kernels.unconstrained(qp.H, qp.g, qp.lb, qp.ub, G, qp.h, np.empty((n, n)), x):
         return None
     return Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver="unconstrained")
 

@@ -151,6 +151,12 @@ class Robot:
         # When the controlled joints are exactly dofs 0..n-1, columns are a slice, not a gather.
         self._all_dofs = bool(np.array_equal(self._dof_adr, np.arange(model.nv)))
         self._q_key: bytes | None = None
+        # Views into MjData, fetched once (each attribute access of MjData builds a new view).
+        self._qpos = self.data.qpos
+        self._frame_arrays = (
+            (self.data.site_xpos, self.data.site_xmat),
+            (self.data.xpos, self.data.xmat),
+        )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -245,22 +251,47 @@ class Robot:
         key = q.tobytes()
         if key == self._q_key:
             return
-        self.data.qpos[self._qpos_adr] = q
+        self._qpos[self._qpos_adr] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
         self._q_key = key
 
     def pose(self, fid: tuple[int, int]) -> Array:
         """4×4 world pose of a frame at the last :meth:`update`."""
-        kind, i = fid
+        xpos, xmat = self._frame_arrays[fid[0]]
+        i = fid[1]
         T = _EYE4.copy()
-        if kind == _FRAME_SITE:
-            T[:3, :3] = self.data.site_xmat[i].reshape(3, 3)
-            T[:3, 3] = self.data.site_xpos[i]
-        else:
-            T[:3, :3] = self.data.xmat[i].reshape(3, 3)
-            T[:3, 3] = self.data.xpos[i]
+        T[:3, :3] = xmat[i].reshape(3, 3)
+        T[:3, 3] = xpos[i]
         return T
+
+    def frame_arrays(self, fid: tuple[int, int]) -> tuple[Array, Array, int]:
+        """(xpos (·, 3), xmat (·, 9), row) holding the frame's world pose in MuJoCo's data.
+
+        Views into ``MjData`` (valid for the robot's life, updated by :meth:`update`): row
+        ``row`` of ``xpos`` is the origin p (m), of ``xmat`` the rotation R, row-major. For the
+        compiled kernels, which read the pose without building a 4×4.
+        """
+        xpos, xmat = self._frame_arrays[fid[0]]
+        return xpos, xmat, fid[1]
+
+    @property
+    def dof_index(self) -> NDArray[np.intp]:
+        """Column of each controlled joint in a model Jacobian (MuJoCo dof address)."""
+        return self._dof_adr
+
+    def jac_world_aligned_model(self, fid: tuple[int, int]) -> Array:
+        """6×nv world-aligned Jacobian of a frame on *all* model dofs, at the last :meth:`update`.
+
+        The robot's own buffer, not a copy: the next call overwrites it. Columns
+        :attr:`dof_index` are :meth:`jac_world_aligned`. For the compiled kernels.
+        """
+        kind, i = fid
+        if kind == _FRAME_SITE:
+            mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
+        else:
+            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
+        return self._jac
 
     def jac_world_aligned(self, fid: tuple[int, int]) -> Array:
         """6×n world-aligned Jacobian (ṗ, ω) of a frame at the last :meth:`update`."""

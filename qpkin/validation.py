@@ -12,15 +12,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .errors import InvalidInput
 
 Array = NDArray[np.float64]
+_F64 = np.dtype(np.float64)
 
 #: Tolerance of the orthonormality check ‖RᵀR − I‖_max and |det R − 1| on rotations.
 ROTATION_TOL = 1e-6
 
 
 def _array(value: Any, shape: tuple[int, ...], field: str) -> Array:
+    if type(value) is np.ndarray and value.dtype == _F64 and value.shape == shape:
+        return value  # what np.asarray returns for it, without the call
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -33,7 +37,11 @@ def _array(value: Any, shape: tuple[int, ...], field: str) -> Array:
 def finite_array(value: Any, shape: tuple[int, ...], field: str) -> Array:
     """``value`` as a float64 array of exactly ``shape``, with every entry finite."""
     arr = _array(value, shape, field)
-    if not math.isfinite(float(np.sum(arr))) and not np.all(np.isfinite(arr)):
+    if len(shape) == 1:
+        ok = kernels.all_finite(arr)
+    else:
+        ok = math.isfinite(float(np.sum(arr))) or bool(np.all(np.isfinite(arr)))
+    if not ok:
         raise InvalidInput(field, "contains NaN or Inf")
     return arr
 
@@ -43,49 +51,33 @@ def vector(value: Any, n: int, field: str) -> Array:
     return finite_array(value, (n,), field)
 
 
-def _check_rotation_rows(r: list[list[float]], field: str) -> None:
-    """Raise unless rows r[0..2][0..2] form a rotation: ‖RᵀR − I‖_max and |det R − 1| ≤ tol.
+def _check(T: Array, n_rows: int, field: str) -> None:
+    """Raise unless T is finite, its rotation block orthonormal with det +1 within
+    :data:`ROTATION_TOL` (‖RᵀR − I‖_max and |det R − 1|), and, for a pose, its last row (0, 0, 0, 1).
 
-    Evaluated on Python floats: this runs on every target update of the 1 kHz loop.
+    One compiled check (:func:`qpkin.kernels.pose_defect`): it runs on every target update.
     """
-    (a, b, c), (d, e, f), (g, h, i) = r[0][:3], r[1][:3], r[2][:3]
-    off = (
-        abs(a * a + d * d + g * g - 1.0),
-        abs(b * b + e * e + h * h - 1.0),
-        abs(c * c + f * f + i * i - 1.0),
-        abs(a * b + d * e + g * h),
-        abs(a * c + d * f + g * i),
-        abs(b * c + e * f + h * i),
-        abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) - 1.0),
-    )
-    if max(off) > ROTATION_TOL:
-        raise InvalidInput(field, "rotation is not orthonormal with det +1")
-
-
-def _finite_rows(rows: list[list[float]]) -> bool:
-    """True when every entry is finite (a sum is NaN/Inf iff some entry is, or it overflows)."""
-    return math.isfinite(sum(map(sum, rows)))
+    defect = kernels.pose_defect(T, n_rows, ROTATION_TOL)
+    if defect == 1:
+        raise InvalidInput(field, "contains NaN or Inf")
+    if defect == 2:
+        suffix = " rotation" if n_rows == 4 else ""
+        raise InvalidInput(field + suffix, "rotation is not orthonormal with det +1")
+    if defect == 3:
+        raise InvalidInput(field, "last row of a pose must be (0, 0, 0, 1)")
 
 
 def rotation(value: Any, field: str) -> Array:
     """A finite 3×3 rotation matrix: RᵀR = I and det R = +1 within :data:`ROTATION_TOL`."""
     R = _array(value, (3, 3), field)
-    rows = R.tolist()
-    if not _finite_rows(rows):
-        raise InvalidInput(field, "contains NaN or Inf")
-    _check_rotation_rows(rows, field)
+    _check(R, 3, field)
     return R
 
 
 def pose(value: Any, field: str) -> Array:
     """A finite 4×4 homogeneous transform with an orthonormal rotation and last row (0, 0, 0, 1)."""
     T = _array(value, (4, 4), field)
-    rows = T.tolist()
-    if not _finite_rows(rows):
-        raise InvalidInput(field, "contains NaN or Inf")
-    _check_rotation_rows(rows, field + " rotation")
-    if rows[3] != [0.0, 0.0, 0.0, 1.0]:
-        raise InvalidInput(field, "last row of a pose must be (0, 0, 0, 1)")
+    _check(T, 4, field)
     return T
 
 

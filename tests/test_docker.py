@@ -179,11 +179,6 @@ def test_cmd_serves_and_healthcheck_reports_serving(served_image_cmd: object) ->
     print(f"\nhealthy {elapsed:.2f} s after start")
 
 
-@pytest.mark.xfail(
-    reason="qpkin.cli `serve --host` defaults to 127.0.0.1 and does not read QPKIN_HOST, so the "
-    "image's CMD listens only inside its container; needs typer.Option(..., envvar='QPKIN_HOST')",
-    strict=False,
-)
 def test_cmd_listens_on_all_interfaces_in_the_image(served_image_cmd: object) -> None:
     proc, hc, env, t0 = served_image_cmd  # type: ignore[misc]
     while time.monotonic() - t0 < 10.0:

@@ -20,6 +20,7 @@ with the same results.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import subprocess
@@ -271,16 +272,13 @@ def test_near_singularity_test_matches_lapack() -> None:
     rng = np.random.default_rng(7)
     for _ in range(300):
         m, n = int(rng.integers(1, 8)), int(rng.integers(1, 8))
-        A = rng.normal(size=(m, n)) * rng.uniform(0.0, 1.0, size=min(m, n)).repeat(
-            max(m, n) // min(m, n) + 1)[: m, None] if m <= n else rng.normal(size=(m, n))
+        A = rng.normal(size=(m, n)) * rng.uniform(0.0, 1.0)
         s = float(rng.uniform(0.0, 1.0))
         M = A @ A.T if m <= n else A.T @ A
-        M = M - s * s * np.eye(M.shape[0])
-        sv = np.linalg.svd(A, compute_uv=False)
-        smallest = sv.min() if m == n or True else 0.0
-        if abs(smallest - s) < 1e-9:
-            continue
-        assert kernels.not_positive_definite_shifted(A, s * s) == (lapack.dpotrf(M)[1] != 0)
+        if abs(np.linalg.svd(A, compute_uv=False).min() - s) < 1e-9:
+            continue  # on the threshold: either answer is right
+        want = lapack.dpotrf(M - s * s * np.eye(M.shape[0]))[1] != 0
+        assert kernels.not_positive_definite_shifted(A, s * s) == want
 
 
 @pytest.mark.parametrize(
@@ -532,6 +530,8 @@ _LIMIT_SETS: dict[str, Callable[[], list[limits.Limit]]] = {
     "position+velocity": lambda: [limits.JointPositionLimit(), limits.JointVelocityLimit(0.5)],
     "all-joint": lambda: [limits.JointAccelerationLimit(6.0), limits.JointPositionLimit(margin=0.05),
                           limits.JointVelocityLimit(0.5)],
+    "two-velocity-limits": lambda: [limits.JointVelocityLimit(0.6), limits.JointPositionLimit(),
+                                    limits.JointVelocityLimit([0.3, 1, 1, 0.3, 1, 1, 1])],
     "with-frame-speed": lambda: [limits.JointPositionLimit(), limits.JointVelocityLimit(),
                                  limits.FrameSpeedLimit("tcp", 0.05)],
 }
@@ -592,7 +592,7 @@ def test_buffered_tick_equals_the_generic_path(task_set: str, limit_set: str, sh
         assert gb.sources() == bounds.sources() and gb.ineq_names == bounds.ineq_names
         n_active += bool(cmd.active_limits)
         q = cmd.q_next
-    if limit_set in ("velocity", "acceleration", "all-joint"):
+    if limit_set in ("velocity", "acceleration", "all-joint", "two-velocity-limits"):
         assert n_active > 0
 
 
@@ -616,7 +616,7 @@ def test_last_result_is_a_snapshot_of_its_tick() -> None:
 
 # =============================================================================== import and plain Python
 _SCRIPT = """
-import sys, numpy as np, qpkin
+import json, sys, numpy as np, qpkin
 from qpkin import tasks, limits, kernels
 assert "numba" not in sys.modules, "import qpkin imported numba"
 robot = qpkin.Robot.builtin("panda")
@@ -624,6 +624,7 @@ ctrl = qpkin.Controller(robot, [tasks.FrameTask("f", frame="tcp", gain=25.0, err
                                 tasks.PostureTask("p", weight=1e-2)],
                         [limits.JointPositionLimit(), limits.JointVelocityLimit(0.3),
                          limits.JointAccelerationLimit(5.0)])
+assert "numba" not in sys.modules, "building a Controller imported numba"
 q = robot.q_home.copy()
 T = robot.fk(q, "tcp")
 out = []
@@ -634,7 +635,7 @@ for k in range(40):
     q = cmd.q_next
     out.append(cmd.qdot)
 print(kernels.compiled())
-print(repr(np.array(out).tolist()))
+print(json.dumps(np.array(out).tolist()))
 """
 
 
@@ -644,7 +645,7 @@ def _run(env_extra: dict[str, str]) -> tuple[bool, Array]:
                          timeout=240, check=False)
     assert res.returncode == 0, res.stderr[-3000:]
     flag, data = res.stdout.strip().splitlines()[-2:]
-    return flag == "True", np.array(eval(data))  # noqa: S307 - our own repr of floats
+    return flag == "True", np.array(json.loads(data))
 
 
 def test_import_compiles_nothing_and_plain_python_kernels_agree() -> None:

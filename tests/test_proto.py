@@ -19,6 +19,7 @@ GENERATED = ("controller_pb2.py", "controller_pb2.pyi", "controller_pb2_grpc.py"
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
 def test_committed_stubs_match_the_proto(tmp_path: Path) -> None:
+    assert shutil.which("protoc-gen-mypy_grpc"), "typed stubs need mypy-protobuf (pip install)"
     subprocess.run(["bash", str(ROOT / "scripts" / "gen_proto.sh"), str(tmp_path)],
                    check=True, cwd=ROOT, timeout=120)
     for name in GENERATED:

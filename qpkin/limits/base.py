@@ -60,3 +60,34 @@ class Limit(ABC):
     @abstractmethod
     def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
         """The boxes and/or inequalities of this limit at ``state``."""
+
+    def box_layout(self) -> tuple[tuple[str, int], ...] | None:
+        """(name, rank) of each box :meth:`write_boxes` writes, or None if the limit has no
+        :meth:`write_boxes` (then the controller calls :meth:`constraints` every tick)."""
+        return None
+
+    def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
+        """Write this limit's boxes into ``out`` (k, 2, n): out[j] = (lb, ub) of box j of
+        :meth:`box_layout`, the same boxes :meth:`constraints` returns, without value types."""
+        raise NotImplementedError(f"{type(self).__name__} has no write_boxes")
+
+
+class BoxLimit(Limit):
+    """A limit made only of boxes, computed by :meth:`write_boxes` (and so by one kernel).
+
+    :meth:`constraints` wraps what :meth:`write_boxes` writes into :class:`Box` values.
+    """
+
+    @abstractmethod
+    def box_layout(self) -> tuple[tuple[str, int], ...]:
+        """(name, rank) of each box."""
+
+    @abstractmethod
+    def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
+        """See :meth:`Limit.write_boxes`."""
+
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        layout = self.box_layout()
+        out = np.empty((len(layout), 2, state.robot.n))
+        self.write_boxes(state.q_base, state.qdot_prev, state.dt, out)
+        return tuple(Box(name, out[j, 0], out[j, 1], rank) for j, (name, rank) in enumerate(layout))

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from .base import Array, Box, Inequalities, Limit, TickState
 
 
@@ -41,30 +42,30 @@ class Bounds:
     boxes: tuple[Box, ...]
     ineq_names: tuple[str, ...]
 
+    def _provenance(self) -> tuple[list[int], list[int], list[bool]]:
+        n, k = self.lb.shape[0], len(self.boxes)
+        lb_src, ub_src = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+        relaxed = np.zeros(k, dtype=np.bool_)
+        if k:
+            stacked = np.array([(b.lb, b.ub) for b in self.boxes], dtype=np.float64).reshape(k, 2, n)
+            kernels.box_provenance(stacked, np.arange(k), lb_src, ub_src, relaxed)
+        else:
+            lb_src[:] = ub_src[:] = -1
+        return lb_src.tolist(), ub_src.tolist(), relaxed.tolist()
+
     def sources(self) -> tuple[list[str], list[str]]:
-        """Per joint, the name of the limit that set the lower and the upper bound."""
-        n = self.lb.shape[0]
-        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
-        lb_src, ub_src = [""] * n, [""] * n
-        for box in self.boxes:
-            new_lb, new_ub = np.clip(box.lb, lb, ub), np.clip(box.ub, lb, ub)
-            for i in np.flatnonzero(new_lb > lb):
-                lb_src[i] = box.name
-            for i in np.flatnonzero(new_ub < ub):
-                ub_src[i] = box.name
-            lb, ub = new_lb, new_ub
-        return lb_src, ub_src
+        """Per joint, the name of the limit that set the lower and the upper bound ("" if none).
+
+        Replays the rank-ordered combination (:func:`qpkin.kernels.box_provenance`).
+        """
+        lb_src, ub_src, _ = self._provenance()
+        names = [b.name for b in self.boxes]
+        return [names[j] if j >= 0 else "" for j in lb_src], [names[j] if j >= 0 else "" for j in ub_src]
 
     def relaxed(self) -> tuple[str, ...]:
         """Names of the boxes that contradicted higher-ranked ones and were clipped into them."""
-        n = self.lb.shape[0]
-        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
-        out: list[str] = []
-        for box in self.boxes:
-            if bool(np.any(box.lb > ub)) or bool(np.any(box.ub < lb)):
-                out.append(box.name)
-            lb, ub = np.clip(box.lb, lb, ub), np.clip(box.ub, lb, ub)
-        return tuple(out)
+        _, _, relaxed = self._provenance()
+        return tuple(b.name for b, r in zip(self.boxes, relaxed, strict=True) if r)
 
 
 def combine(limits: tuple[Limit, ...], state: TickState) -> Bounds:
@@ -80,10 +81,10 @@ def combine(limits: tuple[Limit, ...], state: TickState) -> Bounds:
                 ineqs.append(c)
     boxes.sort(key=lambda b: b.rank)
     if boxes:
-        lb, ub = boxes[0].lb, boxes[0].ub
-        for box in boxes[1:]:
-            # clip(new, lb, ub) for both sides; the higher-ranked box always wins.
-            lb, ub = np.minimum(np.maximum(box.lb, lb), ub), np.minimum(np.maximum(box.ub, lb), ub)
+        # clip(new, lb, ub) for both sides in rank order; the higher-ranked box always wins.
+        stacked = np.array([(b.lb, b.ub) for b in boxes], dtype=np.float64).reshape(len(boxes), 2, n)
+        lb, ub = np.empty(n), np.empty(n)
+        kernels.combine_boxes(stacked, np.arange(len(boxes)), lb, ub)
     else:
         lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
     if ineqs:

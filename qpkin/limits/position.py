@@ -21,20 +21,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
-from .base import Array, Box, Inequalities, Limit, TickState
+from .base import Array, BoxLimit, Limit
 from .velocity import RANK_POSITION_DAMPER, RANK_POSITION_HARD, JointAccelerationLimit
 
 
 def braking_speed(distance: Array, a_max: Array, dt: float) -> Array:
-    """Largest θ̇ ≥ 0 with θ̇ Δt + θ̇²/(2 θ̈_max) ≤ distance (distance clipped at 0), rad/s."""
-    d = np.maximum(distance, 0.0)
-    adt = a_max * dt
-    return np.asarray(-adt + np.sqrt(adt * adt + 2.0 * a_max * d))
+    """Largest θ̇ ≥ 0 with θ̇ Δt + θ̇²/(2 θ̈_max) ≤ distance (distance clipped at 0), rad/s.
+
+    θ̇ = −θ̈_max Δt + √((θ̈_max Δt)² + 2 θ̈_max max(d, 0)) (:func:`qpkin.kernels.braking`);
+    the arguments broadcast like numpy arrays.
+    """
+    d, a = np.broadcast_arrays(np.asarray(distance, dtype=np.float64), np.asarray(a_max, dtype=np.float64))
+    d_flat, a_flat = np.ascontiguousarray(d).ravel(), np.ascontiguousarray(a).ravel()
+    out = np.empty(d_flat.shape[0])
+    kernels.braking_speed(d_flat, a_flat, float(dt), out)
+    return out.reshape(d.shape)
 
 
-class JointPositionLimit(Limit):
+class JointPositionLimit(BoxLimit):
     """Keep θ inside its range, slowing down within ``margin`` (rad) with damper ``gain`` γ."""
 
     name = "joint_position"
@@ -62,24 +69,17 @@ class JointPositionLimit(Limit):
         for a in acc:  # binding is idempotent; the acceleration bound must be sized first
             a.bind(robot, siblings)
         self.a_brake = np.min([a.a_max for a in acc], axis=0) if acc else None
-        # Both sides at once: distances d = (θ_max − θ, θ − θ_min), a 2n vector.
-        self._sign = np.concatenate((np.ones(robot.n), -np.ones(robot.n)))
+        # Both sides at once: distances d = (θ_max − θ, θ − θ_min) from (θ_max, −θ_min).
         self._hi_lo = np.concatenate((self._q_max, -self._q_min))
+        self._brake = np.zeros(0)
         if self.a_brake is not None:
             self._brake = np.concatenate((self.a_brake, self.a_brake))
 
-    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
-        """Hard box (range + braking) and damper box; see the module docstring."""
-        dt, n = state.dt, self._n
-        d = self._hi_lo - self._sign * np.concatenate((state.q_base, state.q_base))
-        hard = d / dt
-        if self.a_brake is not None:
-            hard = np.minimum(hard, braking_speed(d, self._brake, dt))
-        damp = (self.gain / dt) * (d - self.margin)
-        hard_ub, hard_lb = hard[:n], -hard[n:]
-        damp_ub, damp_lb = damp[:n], -damp[n:]
-        # Outside the range (or inside the margin band) a box still points back inside.
-        return (
-            Box(self.name, hard_lb, np.maximum(hard_ub, hard_lb), RANK_POSITION_HARD),
-            Box(self.name + "_damper", damp_lb, np.maximum(damp_ub, damp_lb), RANK_POSITION_DAMPER),
-        )
+    def box_layout(self) -> tuple[tuple[str, int], ...]:
+        return ((self.name, RANK_POSITION_HARD), (self.name + "_damper", RANK_POSITION_DAMPER))
+
+    def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
+        """Hard box (range + braking) and damper box (module docstring), each with ub ≥ lb so
+        that outside the range (or inside the margin band) the box still points back inside
+        (:func:`qpkin.kernels.position_boxes`)."""
+        kernels.position_boxes(q_base, self._hi_lo, self._brake, dt, self.gain, self.margin, out)

@@ -6,10 +6,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import per_axis
-from .base import Array, Box, Inequalities, Limit, TickState
+from .base import Array, BoxLimit, Limit
 
 #: Resolution ranks (lower wins when boxes contradict); see qpkin.limits.combine.
 RANK_VELOCITY = 0
@@ -18,7 +19,7 @@ RANK_ACCELERATION = 2
 RANK_POSITION_DAMPER = 3
 
 
-class JointVelocityLimit(Limit):
+class JointVelocityLimit(BoxLimit):
     """|θ̇_i| ≤ θ̇_max,i (rad/s). ``v_max=None`` takes the robot's own limits."""
 
     name = "joint_velocity"
@@ -33,11 +34,15 @@ class JointVelocityLimit(Limit):
         else:
             self.v_max = per_axis(self._spec, robot.n, "joint_velocity.v_max", allow_zero=False)
 
-    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
-        return (Box(self.name, -self.v_max, self.v_max, RANK_VELOCITY),)
+    def box_layout(self) -> tuple[tuple[str, int], ...]:
+        return ((self.name, RANK_VELOCITY),)
+
+    def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
+        """−θ̇_max ≤ θ̇ ≤ θ̇_max (:func:`qpkin.kernels.velocity_box`)."""
+        kernels.velocity_box(self.v_max, out)
 
 
-class JointAccelerationLimit(Limit):
+class JointAccelerationLimit(BoxLimit):
     """|θ̇ − θ̇_prev| ≤ θ̈_max Δt against the previous command (θ̈_max in rad/s²)."""
 
     name = "joint_acceleration"
@@ -51,6 +56,9 @@ class JointAccelerationLimit(Limit):
     def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
         self.a_max = per_axis(self._spec, robot.n, "joint_acceleration.a_max", allow_zero=False)
 
-    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
-        step = self.a_max * state.dt
-        return (Box(self.name, state.qdot_prev - step, state.qdot_prev + step, RANK_ACCELERATION),)
+    def box_layout(self) -> tuple[tuple[str, int], ...]:
+        return ((self.name, RANK_ACCELERATION),)
+
+    def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
+        """θ̇_prev − θ̈_max Δt ≤ θ̇ ≤ θ̇_prev + θ̈_max Δt (:func:`qpkin.kernels.acceleration_box`)."""
+        kernels.acceleration_box(qdot_prev, self.a_max, dt, out)

@@ -362,12 +362,12 @@ def target_to_proto(task: str, kind: str, target: Mapping[str, Any]) -> pb.TaskT
 
 def errors_from_proto(msgs: Iterable[pb.TaskError]) -> dict[str, Array]:
     """Per-task error vectors of a reply."""
-    return {m.task: np.array(m.error, dtype=np.float64) for m in msgs}
+    return {m.task: np.array(list(m.error), dtype=np.float64) for m in msgs}
 
 
 def as_array(values: Sequence[float]) -> Array:
     """A repeated double field as a float64 array."""
-    return np.array(values, dtype=np.float64) if len(values) else _EMPTY.copy()
+    return np.array(list(values), dtype=np.float64) if len(values) else _EMPTY.copy()
 
 
 # ---------------------------------------------------------------------- server side
@@ -436,5 +436,5 @@ def status_response(snap: Snapshot, roles: Mapping[Any, int]) -> pb.GetStatusRes
     out.q.extend(snap.q.tolist())
     out.qdot.extend(snap.qdot.tolist())
     for cid, name, role, idle in snap.clients:
-        out.clients.add(client_id=cid, name=name, role=roles[role], idle_s=idle)  # type: ignore[arg-type]
+        out.clients.add(client_id=cid, name=name, role=roles[role], idle_s=idle)
     return out

@@ -7,7 +7,8 @@ so opening a session does not stall the other sessions' ticks.
 Each Control stream has a reader task that moves requests into a queue; the handler takes them
 one by one and writes one reply per request. On shutdown every handler is sent a sentinel
 through its queue, answers with a final hold (``final = true``) and returns, so the stream ends
-with status OK.
+with status OK (the handler first waits up to :data:`FINAL_DRAIN_S` for the client to
+half-close, so that a request already in flight does not hit a closed stream).
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ SERVICE_NAME: str = pb.DESCRIPTOR.services_by_name["ControllerService"].full_nam
 #: Requests a client may pipeline before the reader stops reading (gRPC flow control then
 #: pushes back).
 MAX_PIPELINE = 64
+#: After the final reply at shutdown, how long (s) a stream waits for the client to half-close.
+FINAL_DRAIN_S = 1.0
 #: Period of the lease / idle-client sweep (s).
 SWEEP_PERIOD_S = 0.05
 
@@ -68,6 +71,7 @@ class Unavailable(ServiceError):
     code = "UNAVAILABLE"
 
 
+_SOLVED = (Status.OK, Status.CONSTRAINED, Status.NEAR_SINGULAR, Status.FALLBACK)
 _EOF = object()
 _SHUTDOWN = object()
 
@@ -95,7 +99,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
     # ------------------------------------------------------------------ helpers
     async def _abort(self, context: Any, method: str, exc: ServiceError) -> NoReturn:
         self.metrics.rpc_errors.labels(method, exc.code).inc()
-        self.log.warning(f"rpc_error:{method}:{exc.code}", "rpc_error", method=method, code=exc.code, detail=str(exc))
+        self.log.warning(f"rpc_error:{method}:{exc.code}", "rpc_error", method=method, code=exc.code,
+                         detail=str(exc))
         await context.abort(getattr(grpc.StatusCode, exc.code), str(exc))
         raise AssertionError("context.abort returned")  # pragma: no cover - abort raises
 
@@ -205,6 +210,21 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         finally:
             inbox.put_nowait(_EOF)
 
+    @staticmethod
+    async def _drain(inbox: asyncio.Queue[object], timeout: float) -> None:
+        """After the final reply: keep the stream open until the client half-closes (or
+        ``timeout`` s), so a request already in flight does not meet a closed stream before the
+        client has read the final reply. Requests arriving meanwhile are not answered."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        while (left := deadline - loop.time()) > 0:
+            try:
+                item = await asyncio.wait_for(inbox.get(), left)
+            except asyncio.TimeoutError:
+                return
+            if item is _EOF:
+                return
+
     def _bind(self, req: pb.ControlRequest, now: float) -> tuple[Session, ControlStream]:
         if not req.session_id or not req.client_id:
             raise InvalidArgument(
@@ -216,7 +236,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         self.log.info("stream_opened", session=session.session_id, client_id=req.client_id)
         return session, stream
 
-    async def Control(self, request_iterator: Any, context: Any) -> None:
+    # grpc.aio's read/write style (the stubs only model the iterator style)
+    async def Control(self, request_iterator: Any, context: Any) -> None:  # type: ignore[override]
         inbox: asyncio.Queue[object] = asyncio.Queue()
         reader = asyncio.create_task(self._read_into(context, inbox))
         self._inboxes.add(inbox)
@@ -235,6 +256,7 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                     if session is not None and stream is not None and not stream.closed:
                         final = session.final_hold(stream, "server shutting down: hold")
                         await context.write(convert.control_reply(final))
+                        await self._drain(inbox, FINAL_DRAIN_S)
                     return
                 t0 = time.perf_counter()
                 now = time.monotonic()
@@ -272,7 +294,7 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 self._handlers_done.set()
 
     def _observe(self, session: Session, r: TickResult, tick_s: float) -> None:
-        solved = r.status in (Status.OK, Status.CONSTRAINED, Status.NEAR_SINGULAR, Status.FALLBACK) and r.solve_time_s > 0
+        solved = r.status in _SOLVED and r.solve_time_s > 0
         self.metrics.observe_tick(r.status, tick_s, r.solve_time_s if solved else None)
         sid = session.session_id
         if r.status is Status.INVALID_INPUT:
@@ -335,7 +357,9 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         return pb.CloseSessionResponse(session_ended=ended)
 
     # ------------------------------------------------------------------ WatchTelemetry
-    async def WatchTelemetry(self, request: pb.WatchTelemetryRequest, context: Any) -> None:
+    async def WatchTelemetry(  # type: ignore[override]  # write style, as Control
+        self, request: pb.WatchTelemetryRequest, context: Any
+    ) -> None:
         now = time.monotonic()
         try:
             if self.closing:

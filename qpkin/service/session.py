@@ -36,11 +36,11 @@ acceleration bound.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import secrets
 from collections.abc import Callable
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -454,7 +454,8 @@ class Session:
         else:
             speed = np.abs(prev)
             moving = speed > 0.0
-            s = float(max(0.0, 1.0 - np.min(self.a_max[moving] * dt / speed[moving]))) if moving.any() else 0.0
+            ratio = self.a_max[moving] * dt / speed[moving] if moving.any() else np.ones(1)
+            s = float(max(0.0, 1.0 - np.min(ratio)))
         qdot = s * prev
         base = q if ctrl.integrate_from == "measured" or ctrl.q_ref is None else ctrl.q_ref
         q_next = np.clip(base + qdot * dt, self.robot.q_min, self.robot.q_max)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import per_axis
@@ -114,13 +115,31 @@ class Task(ABC):
         """(e, J, ẋ_ff) on every axis at q; ``robot.update(q)`` has been called."""
 
     def rows(self, robot: Robot, q: Array) -> TaskRows:
-        """The rows A θ̇ ≈ ẋ_ff + K e of this task, masked."""
+        """The rows A θ̇ ≈ ẋ_ff + K e of this task, masked (:func:`qpkin.kernels.task_law`)."""
         e, J, ff = self.error_jacobian_feedforward(robot, q)
-        b = ff + self.gain * e
-        if len(self._rows_idx) == len(e):
-            return TaskRows(self.name, self.priority, J, b, self.weight, e)
         idx = self._rows_idx
-        return TaskRows(self.name, self.priority, J[idx], b[idx], self.weight[idx], e)
+        m, n = len(idx), J.shape[1]
+        A, b = np.empty((m, n)), np.empty(m)
+        kernels.task_law(e, J, ff, self.gain, self.weight, idx, A, b, np.empty((m, n)), np.empty(m))
+        w = self.weight if m == len(e) else self.weight[idx]
+        return TaskRows(self.name, self.priority, A, b, w, e)
+
+    @property
+    def n_rows(self) -> int:
+        """Number of rows the task adds to its level (controlled axes)."""
+        return len(self._rows_idx)
+
+    def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
+        """Write the rows of :meth:`rows` into A, b (m×n, m) and the weighted rows w A, w b into
+        Aw, bw (slices of a level's stacked buffers); return the error e on every axis.
+
+        The controller's tick calls this instead of :meth:`rows`: the same law
+        (:func:`qpkin.kernels.task_law`), no value type, the weighting done once. A subclass may
+        override it with a kernel that also computes e, J and ẋ_ff (FrameTask does).
+        """
+        e, J, ff = self.error_jacobian_feedforward(robot, q)
+        kernels.task_law(e, J, ff, self.gain, self.weight, self._rows_idx, A, b, Aw, bw)
+        return e
 
     # ------------------------------------------------------------------ targets
     def set_target(self, **target: Any) -> None:

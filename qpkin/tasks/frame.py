@@ -19,9 +19,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .. import se3
+from .. import kernels, se3
 from ..errors import InvalidInput
-from ..robot import Robot, rotate_jacobian, space_from_world_aligned
+from ..robot import Robot
 from ..validation import pose, rotation, vector
 from .base import Array, Task
 
@@ -98,9 +98,7 @@ class FrameTask(_FrameBound):
             self.target_twist = V
         if tf is not None:
             self.twist_frame = tf
-        self._spatial_twist = None
-        if self.target_pose is not None and self.target_twist.any():
-            self.desired_spatial_twist()  # cache V_d^s now, off the tick
+        self._spatial_twist = None  # V_d^s is recomputed from (T_d, V) inside the tick's kernel
 
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_pose is None:
@@ -113,35 +111,38 @@ class FrameTask(_FrameBound):
         """
         if self._spatial_twist is None:
             assert self.target_pose is not None
-            V = self.target_twist
-            if self.twist_frame == "body":
-                self._spatial_twist = se3.adjoint_apply(self.target_pose, V)
-            else:
-                vx, vy, vz, wx, wy, wz = V.tolist()
-                px, py, pz = self.target_pose[:3, 3].tolist()
-                self._spatial_twist = np.array(  # (ṗ − ω × p, ω)
-                    (vx - (wy * pz - wz * py), vy - (wz * px - wx * pz), vz - (wx * py - wy * px),
-                     wx, wy, wz)
-                )  # fmt: skip
+            out = np.empty(6)
+            kernels.spatial_twist(self.target_pose, self.target_twist, self.twist_frame == "body", out)
+            self._spatial_twist = out
         return self._spatial_twist
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         """Body: (log(T⁻¹T_d), J_b, Ad_{T⁻¹} V_d^s); space: (Ad_T e_b, J_s, V_d^s).
 
-        Ad_{T⁻¹} V_d^s = Ad_{T⁻¹T_d} V_d: the eq. 11.16 feedforward, with V_d^s cached per target.
+        Ad_{T⁻¹} V_d^s = Ad_{T⁻¹T_d} V_d: the eq. 11.16 feedforward (ẋ_ff = 0 when V_d = 0).
+        One kernel, :func:`qpkin.kernels.frame_error_jacobian_ff`, also used by the tick.
         """
         assert self.target_pose is not None
-        T = robot.pose(self._fid)
-        Jwa = robot.jac_world_aligned(self._fid)
-        T_inv = se3.inv(T)
-        e_b = se3.log(T_inv @ self.target_pose)
-        moving = self._spatial_twist is not None or bool(self.target_twist.any())
-        if self.error_frame == "body":
-            ff = se3.adjoint_apply(T_inv, self.desired_spatial_twist()) if moving else _ZERO6
-            return e_b, rotate_jacobian(T_inv[:3, :3], Jwa), ff
-        Js = space_from_world_aligned(T[:3, 3], Jwa)
-        ff = self.desired_spatial_twist() if moving else _ZERO6
-        return se3.adjoint_apply(T, e_b), Js, ff
+        xpos, xmat, i = robot.frame_arrays(self._fid)
+        e, J, ff = np.empty(6), np.empty((6, robot.n)), np.empty(6)
+        kernels.frame_error_jacobian_ff(
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index,
+            self.target_pose, self.target_twist, self.twist_frame == "body",
+            self.error_frame == "body", e, J, ff,
+        )  # fmt: skip
+        return e, J, ff
+
+    def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
+        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.kernels.frame_task_rows`)."""
+        assert self.target_pose is not None
+        xpos, xmat, i = robot.frame_arrays(self._fid)
+        e = np.empty(6)
+        kernels.frame_task_rows(
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index,
+            self.target_pose, self.target_twist, self.twist_frame == "body",
+            self.error_frame == "body", self.gain, self.weight, self._rows_idx, e, A, b, Aw, bw,
+        )  # fmt: skip
+        return e
 
 
 class PositionTask(_FrameBound):

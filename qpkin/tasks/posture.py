@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels
 from ..robot import Robot
 from ..validation import vector
 from .base import Array, JointSpaceTask
@@ -47,4 +48,16 @@ class PostureTask(JointSpaceTask):
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         assert self.target_q is not None and self.target_qdot is not None
-        return self.target_q - q[self.joint_index], self._selection, self.target_qdot
+        e = np.empty(self.dim)
+        kernels.joint_error(self.target_q, q, self.joint_index, e)
+        return e, self._selection, self.target_qdot
+
+    def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
+        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.kernels.joint_task_rows`)."""
+        assert self.target_q is not None and self.target_qdot is not None
+        e = np.empty(self.dim)
+        kernels.joint_task_rows(
+            self.target_q, q, self.joint_index, self._selection, self.target_qdot, self.gain,
+            self.weight, self._rows_idx, e, A, b, Aw, bw,
+        )  # fmt: skip
+        return e

@@ -1,0 +1,29 @@
+# The qpkin service and the simulated driver example (examples/service_sim.py).
+#
+#   docker compose up --build
+#
+# `sim` waits until `qpkin` is healthy (the image's HEALTHCHECK runs `qpkin health`), then
+# drives a MuJoCo-simulated panda through the service at 500 Hz with a 20 Hz commander.
+services:
+  qpkin:
+    build: .
+    image: qpkin:latest
+    # the image's CMD plus an explicit bind address, so other containers can reach it
+    command: ["qpkin", "serve", "--config", "/etc/qpkin/panda.yaml", "--host", "0.0.0.0"]
+    ports:
+      - "50051:50051"   # gRPC
+      - "9100:9100"     # Prometheus /metrics
+    restart: unless-stopped
+    stop_signal: SIGTERM
+    stop_grace_period: 10s
+
+  sim:
+    build: .            # the same image (cached layers): nothing to pull
+    image: qpkin:latest
+    depends_on:
+      qpkin:
+        condition: service_healthy
+    volumes:
+      - ./examples:/opt/qpkin/examples:ro
+    command: ["python", "/opt/qpkin/examples/service_sim.py", "--address", "qpkin:50051", "--duration", "0"]
+    restart: "no"

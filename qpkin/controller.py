@@ -343,10 +343,7 @@ class Controller:
         active: tuple[str, ...] = ()
         relaxed: tuple[str, ...] = ()
         if box_active or h.shape[0]:
-            b_all = self.last_bounds
-            assert b_all is not None
-            active = self._active(qdot, b_all)
-            relaxed = b_all.relaxed() if active else ()  # a relaxed box always leaves one active
+            active, relaxed = self._active(qdot, lb, ub, G, h, bounds)
         if status is Status.OK:
             if active:
                 status = Status.CONSTRAINED
@@ -397,22 +394,46 @@ class Controller:
             x = np.clip(np.zeros(self.robot.n), bounds.lb, bounds.ub)
         return np.asarray(x)
 
-    def _active(self, qdot: Array, bounds: Bounds) -> tuple[str, ...]:
-        """Names of the bounds that hold with equality, e.g. "joint_velocity:joint3:upper"."""
-        slack_low, slack_high = qdot - bounds.lb, bounds.ub - qdot
+    def _active(
+        self, qdot: Array, lb: Array, ub: Array, G: Array, h: Array, bounds: Bounds | None
+    ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Names of the bounds that hold with equality (e.g. "joint_velocity:joint3:upper"), and,
+        when any does, the names of the relaxed boxes (a relaxed box always leaves one active).
+
+        Each side of the box is named by the limit that set it (:meth:`Bounds.sources`, from
+        the tick's box buffer when ``bounds`` is None: :func:`qpkin.kernels.box_provenance`).
+        """
+        low = np.flatnonzero(qdot - lb <= ACTIVE_TOL).tolist()
+        high = np.flatnonzero(ub - qdot <= ACTIVE_TOL).tolist()
         out: list[str] = []
-        if min(slack_low.min(), slack_high.min()) <= ACTIVE_TOL:
-            low, high = slack_low <= ACTIVE_TOL, slack_high <= ACTIVE_TOL
-            names = self.robot.joint_names
+        if h.shape[0]:
+            names_g = self._G_names(bounds)
+            out += [names_g[i] for i in np.flatnonzero(h - G @ qdot <= ACTIVE_TOL).tolist()]
+        if not (low or high or out):
+            return (), ()
+        if bounds is not None:
             lb_src, ub_src = bounds.sources()
-            out += [f"{lb_src[i]}:{names[i]}:lower" for i in np.flatnonzero(low)]
-            out += [f"{ub_src[i]}:{names[i]}:upper" for i in np.flatnonzero(high)]
-        if bounds.h.shape[0]:
-            out += [
-                bounds.ineq_names[i]
-                for i in np.flatnonzero(bounds.h - bounds.G @ qdot <= ACTIVE_TOL)
-            ]
-        return tuple(out)
+            relaxed = bounds.relaxed()
+        else:
+            n = lb.shape[0]
+            lb_i, ub_i = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+            rel = np.zeros(self._boxes.shape[0], dtype=np.bool_)
+            if self._box_names:
+                kernels.box_provenance(self._boxes, self._box_order, lb_i, ub_i, rel)
+            else:
+                lb_i[:] = ub_i[:] = -1
+            box = [name for name, _ in self._box_names]
+            lb_src = [box[j] if j >= 0 else "" for j in lb_i.tolist()]
+            ub_src = [box[j] if j >= 0 else "" for j in ub_i.tolist()]
+            relaxed = tuple(box[j] for j in self._box_order.tolist() if rel[j])
+        joints = self.robot.joint_names
+        boxes = [f"{lb_src[i]}:{joints[i]}:lower" for i in low]
+        boxes += [f"{ub_src[i]}:{joints[i]}:upper" for i in high]
+        return tuple(boxes + out), relaxed
+
+    @staticmethod
+    def _G_names(bounds: Bounds | None) -> tuple[str, ...]:
+        return bounds.ineq_names if bounds is not None else ()
 
     def _near_singular(self) -> bool:
         """σ_min(A) < s for a top-level Cartesian task's rows A (s = ``singular_threshold``):

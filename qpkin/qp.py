@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
+
 Array = NDArray[np.float64]
 
 #: Bound or inequality counted as active when its slack is below this (same unit as x).
@@ -68,15 +70,19 @@ class QP:
         return float(0.5 * x @ self.H @ x + self.g @ x)
 
     def primal_residual(self, x: Array) -> float:
-        """Largest violation of any constraint at x (0 when x is feasible); inf if x is not finite."""
+        """Largest violation of any constraint at x (0 when x is feasible); inf if x is not finite.
+
+        max(0, lb − x, x − ub, G x − h, |C x − d|) over all entries
+        (:func:`qpkin.kernels.primal_residual`).
+        """
+        x = np.asarray(x, dtype=np.float64)
         if not math.isfinite(float(x @ x)):
             return float("inf")
-        r = max(0.0, float(np.max(self.lb - x)), float(np.max(x - self.ub)))
-        if self.n_ineq:
-            r = max(r, float(np.max(self.G @ x - self.h)))
-        if self.n_eq:
-            r = max(r, float(np.max(np.abs(self.C @ x - self.d))))
-        return r
+        return float(kernels.primal_residual(
+            x, np.asarray(self.lb, dtype=np.float64), np.asarray(self.ub, dtype=np.float64),
+            self.G_full(), np.asarray(self.h, dtype=np.float64), self.C_full(),
+            np.asarray(self.d, dtype=np.float64),
+        ))  # fmt: skip
 
 
 class SolveStatus(enum.Enum):
@@ -103,7 +109,12 @@ class Solution:
     @property
     def ok(self) -> bool:
         """True when the backend reports success and x is finite."""
-        return self.status is SolveStatus.SOLVED and bool(np.all(np.isfinite(self.x)))
+        if self.status is not SolveStatus.SOLVED:
+            return False
+        x = self.x
+        if x.dtype == np.float64 and x.ndim == 1:
+            return bool(kernels.all_finite(x))
+        return bool(np.all(np.isfinite(x)))
 
     def active_lower(self, qp: QP, tol: float = ACTIVE_TOL) -> NDArray[np.bool_]:
         """Mask of box lower bounds that hold with equality (within tol)."""

@@ -70,13 +70,21 @@ def _urdf_velocity_limits(path: Path) -> dict[str, float]:
     return limits
 
 
+#: MuJoCo compiler settings for URDF: keep fixed links (tool frames) as bodies, drop visuals, and
+#: accept kinematics-only files without <inertial> (tiny bounded masses; kinematics unaffected).
+_URDF_COMPILER = (
+    '<mujoco><compiler discardvisual="true" fusestatic="false" '
+    'boundmass="1e-6" boundinertia="1e-9"/></mujoco>'
+)
+
+
 def _load_urdf(path: Path) -> mujoco.MjModel:
     """Load a URDF through MuJoCo, keeping fixed links (tool frames) as bodies."""
     text = path.read_text()
     if "<mujoco" not in text:
         text = re.sub(
             r"(<robot[^>]*>)",
-            r'\1<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco>',
+            r"\1" + _URDF_COMPILER,
             text,
             count=1,
         )

@@ -275,6 +275,10 @@ class Controller:
         q_base = q if self.integrate_from == "measured" or self.q_ref is None else self.q_ref
         qdot_prev = self.qdot_prev
         dt = self.dt
+        if self._lazy_result or self._lazy_bounds:
+            # the buffers are about to change: an exception below must not leave a mixed snapshot
+            self._lazy_result = self._lazy_bounds = False
+            self._last_result = self._last_bounds = None
         clock = time.perf_counter
         t0 = clock()
         errors = {t.name: t.write_rows(robot, q, A, b, Aw, bw) for t, A, b, Aw, bw in self._task_slots}

@@ -12,16 +12,18 @@ Compilation is lazy. ``import qpkin`` does not import numba or compile anything 
 Controller does not either); the first call of any kernel imports numba (≈0.3–0.6 s) and turns
 every kernel of this module into a dispatcher, and each dispatcher compiles, or loads from
 numba's on-disk cache, on its own first call, i.e. during the first ``set_target``/``step``.
-On the 2-core reference machine a cold cache costs ≈6 s of compilation spread over the first
-tick; a warm one ≈0.1 s. :func:`warmup` (or ``python -m qpkin.kernels``) does it all up front:
-call it off the control loop, or at image build time so the cache ships warm.
+On the 2-core reference machine a cold cache costs ≈6–12 s of compilation (load-dependent),
+spread over the first tick; a warm one ≈1 s (numba's import and one-time initialisation, then a
+few ms per kernel). :func:`warmup` (``python -c "import qpkin.kernels as k; k.warmup()"``) does
+it all up front: call it off the control loop (e.g. in a thread once a service answers its
+health check), and at image build time so the cache ships warm.
 
 Where numba keeps the cache: ``$NUMBA_CACHE_DIR`` when set (it takes precedence), else
 ``__pycache__`` next to this file when writable, else a user-wide directory
 (``~/.cache/numba``). Set ``NUMBA_CACHE_DIR`` to a writable path in read-only installs (Docker
 images, system site-packages) and warm it at build time; with no writable location at all the
 kernels are compiled in memory in every process. ``QPKIN_NO_NUMBA=1`` runs the kernels as plain
-Python (the same code, ≈10× slower), e.g. where numba is unavailable; ``NUMBA_DISABLE_JIT=1``
+Python (the same code, ≈20× slower), e.g. where numba is unavailable; ``NUMBA_DISABLE_JIT=1``
 does the same through numba.
 
 Floating point: no fast-math, so every loop sums in its written order and no multiply-add is
@@ -709,4 +711,7 @@ def warmup() -> float:
 
 
 if __name__ == "__main__":  # pragma: no cover - `python -m qpkin.kernels` warms the cache
-    print(f"qpkin kernels compiled={compiled()} in {warmup():.2f} s")
+    import qpkin.kernels as _package_module  # the module the tick uses, not this __main__ copy
+
+    print(f"qpkin kernels ready in {_package_module.warmup():.2f} s "
+          f"(compiled: {_package_module.compiled()})")

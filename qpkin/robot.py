@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from . import se3
+from . import kernels, se3
 from .errors import InvalidInput, QpkinError, UnknownFrame
 from .validation import vector
 
@@ -38,6 +38,7 @@ BUILTINS = ("panda", "iiwa14", "ur5e", "planar3r")
 
 _ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 _EYE4 = np.eye(4)
+_F64 = np.dtype(np.float64)
 _FRAME_SITE = 0
 _FRAME_BODY = 1
 
@@ -137,6 +138,7 @@ class Robot:
         ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in chosen]
         self.joint_names: tuple[str, ...] = tuple(chosen)
         self.n = len(ids)
+        self._q_shape = (self.n,)
         self._qpos_adr = np.array([model.jnt_qposadr[i] for i in ids], dtype=np.intp)
         self._dof_adr = np.array([model.jnt_dofadr[i] for i in ids], dtype=np.intp)
         lo = np.full(self.n, -np.inf)
@@ -248,6 +250,8 @@ class Robot:
 
     def check_q(self, q: object, field: str = "q") -> Array:
         """q as a finite length-n vector, or InvalidInput naming ``field``."""
+        if type(q) is np.ndarray and q.dtype == _F64 and q.shape == self._q_shape and kernels.all_finite(q):
+            return q  # the tick's common case, what vector() returns for it
         return vector(q, self.n, field)
 
     # ------------------------------------------------------------------ kinematics

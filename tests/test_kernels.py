@@ -238,6 +238,61 @@ def test_combine_boxes_matches_the_rank_ordered_clip() -> None:
         np.testing.assert_array_equal(ub, u0)
 
 
+def _old_sources_relaxed(boxes: list[Any]) -> tuple[list[str], list[str], tuple[str, ...]]:
+    """The pre-optimisation Bounds.sources() and Bounds.relaxed() (numpy)."""
+    n = boxes[0].lb.shape[0]
+    lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+    lb_src, ub_src, relaxed = [""] * n, [""] * n, []
+    for box in boxes:
+        if bool(np.any(box.lb > ub)) or bool(np.any(box.ub < lb)):
+            relaxed.append(box.name)
+        new_lb, new_ub = np.clip(box.lb, lb, ub), np.clip(box.ub, lb, ub)
+        for i in np.flatnonzero(new_lb > lb):
+            lb_src[i] = box.name
+        for i in np.flatnonzero(new_ub < ub):
+            ub_src[i] = box.name
+        lb, ub = new_lb, new_ub
+    return lb_src, ub_src, tuple(relaxed)
+
+
+def test_box_provenance_matches_the_numpy_sources_and_relaxed() -> None:
+    from qpkin.limits import Bounds, Box
+
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        k, n = int(rng.integers(1, 6)), 7
+        boxes = []
+        for j in range(k):
+            lo = rng.normal(size=n)
+            hi = lo + rng.normal(size=n)  # some contradict the boxes above them
+            if rng.random() < 0.3:
+                lo[rng.random(n) < 0.5] = -np.inf
+            boxes.append(Box(f"b{j}", lo, np.maximum(hi, lo), j))
+        lb, ub = np.empty(n), np.empty(n)
+        kernels.combine_boxes(np.array([(b.lb, b.ub) for b in boxes]), np.arange(k), lb, ub)
+        bounds = Bounds(lb, ub, np.zeros((0, n)), np.zeros(0), tuple(boxes), ())
+        lb_src, ub_src, relaxed = _old_sources_relaxed(boxes)
+        assert bounds.sources() == (lb_src, ub_src)
+        assert bounds.relaxed() == relaxed
+
+
+def test_primal_residual_matches_numpy() -> None:
+    rng = np.random.default_rng(10)
+    for _ in range(200):
+        n, m, p = 5, int(rng.integers(0, 4)), int(rng.integers(0, 3))
+        qp = QP(H=np.eye(n), g=np.zeros(n), lb=rng.normal(size=n) - 1, ub=rng.normal(size=n) + 1,
+                G=rng.normal(size=(m, n)) if m else np.zeros((0, 0)), h=rng.normal(size=m),
+                C=rng.normal(size=(p, n)) if p else np.zeros((0, 0)), d=rng.normal(size=p))
+        x = rng.normal(size=n)
+        want = max(0.0, float(np.max(qp.lb - x)), float(np.max(x - qp.ub)))
+        if m:
+            want = max(want, float(np.max(qp.G @ x - qp.h)))
+        if p:
+            want = max(want, float(np.max(np.abs(qp.C @ x - qp.d))))
+        assert abs(qp.primal_residual(x) - want) <= 1e-14
+    assert qp.primal_residual(np.full(n, np.nan)) == np.inf
+
+
 def test_normal_equations_and_unconstrained_solve_match_numpy_and_lapack() -> None:
     rng = np.random.default_rng(6)
     for _ in range(300):

@@ -30,6 +30,7 @@ TwistFrame = Literal["world", "body"]
 POSE_AXES = ("x", "y", "z", "rx", "ry", "rz")
 _ZERO6 = np.zeros(6)
 _ZERO3 = np.zeros(3)
+_TARGET_KEYS = frozenset(("pose", "twist", "twist_frame"))
 
 
 def _twist_frame(value: Any, field: str) -> TwistFrame:
@@ -84,7 +85,8 @@ class FrameTask(_FrameBound):
 
     def set_target(self, **target: Any) -> None:
         """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
-        self._unknown_keys(target, ("pose", "twist", "twist_frame"))
+        if not target.keys() <= _TARGET_KEYS:
+            self._unknown_keys(target, ("pose", "twist", "twist_frame"))
         T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
         V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None
         tf = (

@@ -16,12 +16,16 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    QPKIN_HOST=0.0.0.0
+    QPKIN_HOST=0.0.0.0 \
+    NUMBA_CACHE_DIR=/var/cache/qpkin/numba
 COPY --from=build /dist/ /tmp/dist/
 RUN pip install --no-cache-dir /tmp/dist/*.whl \
     && rm -rf /tmp/dist \
     && groupadd --system --gid 10001 qpkin \
-    && useradd --system --create-home --uid 10001 --gid 10001 --shell /usr/sbin/nologin qpkin
+    && useradd --system --create-home --uid 10001 --gid 10001 --shell /usr/sbin/nologin qpkin \
+    && mkdir -p /var/cache/qpkin/numba \
+    && python -c "import qpkin.kernels as k; k.warmup()" \
+    && chown -R 10001:10001 /var/cache/qpkin
 COPY --from=build /src/qpkin/configs/panda_circle.yaml /etc/qpkin/panda.yaml
 USER 10001:10001
 WORKDIR /home/qpkin

@@ -79,17 +79,29 @@ _URDF_COMPILER = (
 )
 
 
+def urdf_text_for_mujoco(path: Path) -> str:
+    """The URDF text with :data:`_URDF_COMPILER` added (unless it has its own <mujoco> block)."""
+    text = path.read_text()
+    if "<mujoco" in text:
+        return text
+    return re.sub(r"(<robot[^>]*>)", r"\1" + _URDF_COMPILER, text, count=1)
+
+
+def model_spec(path: Path) -> mujoco.MjSpec:
+    """An MjSpec of an MJCF or URDF file, parsed exactly as :meth:`Robot.load` parses it.
+
+    For editing a copy of a robot's model (e.g. adding actuators for simulation).
+    """
+    if path.suffix.lower() == ".urdf":
+        spec = mujoco.MjSpec.from_string(urdf_text_for_mujoco(path))
+        spec.modelfiledir = str(path.parent) + "/"
+        return spec
+    return mujoco.MjSpec.from_file(str(path))
+
+
 def _load_urdf(path: Path) -> mujoco.MjModel:
     """Load a URDF through MuJoCo, keeping fixed links (tool frames) as bodies."""
-    text = path.read_text()
-    if "<mujoco" not in text:
-        text = re.sub(
-            r"(<robot[^>]*>)",
-            r"\1" + _URDF_COMPILER,
-            text,
-            count=1,
-        )
-    return mujoco.MjModel.from_xml_string(text)
+    return mujoco.MjModel.from_xml_string(urdf_text_for_mujoco(path))
 
 
 def rotate_jacobian(R: Array, J: Array) -> Array:
@@ -122,6 +134,8 @@ class Robot:
         name: str = "robot",
     ) -> None:
         self.name = name
+        #: The file the model was loaded from (None when built from an MjModel).
+        self.source_path: Path | None = None
         self.model = model
         self.data = mujoco.MjData(model)
         all_joints = [
@@ -196,7 +210,9 @@ class Robot:
         except ValueError as exc:  # MuJoCo reports parse/compile errors as ValueError
             raise InvalidInput("path", f"MuJoCo could not load {p}: {exc}") from None
         limits.update(velocity_limits or {})
-        return cls(model, joints, limits, default_v_max, name=p.stem)
+        robot = cls(model, joints, limits, default_v_max, name=p.stem)
+        robot.source_path = p.resolve()
+        return robot
 
     @classmethod
     def builtin(

@@ -15,7 +15,6 @@ Both satisfy :class:`Plant`; :func:`make_plant` builds one by name. Units: rad, 
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -25,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidInput, QpkinError
-from .robot import BUILTINS, Robot, builtin_model_path
+from .robot import Robot, model_spec
 from .validation import per_axis, positive, vector
 
 Array = NDArray[np.float64]
@@ -147,19 +146,7 @@ def _load_spec(path: Path) -> mujoco.MjSpec:
     if not path.is_file():
         raise InvalidInput("model_path", f"no such model file: {path}")
     try:
-        if path.suffix.lower() == ".urdf":
-            text = path.read_text()
-            if "<mujoco" not in text:  # same compiler options as qpkin.robot._load_urdf
-                text = re.sub(
-                    r"(<robot[^>]*>)",
-                    r'\1<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco>',
-                    text,
-                    count=1,
-                )
-            spec = mujoco.MjSpec.from_string(text)
-            spec.modelfiledir = str(path.parent) + "/"
-            return spec
-        return mujoco.MjSpec.from_file(str(path))
+        return model_spec(path)
     except ValueError as exc:
         raise InvalidInput("model_path", f"MuJoCo could not load {path}: {exc}") from None
 
@@ -349,12 +336,11 @@ class MujocoPlant:
     def _spec(robot: Robot, model_path: str | Path | None) -> mujoco.MjSpec:
         if model_path is not None:
             return _load_spec(Path(model_path))
-        if robot.name in BUILTINS:
-            return _load_spec(builtin_model_path(robot.name))
+        if robot.source_path is not None:
+            return _load_spec(robot.source_path)
         raise InvalidInput(
             "model_path",
-            f"robot {robot.name!r} is not a builtin ({', '.join(BUILTINS)}): pass the model "
-            "file it was loaded from as model_path",
+            f"robot {robot.name!r} was not loaded from a file: pass its model file as model_path",
         )
 
     # ------------------------------------------------------------------ state

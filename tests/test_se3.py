@@ -33,6 +33,9 @@ TOL: dict[str, float] = {
     # pin.log3/log6 (3.8) lose ~4 digits for π − 0.05 < θ < π − 0.003 (observed 4e-11 there,
     # where se3.so3_log matches the exact rotation vector to 1e-15): a looser bound for them.
     "pinocchio_log": 1e-10,
+    # pin.Jexp3 switches to its Taylor branch at a different angle than we do: at |ω| ≈ 3e-4 it
+    # differs from the closed form by 1.6e-13 (our branch agrees with quadrature to 1e-15).
+    "pinocchio_jexp": 1e-12,
 }
 
 SETTINGS = settings(derandomize=True, max_examples=200, deadline=None)
@@ -585,4 +588,4 @@ def test_pinocchio_adjoint_and_inverse(pin: Any, T: Array) -> None:
 def test_pinocchio_left_jacobian(pin: Any, w: Array) -> None:
     """Pinocchio's Jexp3 is the right Jacobian J_r; J_l(ω) = exp([ω]) J_r(ω)."""
     J_l = se3.so3_exp(w) @ pin.Jexp3(w)
-    assert close(se3.so3_left_jacobian(w), J_l, TOL["pinocchio"])
+    assert close(se3.so3_left_jacobian(w), J_l, TOL["pinocchio_jexp"])

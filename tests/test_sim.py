@@ -206,15 +206,20 @@ def test_unstable_simulation_raises(panda: Robot) -> None:
 def test_model_file_resolution() -> None:
     urdf = builtin_model_path("panda", "urdf")
     robot = Robot.load(urdf)
+    assert robot.source_path == urdf.resolve()
     with pytest.raises(InvalidInput, match=r"does not match robot\.model"):
-        sim.MujocoPlant(robot, robot.q_home)  # named "panda", but the builtin MJCF differs
-    plant = sim.MujocoPlant(robot, robot.q_home, model_path=urdf)
-    q_cmd = robot.q_home + 0.05
-    for _ in range(250):
-        plant.apply(np.zeros(robot.n), q_cmd, DT)
-    assert float(np.max(np.abs(plant.q - q_cmd))) < 1e-6
+        # a model file of another chain than the robot's: refused
+        sim.MujocoPlant(robot, robot.q_home, model_path=builtin_model_path("iiwa14"))
+    for plant in (
+        sim.MujocoPlant(robot, robot.q_home),  # the file the robot was loaded from
+        sim.MujocoPlant(robot, robot.q_home, model_path=urdf),
+    ):
+        q_cmd = robot.q_home + 0.05
+        for _ in range(250):
+            plant.apply(np.zeros(robot.n), q_cmd, DT)
+        assert float(np.max(np.abs(plant.q - q_cmd))) < 1e-6
     other = Robot(Robot.builtin("planar3r").model, name="custom")
-    with pytest.raises(InvalidInput, match="pass the model file"):
+    with pytest.raises(InvalidInput, match="pass its model file"):
         sim.MujocoPlant(other, other.q_home)
     with pytest.raises(InvalidInput, match="no such model file"):
         sim.MujocoPlant(other, other.q_home, model_path="/nonexistent.xml")

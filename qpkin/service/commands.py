@@ -57,12 +57,30 @@ async def _serve(config: Path | None, host: str, port: int, metrics_port: int, l
         return 1
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
+    # Compile (or load from the numba cache) the tick kernels off the event loop, so the first
+    # tick of the first session does not pay for it; health already answers meanwhile.
+    warm = loop.run_in_executor(None, _warm_kernels)
+
+    def _warmed(f: asyncio.Future[float]) -> None:
+        exc = f.exception()
+        if exc is not None:  # the first tick will compile instead; the service keeps running
+            log.error("kernels_warmup_failed", detail=repr(exc))
+        else:
+            log.info("kernels_ready", seconds=round(f.result(), 3))
+
+    warm.add_done_callback(_warmed)
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
     await stop.wait()
     log.info("signal", detail="stopping: final hold to open streams")
     await server.stop()
     return 0
+
+
+def _warm_kernels() -> float:
+    from .. import kernels
+
+    return kernels.warmup()
 
 
 def health(host: str, port: int, timeout: float) -> int:

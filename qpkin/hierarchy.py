@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from . import kernels
 from .limits import Bounds
@@ -73,31 +74,27 @@ def top_level_qp(level: Level, bounds: Bounds, damping: float) -> QP:
 
 
 def null_space_qp(level: Level, bounds: Bounds, damping: float, x_star: Array, Z: Array) -> QP:
-    """The QP in z for a lower level, θ̇ = θ̇* + Z z (module docstring)."""
-    AZ = level.Aw @ Z
-    H = AZ.T @ AZ
-    add_to_diagonal(H, damping)
-    g = Z.T @ (level.Aw.T @ (level.Aw @ x_star - level.bw) + damping * x_star)
-    up = np.isfinite(bounds.ub)
-    lo = np.isfinite(bounds.lb)
-    G_parts = [Z[up], -Z[lo]]
-    h_parts = [bounds.ub[up] - x_star[up], x_star[lo] - bounds.lb[lo]]
-    if bounds.h.shape[0]:
-        G_parts.append(bounds.G @ Z)
-        h_parts.append(bounds.h - bounds.G @ x_star)
-    G = np.vstack(G_parts)
-    h = np.maximum(np.concatenate(h_parts), 0.0)  # θ̇* is feasible; remove round-off
-    k = Z.shape[1]
+    """The QP in z for a lower level, θ̇ = θ̇* + Z z (module docstring;
+    :func:`qpkin.kernels.null_space_terms`)."""
+    n, k = Z.shape
+    G = bounds.G if bounds.h.shape[0] else np.zeros((0, n))
+    H, g = np.empty((k, k)), np.empty(k)
+    Gz, hz = np.empty((2 * n + G.shape[0], k)), np.empty(2 * n + G.shape[0])
+    rows = kernels.null_space_terms(
+        level.Aw, level.bw, Z, x_star, bounds.lb, bounds.ub, G, bounds.h, float(damping), H, g, Gz, hz
+    )
     inf = np.full(k, np.inf)
-    return QP(H=H, g=g, lb=-inf, ub=inf, G=G, h=h)
+    return QP(H=H, g=g, lb=-inf, ub=inf, G=Gz[:rows], h=hz[:rows])
 
 
 def null_space_basis(A: Array, rtol: float = NULL_SPACE_RTOL) -> Array:
-    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I."""
+    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I (full SVD, LAPACK dgesdd)."""
     n = A.shape[1]
     if A.shape[0] == 0:
         return np.eye(n)
-    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    _, s, Vt, info = lapack.dgesdd(A, compute_uv=1, full_matrices=1)
+    if info != 0:  # dgesdd did not converge: the slower, more robust driver
+        _, s, Vt = np.linalg.svd(A, full_matrices=True)
     rank = int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
     return np.ascontiguousarray(Vt[rank:].T)
 

@@ -164,6 +164,73 @@ def normal_equations(Aw: Any, bw: Any, damping: float, H: Any, g: Any) -> None:
 
 
 @kernel
+def null_space_terms(
+    Aw: Any, bw: Any, Z: Any, x: Any, lb: Any, ub: Any, G: Any, h: Any, damping: float,
+    H: Any, g: Any, Gz: Any, hz: Any,
+) -> int:
+    """A lower level's QP in z for θ̇ = θ̇* + Z z (qpkin.hierarchy); returns the rows written.
+
+    H = (Aw Z)ᵀ(Aw Z) + λI,  g = Zᵀ(Awᵀ(Aw θ̇* − bw) + λ θ̇*), and the inequality rows
+    Z_i z ≤ ub_i − θ̇*_i (finite ub), −Z_i z ≤ θ̇*_i − lb_i (finite lb), G Z z ≤ h − G θ̇*,
+    each right-hand side clipped at 0 (θ̇* is feasible: only round-off is removed).
+    """
+    m, n = Aw.shape
+    k = Z.shape[1]
+    AZ = np.zeros((m, k))
+    for r in range(m):
+        for j in range(k):
+            s = 0.0
+            for i in range(n):
+                s += Aw[r, i] * Z[i, j]
+            AZ[r, j] = s
+    for a in range(k):
+        for b in range(a + 1):
+            s = 0.0
+            for r in range(m):
+                s += AZ[r, a] * AZ[r, b]
+            H[a, b] = s
+            H[b, a] = s
+        H[a, a] += damping
+    w = damping * x
+    for r in range(m):
+        res = -bw[r]
+        for i in range(n):
+            res += Aw[r, i] * x[i]
+        for i in range(n):
+            w[i] += Aw[r, i] * res
+    for j in range(k):
+        s = 0.0
+        for i in range(n):
+            s += Z[i, j] * w[i]
+        g[j] = s
+    rows = 0
+    for i in range(n):
+        if math.isfinite(ub[i]):
+            for j in range(k):
+                Gz[rows, j] = Z[i, j]
+            hz[rows] = max(ub[i] - x[i], 0.0)
+            rows += 1
+    for i in range(n):
+        if math.isfinite(lb[i]):
+            for j in range(k):
+                Gz[rows, j] = -Z[i, j]
+            hz[rows] = max(x[i] - lb[i], 0.0)
+            rows += 1
+    for c in range(G.shape[0]):
+        gx = 0.0
+        for i in range(n):
+            gx += G[c, i] * x[i]
+        for j in range(k):
+            s = 0.0
+            for i in range(n):
+                s += G[c, i] * Z[i, j]
+            Gz[rows, j] = s
+        hz[rows] = max(h[c] - gx, 0.0)
+        rows += 1
+    return rows
+
+
+@kernel
 def feasible(x: Any, lb: Any, ub: Any, G: Any, h: Any) -> bool:
     """lb ≤ x ≤ ub and G x ≤ h, and x finite (G may have zero rows)."""
     n = x.shape[0]

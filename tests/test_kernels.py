@@ -708,3 +708,33 @@ def test_import_compiles_nothing_and_plain_python_kernels_agree() -> None:
     plain, b = _run({"QPKIN_NO_NUMBA": "1"})
     assert compiled and not plain
     np.testing.assert_allclose(a, b, rtol=0, atol=TOL["command"])
+
+
+def test_null_space_terms_match_the_numpy_formulas() -> None:
+    """H_z = (WAZ)ᵀ(WAZ) + λI, g_z = Zᵀ(AᵀW²(Aθ̇* − b) + λθ̇*), rows for finite bounds and G."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        m, n = int(rng.integers(1, 14)), int(rng.integers(2, 9))
+        Aw, bw = rng.normal(size=(m, n)), rng.normal(size=m)
+        Z = np.linalg.qr(rng.normal(size=(n, n)))[0][:, : int(rng.integers(1, n + 1))]
+        k = Z.shape[1]
+        lam = float(rng.choice([0.0, 1e-6, 1e-2]))
+        lb, ub = -rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n)
+        lb[rng.random(n) < 0.3] = -np.inf
+        ub[rng.random(n) < 0.3] = np.inf
+        x = rng.uniform(-0.4, 0.4, n)
+        G = rng.normal(size=(int(rng.integers(0, 4)), n))
+        h = rng.uniform(2.0, 4.0, G.shape[0])
+        H, g = np.empty((k, k)), np.empty(k)
+        Gz, hz = np.empty((2 * n + G.shape[0], k)), np.empty(2 * n + G.shape[0])
+        rows = kernels.null_space_terms(Aw, bw, Z, x, lb, ub, G, h, lam, H, g, Gz, hz)
+        AZ = Aw @ Z
+        np.testing.assert_allclose(H, AZ.T @ AZ + lam * np.eye(k), rtol=0, atol=TOL["normal_equations"])
+        g_ref = Z.T @ (Aw.T @ (Aw @ x - bw) + lam * x)
+        np.testing.assert_allclose(g, g_ref, rtol=0, atol=TOL["normal_equations"])
+        up, lo = np.isfinite(ub), np.isfinite(lb)
+        G_ref = np.vstack([Z[up], -Z[lo], G @ Z])
+        h_ref = np.maximum(np.concatenate([ub[up] - x[up], x[lo] - lb[lo], h - G @ x]), 0.0)
+        assert rows == G_ref.shape[0]
+        np.testing.assert_allclose(Gz[:rows], G_ref, rtol=0, atol=TOL["normal_equations"])
+        np.testing.assert_allclose(hz[:rows], h_ref, rtol=0, atol=TOL["normal_equations"])

@@ -292,7 +292,8 @@ def run_service_hook(quick: bool) -> int:
     if not SERVICE.is_file():
         print("--service: benchmarks/service.py does not exist yet; nothing to run")
         return 0
-    cmd = [sys.executable, str(SERVICE)] + (["--quick"] if quick else [])
+    out = Path(__file__).resolve().parent / "results" / "service.json"
+    cmd = [sys.executable, str(SERVICE), "--json", str(out)] + (["--ticks", "2500"] if quick else [])
     print("--service: " + " ".join(cmd), flush=True)
     return subprocess.run(cmd, check=False).returncode
 

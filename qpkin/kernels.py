@@ -147,20 +147,30 @@ def cholesky_solve(L: Any, rhs: Any, x: Any) -> None:
 
 @kernel
 def normal_equations(Aw: Any, bw: Any, damping: float, H: Any, g: Any) -> None:
-    """H = Awᵀ Aw + λ I and g = −Awᵀ bw (the level-0 QP of weighted rows Aw θ̇ ≈ bw)."""
+    """H = Awᵀ Aw + λ I and g = −Awᵀ bw (the level-0 QP of weighted rows Aw θ̇ ≈ bw).
+
+    Accumulated row by row (each H[i, j] still sums over the rows in order, so the result is the
+    same as the column-wise sum), reading Aw contiguously and skipping exact zeros: a posture
+    task's rows hold one non-zero each, so they cost O(n), not O(n³).
+    """
     m, n = Aw.shape
     for i in range(n):
+        g[i] = 0.0
         for j in range(i + 1):
-            s = 0.0
-            for r in range(m):
-                s += Aw[r, i] * Aw[r, j]
-            H[i, j] = s
-            H[j, i] = s
+            H[i, j] = 0.0
+    for r in range(m):
+        b = bw[r]
+        for i in range(n):
+            a = Aw[r, i]
+            if a == 0.0:
+                continue
+            for j in range(i + 1):
+                H[i, j] += a * Aw[r, j]
+            g[i] -= a * b
+    for i in range(n):
+        for j in range(i):
+            H[j, i] = H[i, j]
         H[i, i] += damping
-        s = 0.0
-        for r in range(m):
-            s += Aw[r, i] * bw[r]
-        g[i] = -s
 
 
 @kernel

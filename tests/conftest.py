@@ -211,12 +211,11 @@ KNOWN_BACKEND_LIMITATIONS: dict[str, str] = {
     "test_every_backend_gives_the_same_qdot[frame-speed-qpsolvers:proxqp]": (
         "proxsuite through qpsolvers: false PRIMAL_INFEASIBLE on a feasible level-1 QP"
     ),
-    "test_lower_level_never_changes_higher_level[position-limit-and-saturated-level-0-quadprog]": (
-        "quadprog (Goldfarb-Idnani) declares degenerate active sets (linearly dependent active "
-        "rows of the null-space QP) inconsistent; the controller keeps the higher levels (FALLBACK)"
-    ),
     "test_lower_level_never_changes_higher_level[position-limit-and-saturated-level-0-qpsolvers:quadprog]": (
-        "quadprog via qpsolvers: same degenerate-active-set limitation"
+        "quadprog (Goldfarb-Idnani) declares a degenerate active set (linearly dependent active "
+        "rows of the null-space QP) inconsistent; the direct 'quadprog' backend retries with a "
+        "1e-13 tie-break, the stateless qpsolvers adapter cannot: the controller keeps the "
+        "higher levels (FALLBACK)"
     ),
 }
 

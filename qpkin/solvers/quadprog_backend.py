@@ -11,7 +11,9 @@ no-op); the constraint buffer is preallocated per dimension set.
 quadprog needs a strictly positive-definite H and nothing is added to make it so: it raises
 ``ValueError("matrix G is not positive definite")``, reported as FAILED, and
 ``ValueError("constraints are inconsistent, no solution")``, reported as INFEASIBLE (which it also
-says for linearly dependent active constraints, and for lb > ub). Any other exception, including
+says for linearly dependent active constraints, and for lb > ub). On "inconsistent" the solve is
+retried once with the inequalities loosened by distinct amounts of 1e-13, which breaks a
+degenerate active set; a truly infeasible problem stays infeasible. Any other exception, including
 other ValueErrors such as shape mismatches, is a programming error and propagates.
 """
 
@@ -28,6 +30,8 @@ from qpkin.solvers.base import no_solution, solved
 NAME = "quadprog"
 _NOT_PD = "positive definite"
 _INCONSISTENT = "constraints are inconsistent"
+#: Per-row loosening of the one retry after a degenerate "inconsistent" (same unit as the rows).
+DEGENERACY_STEP = 1e-13
 
 
 def is_installed() -> bool:
@@ -84,15 +88,30 @@ class QuadprogSolver:
         np.negative(qp.g, out=self._neg_g)
 
         try:
-            if b.size:
-                x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g, C, b, p)
-            else:
-                x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g)
+            return self._call(qp, C, b, p)
         except ValueError as err:
             message = str(err)
             if _NOT_PD in message:
                 return no_solution(qp, SolveStatus.FAILED, NAME)
-            if _INCONSISTENT in message:
-                return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
-            raise
+            if _INCONSISTENT not in message:
+                raise
+        # quadprog also says "inconsistent" for a degenerate active set (linearly dependent
+        # constraints active together, e.g. parallel rows with the same right-hand side). Break
+        # the tie once: loosen each inequality by a distinct DEGENERACY_STEP·(i + 1), far below
+        # every tolerance (the controller checks the answer against the unperturbed problem).
+        if p < b.size:
+            b = b.copy()
+            b[p:] -= DEGENERACY_STEP * np.arange(1, b.size - p + 1)
+            try:
+                return self._call(qp, C, b, p)
+            except ValueError as err:
+                if _INCONSISTENT not in str(err):
+                    raise
+        return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
+
+    def _call(self, qp: QP, C: Any, b: Any, p: int) -> Solution:
+        if b.size:
+            x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g, C, b, p)
+        else:
+            x, _f, _xu, iters, _lag, _act = self._solve_qp(qp.H, self._neg_g)
         return solved(qp, x, NAME, int(iters[0]))

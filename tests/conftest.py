@@ -204,18 +204,8 @@ def rng(request: pytest.FixtureRequest) -> np.random.Generator:
 #: Known backend limitations, run as strict xfails so that a fix upstream shows up as XPASS.
 #: Each names the test node id fragment and why it fails (see docs/solvers.md).
 KNOWN_BACKEND_LIMITATIONS: dict[str, str] = {
-    "test_frame_speed_limit_holds_along_a_run[qpsolvers:proxqp]": (
-        "proxsuite through qpsolvers reports PRIMAL_INFEASIBLE on feasible null-space QPs; the "
-        "direct 'proxqp' backend re-solves such claims, the stateless adapter cannot"
-    ),
     "test_every_backend_gives_the_same_qdot[frame-speed-qpsolvers:proxqp]": (
         "proxsuite through qpsolvers: false PRIMAL_INFEASIBLE on a feasible level-1 QP"
-    ),
-    "test_lower_level_never_changes_higher_level[position-limit-and-saturated-level-0-qpsolvers:quadprog]": (
-        "quadprog (Goldfarb-Idnani) declares a degenerate active set (linearly dependent active "
-        "rows of the null-space QP) inconsistent; the direct 'quadprog' backend retries with a "
-        "1e-13 tie-break, the stateless qpsolvers adapter cannot: the controller keeps the "
-        "higher levels (FALLBACK)"
     ),
 }
 

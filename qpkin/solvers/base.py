@@ -62,3 +62,16 @@ def box_infeasible(qp: QP) -> bool:
     their failure path, to tell INFEASIBLE from FAILED without paying for the test every tick.
     """
     return not bool((qp.lb <= qp.ub).all())
+
+
+#: Per-row loosening used by :func:`tie_break` (same unit as the rows of G x ≤ h).
+DEGENERACY_STEP = 1e-13
+
+
+def tie_break(h: Array) -> Array:
+    """h + DEGENERACY_STEP·(1, 2, …, m): every inequality loosened by a distinct, negligible amount.
+
+    Breaks degenerate active sets (linearly dependent rows active together, e.g. parallel rows
+    with equal right-hand sides), which some backends report as inconsistent or infeasible.
+    """
+    return np.asarray(h + DEGENERACY_STEP * np.arange(1, h.shape[0] + 1))

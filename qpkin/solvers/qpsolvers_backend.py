@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from qpkin.qp import QP, Solution, SolveStatus
-from qpkin.solvers.base import box_infeasible, no_solution, solved
+from qpkin.solvers.base import box_infeasible, no_solution, solved, tie_break
 
 PREFIX = "qpsolvers:"
 _NOT_PD = "positive definite"
@@ -69,6 +69,15 @@ class QpsolversSolver:
         if box_infeasible(qp):
             return no_solution(qp, SolveStatus.INFEASIBLE, self.name)
         G, h = (qp.G, qp.h) if qp.n_ineq else (None, None)
+        sol = self._call(qp, G, h)
+        if sol.ok or h is None:
+            return sol
+        # Degenerate active sets (quadprog: "inconsistent") and ProxQP's occasional false
+        # "primal infeasible" on feasible problems: one retry with every inequality loosened by a
+        # distinct, negligible amount (the caller checks the answer against the original).
+        return self._call(qp, G, tie_break(h))
+
+    def _call(self, qp: QP, G: Any, h: Any) -> Solution:
         A, b = (qp.C, qp.d) if qp.n_eq else (None, None)
         try:
             x = self._solve_qp(qp.H, qp.g, G, h, A, b, qp.lb, qp.ub, solver=self._solver, **self._options)

@@ -25,13 +25,11 @@ from typing import Any
 import numpy as np
 
 from qpkin.qp import QP, Solution, SolveStatus
-from qpkin.solvers.base import no_solution, solved
+from qpkin.solvers.base import no_solution, solved, tie_break
 
 NAME = "quadprog"
 _NOT_PD = "positive definite"
 _INCONSISTENT = "constraints are inconsistent"
-#: Per-row loosening of the one retry after a degenerate "inconsistent" (same unit as the rows).
-DEGENERACY_STEP = 1e-13
 
 
 def is_installed() -> bool:
@@ -97,11 +95,11 @@ class QuadprogSolver:
                 raise
         # quadprog also says "inconsistent" for a degenerate active set (linearly dependent
         # constraints active together, e.g. parallel rows with the same right-hand side). Break
-        # the tie once: loosen each inequality by a distinct DEGENERACY_STEP·(i + 1), far below
-        # every tolerance (the controller checks the answer against the unperturbed problem).
+        # the tie once (base.tie_break): loosen each inequality by a distinct 1e-13·(i + 1), far
+        # below every tolerance (the controller checks the answer against the unperturbed problem).
         if p < b.size:
             b = b.copy()
-            b[p:] -= DEGENERACY_STEP * np.arange(1, b.size - p + 1)
+            b[p:] = -tie_break(-b[p:])  # the rows are Cᵀx ≥ b, i.e. −Cᵀx ≤ −b
             try:
                 return self._call(qp, C, b, p)
             except ValueError as err:

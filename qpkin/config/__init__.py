@@ -29,6 +29,7 @@ __all__ = [
     "load",
     "loads",
     "packaged",
+    "read_text",
 ]
 
 
@@ -62,15 +63,20 @@ def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> 
     return validate_text(text, source, base_dir)
 
 
-def load(path: str | Path) -> QpkinConfig:
-    """Read and validate a YAML file; relative paths in it resolve against its directory."""
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of a configuration file, or ConfigError naming why it cannot be read."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise ConfigError([f"config: cannot read {p}: {reason}"], str(p)) from None
-    return validate_text(text, str(p), p.resolve().parent)
+
+
+def load(path: str | Path) -> QpkinConfig:
+    """Read and validate a YAML file; relative paths in it resolve against its directory."""
+    p = Path(path)
+    return validate_text(read_text(p), str(p), p.resolve().parent)
 
 
 def json_schema() -> dict[str, Any]:

@@ -4,7 +4,7 @@
 :class:`SessionConfig`: the text's hash, the service settings (watchdog timeouts, telemetry
 decimation) and a factory that builds a fresh :class:`qpkin.Controller` per session.
 
-It is the only place that touches ``qpkin.config`` (``loads``, ``packaged``, ``PACKAGED``,
+It is the only place that touches ``qpkin.config`` (``loads``, ``read_text``, ``packaged``, ``PACKAGED``,
 ``config_hash``, ``cfg.service``, ``cfg.build_controller``).
 """
 
@@ -75,12 +75,7 @@ def load_session_config(
     base_dir: Path | None = None
     if path is not None:
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-            raise ConfigError([f"cannot read {p}: {reason}"], str(p)) from None
-        source, base_dir = str(p), p.resolve().parent
+        text, source, base_dir = qconfig.read_text(p), str(p), p.resolve().parent
     else:
         text, source = str(yaml_text), "<config_yaml>"
     cfg = qconfig.loads(text, source, base_dir)

@@ -432,11 +432,9 @@ def drifting(n: int, n_ineq: int, n_eq: int, ticks: int, seed: int = 3) -> Itera
 
 
 #: (backend, n_ineq, n_eq) of the warm-start sequences where a backend is known to fail.
-KNOWN_BAD_SEQUENCES = {
-    # proxsuite 0.8 claims PRIMAL_INFEASIBLE on tick 39 of this feasible sequence (margin 0.3).
-    # The direct backend double-checks such claims; through qpsolvers nothing can.
-    ("qpsolvers:proxqp", 4, 0): "proxsuite false PRIMAL_INFEASIBLE on a feasible problem",
-}
+#: (proxsuite's false PRIMAL_INFEASIBLE on ticks 39 and 51 of (4, 0) is re-checked by both the
+#: direct backend and the qpsolvers adapter: see test_proxqp_double_checks_infeasibility_claims.)
+KNOWN_BAD_SEQUENCES: dict[tuple[str, int, int], str] = {}
 SEQUENCES = [
     pytest.param(
         *backend.values,
@@ -474,8 +472,11 @@ def test_warm_started_sequence_matches_fresh_solves(name: str, tol: float, n_ine
 PROXSUITE_FALSE_INFEASIBLE = [(3, 4, 0, 39), (35, 3, 1, 31), (35, 8, 2, 4)]
 
 
+@pytest.mark.parametrize("name", ["proxqp", "qpsolvers:proxqp"])
 @pytest.mark.parametrize(("seed", "n_ineq", "n_eq", "tick"), PROXSUITE_FALSE_INFEASIBLE)
-def test_proxqp_double_checks_infeasibility_claims(seed: int, n_ineq: int, n_eq: int, tick: int) -> None:
+def test_proxqp_double_checks_infeasibility_claims(
+    seed: int, n_ineq: int, n_eq: int, tick: int, name: str
+) -> None:
     from proxsuite import proxqp
 
     qp = list(drifting(7, n_ineq, n_eq, ticks=60, seed=seed))[tick]
@@ -496,7 +497,20 @@ def test_proxqp_double_checks_infeasibility_claims(seed: int, n_ineq: int, n_eq:
     )
     raw.solve()
     assert raw.results.info.status == proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
-    assert_close(make("proxqp").solve(qp), x_star, TOL["proxqp"])
+    assert_close(new(name).solve(qp), x_star, TOL[name])
+
+
+def test_qpsolvers_proxqp_confirms_a_real_infeasibility_claim() -> None:
+    """The adapter's second opinion says INFEASIBLE (not FAILED) when the claim is true."""
+    qp = QP(
+        H=np.eye(3),
+        g=np.zeros(3),
+        lb=np.full(3, -10.0),
+        ub=np.full(3, 10.0),
+        G=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
+        h=np.array([-1.0, -1.0]),
+    )
+    assert new("qpsolvers:proxqp").solve(qp).status is SolveStatus.INFEASIBLE
 
 
 @pytest.mark.parametrize("name", sorted(PERSISTENT))

@@ -20,7 +20,8 @@ cold with ``primal_infeasibility_solving`` (the closest feasible problem), cappe
 ``feasibility_tol`` (checked here, not by proxsuite) it is the optimum and is returned as SOLVED;
 if it needed a real shift, or the claim is repeated, the problem is reported INFEASIBLE. That
 costs one extra cold solve on such ticks (≈0.1 ms on a false alarm, ≈1–3 ms on a genuinely
-infeasible problem).
+infeasible problem). :func:`closest_feasible_verdict` is that judgement; the
+``qpsolvers:proxqp`` adapter uses it too.
 
 ``lb > ub`` is checked before calling proxsuite, which does not detect it and runs to its
 iteration limit (millions of inner iterations).
@@ -43,6 +44,11 @@ NAME = "proxqp"
 
 #: proxsuite's own "infinite" bound, sqrt(DBL_MAX).
 INFINITE_BOUND = float(np.sqrt(np.finfo(np.float64).max))
+#: Iteration cap of the closest-feasible solve that checks a PRIMAL_INFEASIBLE claim.
+CONFIRM_MAX_ITER = 100
+#: Largest violation of the original constraints (:meth:`QP.primal_residual`) for which the
+#: closest-feasible solve's x counts as a solution of the original problem.
+FEASIBILITY_TOL = 1e-7
 
 
 def is_installed() -> bool:
@@ -52,6 +58,36 @@ def is_installed() -> bool:
     except ImportError:
         return False
     return True
+
+
+def closest_feasible_verdict(
+    qp: QP, status: Any, x: Any, solver: str, iterations: int, feasibility_tol: float = FEASIBILITY_TOL
+) -> Solution:
+    """Judge a PRIMAL_INFEASIBLE claim from the closest-feasible solve of the same problem.
+
+    ``status``/``x`` come from proxsuite run with ``primal_infeasibility_solving``: once it
+    believes the problem infeasible it solves instead ``min ½xᵀHx + gᵀx`` subject to the
+    constraints shifted by the smallest s (in the least-squares sense) that makes them feasible.
+    For a feasible problem s = 0 and x is the optimum of the original problem; a genuinely
+    infeasible problem needs ‖s‖ ≥ its distance to feasibility. So:
+
+    - status SOLVED or SOLVED_CLOSEST_PRIMAL_FEASIBLE and
+      ``qp.primal_residual(x) ≤ feasibility_tol`` (measured here, on the *original* constraints
+      ``lb ≤ x ≤ ub, Gx ≤ h, Cx = d``): the claim was false, x is returned as SOLVED;
+    - SOLVED_CLOSEST_PRIMAL_FEASIBLE with a larger residual (a real shift was needed), or
+      PRIMAL_INFEASIBLE again (the closest-problem solve ran out of iterations): INFEASIBLE;
+    - anything else (e.g. MAX_ITER) confirms nothing: FAILED.
+    """
+    from proxsuite import proxqp
+
+    out = proxqp.QPSolverOutput
+    if status in (out.PROXQP_SOLVED, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
+        x = np.array(x)  # a copy: proxsuite's result memory is overwritten by its next solve
+        if qp.primal_residual(x) <= feasibility_tol:
+            return solved(qp, x, solver, iterations)
+    if status in (out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE, out.PROXQP_PRIMAL_INFEASIBLE):
+        return no_solution(qp, SolveStatus.INFEASIBLE, solver, iterations)
+    return no_solution(qp, SolveStatus.FAILED, solver, iterations)
 
 
 class ProxQPSolver:
@@ -69,8 +105,8 @@ class ProxQPSolver:
         check_duality_gap: bool = True,
         eps_duality_gap: float = 1e-9,
         eps_primal_inf: float = 1e-4,
-        confirm_max_iter: int = 100,
-        feasibility_tol: float = 1e-7,
+        confirm_max_iter: int = CONFIRM_MAX_ITER,
+        feasibility_tol: float = FEASIBILITY_TOL,
     ) -> None:
         from proxsuite import proxqp  # lazy: a missing proxsuite must not break `import qpkin`
 
@@ -134,11 +170,10 @@ class ProxQPSolver:
     def _second_opinion(self, qp: QP, data: tuple[Any, ...]) -> Solution:
         """Check a PRIMAL_INFEASIBLE claim by solving the closest feasible problem.
 
-        With ``primal_infeasibility_solving`` proxsuite, once it believes the problem infeasible,
-        solves the problem with minimally shifted constraints instead. If the claim was wrong the
-        shift is ~0 and x solves the original problem, which is checked here against our own
-        primal residual; a genuinely infeasible problem needs a shift ≥ its distance to
-        feasibility. The iteration cap bounds the time spent on a genuinely infeasible tick.
+        A cold proxsuite object with ``primal_infeasibility_solving``, capped at
+        ``confirm_max_iter`` iterations (which bounds the time spent on a genuinely infeasible
+        tick), judged by :func:`closest_feasible_verdict`. A confirmed solution becomes the
+        warm start of the next tick, with the normal settings restored.
         """
         solver = self._create(qp.n, qp.n_eq, qp.n_ineq)
         solver.settings.primal_infeasibility_solving = True
@@ -146,24 +181,16 @@ class ProxQPSolver:
         solver.init(*data)
         solver.solve()
         res = solver.results
-        out = self._proxqp.QPSolverOutput
-        iters = int(res.info.iter)
-        status = res.info.status
-        if status in (out.PROXQP_SOLVED, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
-            x = np.array(res.x)
-            if qp.primal_residual(x) <= self._feasibility_tol:
-                # warm-start the next tick from this (correct) solution, with normal settings
-                solver.settings.primal_infeasibility_solving = False
-                solver.settings.max_iter = self._max_iter
-                self._qp = solver
-                return solved(qp, x, NAME, iters)
-        self.reset()
-        # Infeasible if the closest feasible problem needed a real shift, or if the claim is made
-        # again (proxsuite keeps PRIMAL_INFEASIBLE when the closest-problem solve runs out of
-        # iterations). Anything else (e.g. MAX_ITER) confirms nothing.
-        if status in (out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE, out.PROXQP_PRIMAL_INFEASIBLE):
-            return no_solution(qp, SolveStatus.INFEASIBLE, NAME, iters)
-        return no_solution(qp, SolveStatus.FAILED, NAME, iters)
+        sol = closest_feasible_verdict(
+            qp, res.info.status, res.x, NAME, int(res.info.iter), self._feasibility_tol
+        )
+        if sol.ok:
+            solver.settings.primal_infeasibility_solving = False
+            solver.settings.max_iter = self._max_iter
+            self._qp = solver
+        else:
+            self.reset()
+        return sol
 
     def solve(self, qp: QP) -> Solution:
         if box_infeasible(qp):

@@ -1,14 +1,22 @@
 """Generic adapter: any solver that qpsolvers knows, as ``"qpsolvers:<name>"``.
 
-Each solve is one stateless call to ``qpsolvers.solve_qp(P, q, G, h, A, b, lb, ub, solver=name)``;
-options given to :func:`qpkin.solvers.make` are passed through to it (e.g. ``eps_abs=1e-9`` for
-``qpsolvers:proxqp``; qpsolvers otherwise uses each solver's defaults, which are often loose). This
-path trades speed for reach: it rebuilds the problem on every call and does not warm-start.
+Each solve is one stateless call to ``qpsolvers.solve_problem(Problem(P, q, G, h, A, b, lb, ub),
+solver=name)``; options given to :func:`qpkin.solvers.make` are passed through to it (e.g.
+``eps_abs=1e-9`` for ``qpsolvers:proxqp``; qpsolvers otherwise uses each solver's defaults, which
+are often loose). This path trades speed for reach: it rebuilds the problem on every call and does
+not warm-start.
 
-qpsolvers returns ``None`` when the solver found no solution, without saying whether the problem
-was infeasible, so that is reported as FAILED. ``qpsolvers.SolverError`` (the solver failed while
-running) is FAILED too, and so is ``ProblemError`` for a cost matrix that is not positive definite
-(quadprog); every other exception is a programming error and propagates.
+qpsolvers reports ``found=False`` when the solver found no solution, without a common way of
+saying whether the problem was infeasible, so that is reported as FAILED, after one retry with
+:func:`qpkin.solvers.base.tie_break` (degenerate active sets). ProxQP is the exception: its status
+is in the ``Solution``'s ``extras["info"]``, and a PRIMAL_INFEASIBLE claim, which proxsuite
+sometimes makes on clearly feasible problems, is re-checked as the direct ``proxqp`` backend does
+it: one closest-feasible solve (``primal_infeasibility_solving``, at most
+:data:`qpkin.solvers.proxqp.CONFIRM_MAX_ITER` iterations), judged by
+:func:`qpkin.solvers.proxqp.closest_feasible_verdict` (SOLVED, or INFEASIBLE when confirmed).
+``qpsolvers.SolverError`` (the solver failed while running) is FAILED too, and so is
+``ProblemError`` for a cost matrix that is not positive definite (quadprog); every other exception
+is a programming error and propagates.
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
 
 
 class QpsolversSolver:
-    """``qpsolvers.solve_qp`` with a fixed ``solver=``; see the module docstring."""
+    """``qpsolvers.solve_problem`` with a fixed ``solver=``; see the module docstring."""
 
     def __init__(self, solver: str, **options: Any) -> None:
         import qpsolvers  # lazy: a missing qpsolvers must not break `import qpkin`
@@ -58,9 +66,15 @@ class QpsolversSolver:
         self.name = PREFIX + solver
         self._solver = solver
         self._options = {**DEFAULT_OPTIONS.get(solver, {}), **options}
-        self._solve_qp: Any = qpsolvers.solve_qp
+        self._problem: Any = qpsolvers.Problem
+        self._solve_problem: Any = qpsolvers.solve_problem
         self._solver_error: Any = qpsolvers.SolverError
         self._problem_error: Any = qpsolvers.ProblemError
+        self._infeasible: Any = None  # proxsuite's PRIMAL_INFEASIBLE status, for proxqp only
+        if solver == "proxqp":
+            from proxsuite import proxqp
+
+            self._infeasible = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
 
     def reset(self) -> None:
         """The adapter keeps no warm-start state."""
@@ -69,24 +83,40 @@ class QpsolversSolver:
         if box_infeasible(qp):
             return no_solution(qp, SolveStatus.INFEASIBLE, self.name)
         G, h = (qp.G, qp.h) if qp.n_ineq else (None, None)
-        sol = self._call(qp, G, h)
-        if sol.ok or h is None:
-            return sol
-        # Degenerate active sets (quadprog: "inconsistent") and ProxQP's occasional false
-        # "primal infeasible" on feasible problems: one retry with every inequality loosened by a
-        # distinct, negligible amount (the caller checks the answer against the original).
-        return self._call(qp, G, tie_break(h))
-
-    def _call(self, qp: QP, G: Any, h: Any) -> Solution:
-        A, b = (qp.C, qp.d) if qp.n_eq else (None, None)
-        try:
-            x = self._solve_qp(qp.H, qp.g, G, h, A, b, qp.lb, qp.ub, solver=self._solver, **self._options)
-        except self._solver_error:
+        found, x, status = self._call(qp, G, h, self._options)
+        if found:
+            return solved(qp, x, self.name)
+        if status is not None and status == self._infeasible:
+            return self._second_opinion(qp, G, h)
+        if h is None:
             return no_solution(qp, SolveStatus.FAILED, self.name)
+        # Degenerate active sets (quadprog: "inconsistent"): one retry with every inequality
+        # loosened by a distinct, negligible amount (the caller checks the answer against the
+        # original).
+        found, x, _ = self._call(qp, G, tie_break(h), self._options)
+        return solved(qp, x, self.name) if found else no_solution(qp, SolveStatus.FAILED, self.name)
+
+    def _second_opinion(self, qp: QP, G: Any, h: Any) -> Solution:
+        """ProxQP claimed PRIMAL_INFEASIBLE: re-solve in closest-feasible mode and judge x."""
+        from qpkin.solvers.proxqp import CONFIRM_MAX_ITER, closest_feasible_verdict
+
+        options = {**self._options, "primal_infeasibility_solving": True, "max_iter": CONFIRM_MAX_ITER}
+        _, x, status = self._call(qp, G, h, options)
+        if status is None:
+            return no_solution(qp, SolveStatus.FAILED, self.name)
+        return closest_feasible_verdict(qp, status, x, self.name, -1)
+
+    def _call(self, qp: QP, G: Any, h: Any, options: dict[str, Any]) -> tuple[bool, Any, Any]:
+        """(found, x, proxsuite status or None) of one qpsolvers call; found=False on errors."""
+        A, b = (qp.C, qp.d) if qp.n_eq else (None, None)
+        problem = self._problem(qp.H, qp.g, G, h, A, b, qp.lb, qp.ub)
+        try:
+            sol = self._solve_problem(problem, solver=self._solver, **options)
+        except self._solver_error:
+            return False, None, None
         except self._problem_error as err:
             if _NOT_PD in str(err):
-                return no_solution(qp, SolveStatus.FAILED, self.name)
+                return False, None, None
             raise
-        if x is None:
-            return no_solution(qp, SolveStatus.FAILED, self.name)
-        return solved(qp, x, self.name)
+        info = sol.extras.get("info") if self._infeasible is not None else None
+        return bool(sol.found), sol.x, None if info is None else info.status

@@ -203,13 +203,7 @@ def rng(request: pytest.FixtureRequest) -> np.random.Generator:
 
 #: Known backend limitations, run as strict xfails so that a fix upstream shows up as XPASS.
 #: Each names the test node id fragment and why it fails (see docs/solvers.md).
-KNOWN_BACKEND_LIMITATIONS: dict[str, str] = {
-    "test_every_backend_gives_the_same_qdot[frame-speed-qpsolvers:proxqp]": (
-        "proxsuite's one-shot solve through qpsolvers reports SOLVED on this level-1 QP with θ̇ "
-        "1.5e-2 rad/s from the optimum (beyond the 3e-3 table entry); the direct 'proxqp' "
-        "backend, which keeps its QP object and checks the duality gap, is within tolerance"
-    ),
-}
+KNOWN_BACKEND_LIMITATIONS: dict[str, str] = {}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -513,6 +513,54 @@ def test_qpsolvers_proxqp_confirms_a_real_infeasibility_claim() -> None:
     assert new("qpsolvers:proxqp").solve(qp).status is SolveStatus.INFEASIBLE
 
 
+#: random_qp() arguments on which a round-off row (below) misled proxsuite without the presolve:
+#: SOLVED 4.9 (direct proxqp), 1.8 and 2.5 (qpsolvers:proxqp) away from the optimum.
+ROUNDOFF_CASES = [(11, 6, 3, 0), (19, 4, 2, 1), (34, 4, 2, 1)]
+
+
+def _roundoff_row_qp(case: tuple[int, int, int, int], h_row: float) -> tuple[QP, QP]:
+    """(random QP plus one row of G that is 1e-17 noise, the QP without it).
+
+    The row is ``1e-17·x*/‖x*‖ · x ≤ h_row``: zero to working precision (as a limit row that a
+    null-space projection should annihilate), but read literally a half-space that cuts off x*.
+    """
+    plain = random_qp(*case)
+    x_star = make("quadprog").solve(plain).x
+    noise = 1e-17 * x_star / np.linalg.norm(x_star)
+    qp = QP(
+        H=plain.H, g=plain.g, lb=plain.lb, ub=plain.ub, G=np.vstack([plain.G, noise]),
+        h=np.append(plain.h, h_row), C=plain.C, d=plain.d,
+    )  # fmt: skip
+    return qp, plain
+
+
+@pytest.mark.parametrize(("name", "tol"), BACKENDS)
+@pytest.mark.parametrize("case", ROUNDOFF_CASES, ids=[f"seed{c[0]}" for c in ROUNDOFF_CASES])
+def test_roundoff_rows_do_not_constrain(name: str, tol: float, case: tuple[int, int, int, int]) -> None:
+    """A row that is 0·x ≤ 0 to working precision constrains nothing, for every backend."""
+    qp, plain = _roundoff_row_qp(case, 0.0)
+    x_star = certified_reference(plain, make("quadprog").solve(plain).x, tol=1e-7)
+    assert_close(new(name).solve(qp), x_star, tol)
+
+
+def test_without_roundoff_rows_keeps_rows_that_matter() -> None:
+    from qpkin.solvers.base import without_roundoff_rows
+
+    qp, plain = _roundoff_row_qp(ROUNDOFF_CASES[0], 0.0)
+    reduced = without_roundoff_rows(qp)
+    np.testing.assert_array_equal(reduced.G, plain.G)
+    np.testing.assert_array_equal(reduced.h, plain.h)
+    assert without_roundoff_rows(plain) is plain
+    kept, _ = _roundoff_row_qp(ROUNDOFF_CASES[0], -1.0)  # 0 ≤ −1: infeasible, for the backend
+    assert without_roundoff_rows(kept) is kept
+    # an absent row (h = +inf) must not make 0 ≤ −1 look like round-off
+    infinite_h = QP(
+        H=kept.H, g=kept.g, lb=kept.lb, ub=kept.ub, G=np.vstack([kept.G, np.ones(kept.n)]),
+        h=np.append(kept.h, np.inf),
+    )  # fmt: skip
+    assert without_roundoff_rows(infinite_h) is infinite_h
+
+
 @pytest.mark.parametrize("name", sorted(PERSISTENT))
 def test_backend_object_reused_while_dims_stay_and_rebuilt_when_they_change(name: str) -> None:
     attr = PERSISTENT[name]

@@ -15,6 +15,7 @@ solution; :meth:`Solver.reset` drops that state (e.g. after the robot jumped to 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Protocol, runtime_checkable
 
@@ -75,3 +76,36 @@ def tie_break(h: Array) -> Array:
     with equal right-hand sides), which some backends report as inconsistent or infeasible.
     """
     return np.asarray(h + DEGENERACY_STEP * np.arange(1, h.shape[0] + 1))
+
+
+#: A row of G whose largest entry is at most this fraction of G's largest entry is round-off.
+ROUNDOFF_RTOL = 1e-12
+
+
+def without_roundoff_rows(qp: QP) -> QP:
+    """``qp`` without the rows of G x ≤ h that are 0·x ≤ hᵢ to working precision and hold.
+
+    Row i is dropped when ``‖Gᵢ‖∞ ≤ ε‖G‖∞`` and ``hᵢ ≥ −ε‖h‖∞`` (ε = :data:`ROUNDOFF_RTOL`;
+    ‖h‖∞ over the finite entries). Every x of moderate size then satisfies it up to round-off:
+    the violation is at most ``‖Gᵢ‖₁‖x‖∞ + ε‖h‖∞``, and the caller checks the answer against
+    the original problem.
+    Such rows come from projections that are zero in exact arithmetic, e.g. a limit row
+    ``aᵀθ̇ ≤ b`` of a direction that a higher level already fixes, in that level's null space:
+    ``(aᵀZ)ᵢ ~ 1e-17``. A backend that equilibrates rows (Ruiz scaling: ProxQP, OSQP) turns such a
+    row into a unit row of random direction and enforces it; active-set methods compare it with
+    their absolute tolerances and ignore it. A round-off row with hᵢ clearly negative (0 ≤ hᵢ
+    false: the problem is infeasible) is kept, for the backend to report. Returns ``qp`` itself
+    when nothing is dropped.
+    """
+    if not qp.n_ineq:
+        return qp
+    row_max = np.abs(qp.G).max(axis=1)
+    tiny = row_max <= ROUNDOFF_RTOL * float(row_max.max())
+    if not tiny.any():  # the common case: one pass over G, no copy
+        return qp
+    h = qp.h
+    h_max = float(np.max(np.abs(h), where=np.isfinite(h), initial=0.0))  # h may hold +inf
+    keep = ~(tiny & (h >= -ROUNDOFF_RTOL * h_max))
+    if keep.all():
+        return qp
+    return dataclasses.replace(qp, G=qp.G[keep], h=h[keep])

@@ -26,6 +26,13 @@ infeasible problem). :func:`closest_feasible_verdict` is that judgement; the
 ``lb > ub`` is checked before calling proxsuite, which does not detect it and runs to its
 iteration limit (millions of inner iterations).
 
+Rows of G that are round-off (``‖Gᵢ‖∞ ≤ 1e-12‖G‖∞``, e.g. a limit row projected into the null
+space of the level that fixes its direction) are left out
+(:func:`qpkin.solvers.base.without_roundoff_rows`): proxsuite's Ruiz equilibration rescales such
+a row to a unit row of random direction and enforces it, which gave SOLVED answers 1–5 away from
+the optimum on random problems with one such row, and false PRIMAL_INFEASIBLE claims on
+null-space QPs. The check costs one pass over G per solve (≈4 µs).
+
 Infinite bounds are replaced by ±``sqrt(float max)``, the value proxsuite itself fills in for an
 absent bound (``proxsuite::helpers::infinite_bound``), so that its infeasibility test
 (``uᵀ[dz]₊ − lᵀ[−dz]₊``) never meets ``0·inf``.
@@ -38,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from qpkin.qp import QP, Solution, SolveStatus
-from qpkin.solvers.base import box_infeasible, no_solution, solved
+from qpkin.solvers.base import box_infeasible, no_solution, solved, without_roundoff_rows
 
 NAME = "proxqp"
 
@@ -196,6 +203,7 @@ class ProxQPSolver:
         if box_infeasible(qp):
             self.reset()
             return no_solution(qp, SolveStatus.INFEASIBLE, NAME)
+        qp = without_roundoff_rows(qp)
         dims = (qp.n, qp.n_eq, qp.n_ineq)
         if dims != self._dims:
             self._alloc(qp.n, qp.n_ineq)

@@ -6,6 +6,11 @@ solver=name)``; options given to :func:`qpkin.solvers.make` are passed through t
 are often loose). This path trades speed for reach: it rebuilds the problem on every call and does
 not warm-start.
 
+Round-off rows of G are left out (:func:`qpkin.solvers.base.without_roundoff_rows`): a row whose
+entries are ~1e-17 while others are ~1 is 0·x ≤ hᵢ to working precision, but a solver that
+equilibrates rows (ProxQP's and OSQP's Ruiz scaling) rescales it to a unit row with a random
+direction and then enforces that, e.g. a null-space QP whose row G·Z is zero up to round-off.
+
 qpsolvers reports ``found=False`` when the solver found no solution, without a common way of
 saying whether the problem was infeasible, so that is reported as FAILED, after one retry with
 :func:`qpkin.solvers.base.tie_break` (degenerate active sets). ProxQP is the exception: its status
@@ -24,7 +29,7 @@ from __future__ import annotations
 from typing import Any
 
 from qpkin.qp import QP, Solution, SolveStatus
-from qpkin.solvers.base import box_infeasible, no_solution, solved, tie_break
+from qpkin.solvers.base import box_infeasible, no_solution, solved, tie_break, without_roundoff_rows
 
 PREFIX = "qpsolvers:"
 _NOT_PD = "positive definite"
@@ -82,6 +87,7 @@ class QpsolversSolver:
     def solve(self, qp: QP) -> Solution:
         if box_infeasible(qp):
             return no_solution(qp, SolveStatus.INFEASIBLE, self.name)
+        qp = without_roundoff_rows(qp)
         G, h = (qp.G, qp.h) if qp.n_ineq else (None, None)
         found, x, status = self._call(qp, G, h, self._options)
         if found:

@@ -355,6 +355,7 @@ _SERVE_HELP = """Start the gRPC service (and a Prometheus metrics endpoint).
 \b
 Example:
   qpkin serve --config configs/panda_circle.yaml --port 50051 --metrics-port 9100
+  qpkin serve --realtime          # SCHED_FIFO 50 and CPU latency 0 µs (see docs/service.md)
 """
 
 
@@ -368,8 +369,31 @@ def serve_cmd(
     metrics_port: Annotated[
         int, typer.Option("--metrics-port", min=0, max=65535, help="Prometheus port.")
     ] = 9100,
+    realtime: Annotated[
+        bool,
+        typer.Option(
+            "--realtime/--no-realtime",
+            envvar="QPKIN_REALTIME",
+            help="SCHED_FIFO threads and a CPU wake-up latency request; needs CAP_SYS_NICE and "
+            "/dev/cpu_dma_latency, else a warning (env QPKIN_REALTIME).",
+        ),
+    ] = False,
+    rt_priority: Annotated[
+        int, typer.Option("--rt-priority", min=1, max=99, help="SCHED_FIFO priority with --realtime.")
+    ] = 50,
+    cpu_latency_us: Annotated[
+        int,
+        typer.Option(
+            "--cpu-latency-us",
+            min=-1,
+            max=2**31 - 1,
+            help="CPU wake-up latency request with --realtime, µs (-1: none).",
+        ),
+    ] = 0,
 ) -> None:
-    code = _service_commands().serve(config, host, port, metrics_port)
+    commands = _service_commands()
+    tuning = commands.realtime_tuning(realtime, rt_priority, cpu_latency_us)
+    code = commands.serve(config, host, port, metrics_port, tuning)
     raise typer.Exit(int(code))
 
 

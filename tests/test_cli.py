@@ -214,8 +214,8 @@ def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPa
     calls: list[tuple[object, ...]] = []
     fake = types.ModuleType("qpkin.service.commands")
 
-    def serve(config: Path | None, host: str, port: int, metrics_port: int) -> int:
-        calls.append(("serve", config, host, port, metrics_port))
+    def serve(config: Path | None, host: str, port: int, metrics_port: int, realtime: object) -> int:
+        calls.append(("serve", config, host, port, metrics_port, realtime))
         return 0
 
     def health(host: str, port: int, timeout: float) -> int:
@@ -225,6 +225,9 @@ def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPa
     fake.serve = serve  # type: ignore[attr-defined]
     fake.health = health  # type: ignore[attr-defined]
     import qpkin.service
+    from qpkin.service.commands import realtime_tuning
+
+    fake.realtime_tuning = realtime_tuning  # type: ignore[attr-defined]
 
     monkeypatch.setitem(sys.modules, "qpkin.service.commands", fake)
     monkeypatch.setattr(qpkin.service, "commands", fake, raising=False)
@@ -233,6 +236,6 @@ def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPa
     res = CLI.invoke(cli.app, ["health", "--host", "10.0.0.1", "--timeout", "0.5"])
     assert res.exit_code == 3
     assert calls == [
-        ("serve", Path("configs/panda_circle.yaml"), "127.0.0.1", 6000, 9100),
+        ("serve", Path("configs/panda_circle.yaml"), "127.0.0.1", 6000, 9100, None),
         ("health", "10.0.0.1", 50051, 0.5),
     ]

@@ -370,7 +370,8 @@ def test_set_fifo_without_the_privilege_reports_one_problem(monkeypatch: pytest.
         raise PermissionError(errno.EPERM, "Operation not permitted")
 
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
-    problems = set_fifo(20)
+    changed, problems = set_fifo(20)
+    assert changed == []
     assert len(problems) == 1 and "SCHED_FIFO 20" in problems[0]
 
 

@@ -5,7 +5,9 @@ code without the CLI.
 
 - :func:`serve`: runs until SIGTERM or SIGINT, then health goes NOT_SERVING, every open Control
   stream gets a final hold reply, and it returns 0. A bad ``--config`` returns 2, a port that
-  cannot be bound 1.
+  cannot be bound 1. ``--realtime`` runs the server's threads under SCHED_FIFO and holds a CPU
+  wake-up latency request (:mod:`qpkin.realtime`); what the process may not do is logged as a
+  ``realtime_unavailable`` warning and the server serves anyway.
 - :func:`health`: one standard gRPC health check; 0 when the server answers SERVING within
   ``timeout`` s, 1 otherwise. It waits for the server to come up for at most ``timeout``.
 """
@@ -19,6 +21,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..realtime import DEFAULT_CPU_LATENCY_US, DEFAULT_PRIORITY, RealtimeTuning
+
 #: Defaults shared with qpkin.cli.
 DEFAULT_SERVE_HOST = "0.0.0.0"
 DEFAULT_HEALTH_HOST = "127.0.0.1"
@@ -27,18 +31,30 @@ DEFAULT_METRICS_PORT = 9100
 DEFAULT_HEALTH_TIMEOUT_S = 3.0
 
 
-def serve(config: Path | None, host: str, port: int, metrics_port: int) -> int:
-    """Serve until SIGTERM/SIGINT; returns the process exit code."""
+def serve(
+    config: Path | None, host: str, port: int, metrics_port: int, realtime: RealtimeTuning | None = None
+) -> int:
+    """Serve until SIGTERM/SIGINT; returns the process exit code.
+
+    ``realtime``: applied once the server's threads exist, released at exit (None: none).
+    """
     from . import logs
 
     logger = logs.setup()
     try:
-        return asyncio.run(_serve(config, host, port, metrics_port, logs.EventLog(logger)))
+        return asyncio.run(_serve(config, host, port, metrics_port, logs.EventLog(logger), realtime))
     except KeyboardInterrupt:  # a second Ctrl-C during shutdown
         return 130
 
 
-async def _serve(config: Path | None, host: str, port: int, metrics_port: int, log: object) -> int:
+async def _serve(
+    config: Path | None,
+    host: str,
+    port: int,
+    metrics_port: int,
+    log: object,
+    realtime: RealtimeTuning | None = None,
+) -> int:
     from ..errors import ConfigError
     from .logs import EventLog
     from .server import Server
@@ -55,6 +71,24 @@ async def _serve(config: Path | None, host: str, port: int, metrics_port: int, l
         log.error("cannot_start", detail=str(exc))
         await server.stop(0.0)
         return 1
+    try:
+        return await _run_until_signal(server, log, realtime)
+    finally:
+        if realtime is not None:
+            realtime.close()
+
+
+async def _run_until_signal(server: object, log: object, realtime: RealtimeTuning | None) -> int:
+    from .logs import EventLog
+    from .server import Server
+
+    assert isinstance(server, Server) and isinstance(log, EventLog)
+    if realtime is not None:  # after start: the gRPC threads exist now and are included
+        realtime.__enter__()
+        if realtime.applied:
+            log.info("realtime", applied=realtime.applied)
+        if realtime.problems:
+            log.warning("realtime_unavailable", "realtime_unavailable", problems=realtime.problems)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     # Compile (or load from the numba cache) the tick kernels off the event loop, so the first
@@ -79,8 +113,21 @@ async def _serve(config: Path | None, host: str, port: int, metrics_port: int, l
 
 def _warm_kernels() -> float:
     from .. import kernels
+    from ..realtime import demote_current_thread
 
+    demote_current_thread()  # a compile must not hold a CPU at FIFO priority
     return kernels.warmup()
+
+
+def realtime_tuning(enabled: bool, priority: int, cpu_latency_us: int) -> RealtimeTuning | None:
+    """The ``--realtime`` options as a :class:`RealtimeTuning` (None when not enabled).
+
+    ``cpu_latency_us < 0`` leaves the CPU latency alone. Raises :class:`qpkin.InvalidInput`
+    for a priority outside 1–99.
+    """
+    if not enabled:
+        return None
+    return RealtimeTuning(priority=priority, cpu_latency_us=cpu_latency_us if cpu_latency_us >= 0 else None)
 
 
 def health(host: str, port: int, timeout: float) -> int:
@@ -114,13 +161,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_serve.add_argument("--port", type=int, default=DEFAULT_PORT, help="gRPC port (0: any free)")
     p_serve.add_argument("--metrics-port", type=int, default=DEFAULT_METRICS_PORT,
                          help="Prometheus port (0: any free, <0: none)")
+    p_serve.add_argument("--realtime", action="store_true",
+                         help="SCHED_FIFO threads and a CPU wake-up latency request (qpkin.realtime)")
+    p_serve.add_argument("--rt-priority", type=int, default=DEFAULT_PRIORITY,
+                         help="SCHED_FIFO priority with --realtime (1-99)")
+    p_serve.add_argument("--cpu-latency-us", type=int, default=DEFAULT_CPU_LATENCY_US,
+                         help="CPU wake-up latency request with --realtime, µs (-1: none)")
     p_health = sub.add_parser("health", help="gRPC health probe (exit 0 when SERVING)")
     p_health.add_argument("--host", default=DEFAULT_HEALTH_HOST)
     p_health.add_argument("--port", type=int, default=DEFAULT_PORT)
     p_health.add_argument("--timeout", type=float, default=DEFAULT_HEALTH_TIMEOUT_S)
     args = parser.parse_args(argv)
     if args.command == "serve":
-        return serve(args.config, args.host, args.port, args.metrics_port)
+        try:
+            rt = realtime_tuning(args.realtime, args.rt_priority, args.cpu_latency_us)
+        except ValueError as exc:
+            parser.error(str(exc))
+        return serve(args.config, args.host, args.port, args.metrics_port, rt)
     return health(args.host, args.port, args.timeout)
 
 

@@ -33,6 +33,7 @@ class ServerProcess:
         command: run this argv instead (it must log the ``serving`` event on stderr).
         env: extra environment variables.
         startup_timeout: seconds to wait for the ``serving`` event.
+        realtime: pass ``--realtime`` (SCHED_FIFO and a CPU latency request, best effort).
     """
 
     def __init__(
@@ -45,12 +46,15 @@ class ServerProcess:
         command: Sequence[str] | None = None,
         env: dict[str, str] | None = None,
         startup_timeout: float = 60.0,
+        realtime: bool = False,
     ) -> None:
         if command is None:
             command = [sys.executable, "-m", "qpkin.service.commands", "serve",
                        "--host", host, "--port", str(port), "--metrics-port", str(metrics_port)]
             if config is not None:
                 command += ["--config", str(config)]
+            if realtime:
+                command.append("--realtime")
         self.command = list(command)
         self.host = host
         self.env = dict(os.environ, **(env or {}))

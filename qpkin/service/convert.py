@@ -20,6 +20,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -126,49 +127,34 @@ def vector3(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> Array:
 
 def quaternion(msg: pb.Quaternion, field: str) -> Array:
     """A unit quaternion (w, x, y, z), checked to :data:`QUAT_TOL` and then normalised."""
-    wxyz = (msg.w, msg.x, msg.y, msg.z)
-    for name, c in zip("wxyz", wxyz, strict=True):
-        if not math.isfinite(c):
-            raise InvalidInput(f"{field}.{name}", f"is {c!r} (NaN or Inf)")
-    norm = math.sqrt(math.fsum(c * c for c in wxyz))
+    w, x, y, z = msg.w, msg.x, msg.y, msg.z
+    norm = math.sqrt(w * w + x * x + y * y + z * z)  # NaN/Inf-propagating
+    if not math.isfinite(norm):
+        for name, c in zip("wxyz", (w, x, y, z), strict=True):
+            if not math.isfinite(c):
+                raise InvalidInput(f"{field}.{name}", f"is {c!r} (NaN or Inf)")
+        raise InvalidInput(field, f"not a unit quaternion: norm overflows (must be 1 within {QUAT_TOL:g})")
     if not abs(norm - 1.0) <= QUAT_TOL:
         raise InvalidInput(
             field, f"not a unit quaternion: norm {norm:.9g} (must be 1 within {QUAT_TOL:g})"
         )
-    return np.array(wxyz, dtype=np.float64) / norm
+    return np.array((w / norm, x / norm, y / norm, z / norm))
 
 
 def quat_to_matrix(qv: Array) -> Array:
-    """3×3 rotation of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(c) for c in qv)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """3×3 rotation of a unit quaternion (w, x, y, z) (MuJoCo's ``mju_quat2Mat``)."""
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.ascontiguousarray(qv, dtype=np.float64))
+    return R.reshape(3, 3)
 
 
 def matrix_to_quat(R: Any) -> Array:
-    """Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (Shepperd's method)."""
-    M = np.asarray(R, dtype=np.float64)
-    tr = float(M[0, 0] + M[1, 1] + M[2, 2])
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        qv = np.array([0.25 * s, (M[2, 1] - M[1, 2]) / s, (M[0, 2] - M[2, 0]) / s, (M[1, 0] - M[0, 1]) / s])
-    elif M[0, 0] > M[1, 1] and M[0, 0] > M[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + M[0, 0] - M[1, 1] - M[2, 2])
-        qv = np.array([(M[2, 1] - M[1, 2]) / s, 0.25 * s, (M[0, 1] + M[1, 0]) / s, (M[0, 2] + M[2, 0]) / s])
-    elif M[1, 1] > M[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + M[1, 1] - M[0, 0] - M[2, 2])
-        qv = np.array([(M[0, 2] - M[2, 0]) / s, (M[0, 1] + M[1, 0]) / s, 0.25 * s, (M[1, 2] + M[2, 1]) / s])
-    else:
-        s = 2.0 * math.sqrt(1.0 + M[2, 2] - M[0, 0] - M[1, 1])
-        qv = np.array([(M[1, 0] - M[0, 1]) / s, (M[0, 2] + M[2, 0]) / s, (M[1, 2] + M[2, 1]) / s, 0.25 * s])
+    """Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (MuJoCo's ``mju_mat2Quat``)."""
+    qv = np.empty(4)
+    mujoco.mju_mat2Quat(qv, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
     if qv[0] < 0.0:
-        qv = -qv
-    return np.asarray(qv / np.linalg.norm(qv))
+        np.negative(qv, out=qv)
+    return qv
 
 
 def pose_matrix(msg: pb.Pose, field: str) -> Array:
@@ -177,9 +163,12 @@ def pose_matrix(msg: pb.Pose, field: str) -> Array:
         raise InvalidInput(f"{field}.position", "missing (a pose needs a position and an orientation)")
     if not msg.HasField("orientation"):
         raise InvalidInput(f"{field}.orientation", "missing (a pose needs a position and an orientation)")
-    T = np.eye(4)
-    T[:3, 3] = vector3(msg.position, f"{field}.position")
-    T[:3, :3] = quat_to_matrix(quaternion(msg.orientation, f"{field}.orientation"))
+    p = vector3(msg.position, f"{field}.position")
+    R = quat_to_matrix(quaternion(msg.orientation, f"{field}.orientation"))
+    T = np.zeros((4, 4))
+    T[:3, :3] = R
+    T[:3, 3] = p
+    T[3, 3] = 1.0
     return T
 
 
@@ -292,12 +281,16 @@ def _vec3_msg(v: Any) -> pb.Vector3:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.shape != (3,):
         raise InvalidInput("vector", f"expected 3 values, got {a.shape[0]}")
-    return pb.Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2]))
+    x, y, z = a.tolist()
+    return pb.Vector3(x=x, y=y, z=z)
 
 
 def _quat_msg(R: Any) -> pb.Quaternion:
-    qv = matrix_to_quat(R)
-    return pb.Quaternion(w=float(qv[0]), x=float(qv[1]), y=float(qv[2]), z=float(qv[3]))
+    w, x, y, z = matrix_to_quat(R).tolist()
+    return pb.Quaternion(w=w, x=x, y=y, z=z)
+
+
+_TWIST_FRAMES = {"world": pb.TWIST_FRAME_WORLD, "body": pb.TWIST_FRAME_BODY}
 
 
 def target_to_proto(task: str, kind: str, target: Mapping[str, Any]) -> pb.TaskTarget:
@@ -319,27 +312,25 @@ def target_to_proto(task: str, kind: str, target: Mapping[str, Any]) -> pb.TaskT
     extra = [k for k in target if k not in allowed[kind]]
     if extra:
         raise InvalidInput(f"{task}.{extra[0]}", f"unknown target field; takes {', '.join(allowed[kind])}")
-    out = pb.TaskTarget(task=task)
     if kind == "frame":
-        fr = out.frame
-        fr.SetInParent()
+        pose: pb.Pose | None = None
+        twist: pb.Twist | None = None
         if "pose" in target:
             T = np.asarray(target["pose"], dtype=np.float64)
-            fr.pose.position.CopyFrom(_vec3_msg(T[:3, 3]))
-            fr.pose.orientation.CopyFrom(_quat_msg(T[:3, :3]))
+            pose = pb.Pose(position=_vec3_msg(T[:3, 3]), orientation=_quat_msg(T[:3, :3]))
         if "twist" in target or "twist_frame" in target:
-            fr.twist.SetInParent()
+            twist = pb.Twist()
             if "twist" in target:
                 V = np.asarray(target["twist"], dtype=np.float64).reshape(-1)
-                fr.twist.linear.CopyFrom(_vec3_msg(V[:3]))
-                fr.twist.angular.CopyFrom(_vec3_msg(V[3:]))
+                twist = pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:]))
             tf = target.get("twist_frame")
             if tf is not None:
-                frames = {"world": pb.TWIST_FRAME_WORLD, "body": pb.TWIST_FRAME_BODY}
-                if tf not in frames:
+                if tf not in _TWIST_FRAMES:
                     raise InvalidInput(f"{task}.twist_frame", f"must be 'world' or 'body', got {tf!r}")
-                fr.twist.frame = frames[tf]
-    elif kind == "position":
+                twist.frame = _TWIST_FRAMES[tf]
+        return pb.TaskTarget(task=task, frame=pb.FrameTarget(pose=pose, twist=twist))
+    out = pb.TaskTarget(task=task)
+    if kind == "position":
         out.position.SetInParent()
         if "position" in target:
             out.position.position.CopyFrom(_vec3_msg(target["position"]))

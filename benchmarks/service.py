@@ -1,25 +1,39 @@
 """Round-trip latency of the qpkin service at 500 Hz, next to the in-process tick, same run.
 
-    python benchmarks/service.py [--ticks 5000] [--warmup 250] [--address HOST:PORT] [--json F]
+    python benchmarks/service.py [--ticks 5000] [--warmup 250] [--modes default,realtime]
+                                 [--scenarios panda_circle,one_level] [--json F]
 
-Scenario: the packaged ``panda_circle`` config (FrameTask tcp + PostureTask, position,
-velocity and acceleration limits, Δt = 2 ms); the tcp target moves on a circle (r = 0.1 m,
-0.30 m/s) and is sent with its feedforward twist *in every Control message*, so every tick
-solves the QP.
+Two task stacks, both on the panda with Δt = 2 ms and the tcp target moving on a circle
+(r = 0.1 m, 0.30 m/s), sent with its feedforward twist *in every Control message*, so every
+tick solves the QP:
 
-1. **service**: a real server process on loopback (started here unless ``--address``), one
-   :class:`qpkin.client.Client`, paced at 500 Hz. Timed per tick on the client: ``tick()``
-   from packing the request to the unpacked reply (serialisation, gRPC both ways, parsing and
-   validation, the controller's step, the reply). The server's own solve time comes back in
-   every reply.
+- ``panda_circle``: the packaged config the Docker image serves: FrameTask at priority 0, the
+  posture at priority 1 (two strict levels), position, velocity and acceleration limits;
+- ``one_level``: the task stack of benchmarks/tick.py: FrameTask + PostureTask (weight 1e-2)
+  on one weighted level, position and velocity limits.
+
+Two modes, each a fresh server process on loopback:
+
+- ``default``: ``qpkin serve`` as it ships;
+- ``realtime``: ``qpkin serve --realtime``, and this client process under the same
+  :class:`qpkin.realtime.RealtimeTuning` (SCHED_FIFO 50 on every thread and a 0 µs CPU
+  latency request), which a robot driver would use for its own loop. What the machine refuses
+  is printed and recorded.
+
+Per mode and stack:
+
+1. **service**: one :class:`qpkin.client.Client`, paced at 500 Hz. Timed per tick on the
+   client: ``tick()`` from packing the request to the unpacked reply (serialisation, gRPC both
+   ways, parsing and validation, the controller's step, the reply). The server's own solve
+   time comes back in every reply.
 2. **in-process**: a controller built from the same config, fed the same q sequence and the
    same targets, paced at 500 Hz too. Timed per tick: ``set_target`` + ``step``.
 3. **floor**: the same stream with no QP: every message repeats the previous ``seq``, so each
    reply is a STALE_STATE hold (validation, the task errors at q, gRPC both ways).
 
-Prints p50 / p99 / p99.9 of both and their difference (the cost of the service). Target on
-the 2-core machine: service p99 ≤ 1 ms. A benchmark, not a timed test: the machine is shared
-and noisy, quote the numbers with the machine they came from.
+Prints p50 / p99 / p99.9 of each. Target on the 2-core machine: service p99 ≤ 1 ms. A
+benchmark, not a timed test: the machine is shared and noisy, quote the numbers with the
+machine they came from.
 """
 
 from __future__ import annotations
@@ -33,18 +47,42 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 if __package__ in (None, ""):  # run as a script from a checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import contextlib
+
+from qpkin import config as qconfig
 from qpkin.client import Client
+from qpkin.realtime import RealtimeTuning
 from qpkin.service.configs import load_session_config
 from qpkin.service.convert import matrix_to_quat, quat_to_matrix
 from qpkin.service.process import ServerProcess
 
-CONFIG = "panda_circle"
 RADIUS, PERIOD = 0.1, 2.1
 TARGET_P99_US = 1000.0
+MODES = ("default", "realtime")
+
+
+def one_level_yaml() -> str:
+    """The packaged panda_circle with benchmarks/tick.py's task stack (one weighted level)."""
+    text = qconfig.read_text(qconfig.packaged("panda_circle"))
+    cfg = qconfig.loads(text, "panda_circle")
+    data = cfg.model_dump(mode="json", exclude_none=True)
+    for t in data["tasks"]:
+        t["priority"] = 0
+        if t["kind"] == "posture":
+            t["weight"] = 1e-2
+    data["limits"] = [lim for lim in data["limits"] if lim["kind"] != "joint_acceleration"]
+    data["name"] = "one_level"
+    return str(yaml.safe_dump(data, sort_keys=False))
+
+
+def scenarios() -> dict[str, dict[str, str]]:
+    """name → Client/config keyword (``config_name`` or ``config_yaml``)."""
+    return {"panda_circle": {"config_name": "panda_circle"}, "one_level": {"config_yaml": one_level_yaml()}}
 
 
 def circle(T0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -76,8 +114,13 @@ def percentiles(samples_s: list[float]) -> dict[str, float]:
     }
 
 
-def run(address: str, ticks: int, warmup: int) -> dict[str, object]:
-    ref = load_session_config(name=CONFIG).build()
+def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
+                 tuning: RealtimeTuning | None) -> dict[str, object]:
+    """Service, in-process and floor of one task stack against the server at ``address``."""
+    if "config_name" in source:
+        ref = load_session_config(name=source["config_name"]).build()
+    else:
+        ref = load_session_config(yaml_text=source["config_yaml"]).build()
     robot, dt = ref.robot, ref.dt
     q = robot.q_home.copy()
     T0 = robot.fk(q, "tcp").copy()
@@ -89,7 +132,7 @@ def run(address: str, ticks: int, warmup: int) -> dict[str, object]:
     solve: list[float] = []
     qs: list[np.ndarray] = []
     statuses: dict[str, int] = {}
-    with Client(address, config_name=CONFIG, name="bench") as client:
+    with Client(address, name="bench", **source) as client, _tuned(tuning):
         deadline = time.perf_counter()
         for k in range(ticks):
             T_d, V_d = targets[k]
@@ -105,18 +148,19 @@ def run(address: str, ticks: int, warmup: int) -> dict[str, object]:
     # 2. in process, same inputs
     local: list[float] = []
     ref.set_target("tcp", pose=targets[0][0], twist=targets[0][1], twist_frame="world")
-    deadline = time.perf_counter()
-    for k in range(1, ticks):
-        T_d, V_d = targets[k]
-        t0 = time.perf_counter()
-        ref.set_target("tcp", pose=T_d, twist=V_d, twist_frame="world")
-        ref.step(qs[k])
-        local.append(time.perf_counter() - t0)
-        deadline = pace(deadline, dt)
+    with _tuned(tuning):
+        deadline = time.perf_counter()
+        for k in range(1, ticks):
+            T_d, V_d = targets[k]
+            t0 = time.perf_counter()
+            ref.set_target("tcp", pose=T_d, twist=V_d, twist_frame="world")
+            ref.step(qs[k])
+            local.append(time.perf_counter() - t0)
+            deadline = pace(deadline, dt)
 
     # 3. the floor: holds only (a repeated seq), no QP
     floor: list[float] = []
-    with Client(address, config_name=CONFIG, name="floor") as client:
+    with Client(address, name="floor", **source) as client, _tuned(tuning):
         client.tick(qs[0])
         deadline = time.perf_counter()
         for _ in range(max(warmup + 500, ticks // 4)):
@@ -128,48 +172,93 @@ def run(address: str, ticks: int, warmup: int) -> dict[str, object]:
     svc = percentiles(rtt[warmup:])
     inproc = percentiles(local[warmup:])
     return {
-        "ticks": ticks,
-        "warmup": warmup,
-        "rate_hz": 1.0 / dt,
         "statuses": statuses,
         "service_round_trip": svc,
         "server_solve": percentiles([s for s in solve[warmup:] if s > 0]),
         "in_process_tick": inproc,
         "service_floor_hold": percentiles(floor[warmup:]),
         "service_overhead_p50_us": svc["p50_us"] - inproc["p50_us"],
-        "target_p99_us": TARGET_P99_US,
         "meets_target": svc["p99_us"] <= TARGET_P99_US,
+    }
+
+
+def _tuned(tuning: RealtimeTuning | None) -> contextlib.AbstractContextManager[object]:
+    """This process under ``tuning`` (entered after the Client exists: its threads included)."""
+    if tuning is None:
+        return contextlib.nullcontext()
+    return RealtimeTuning(tuning.priority, tuning.cpu_latency_us)
+
+
+def run(modes: list[str], names: list[str], ticks: int, warmup: int) -> dict[str, object]:
+    """Every mode × task stack, each mode against its own fresh server process."""
+    stacks = scenarios()
+    results: dict[str, object] = {}
+    problems: dict[str, list[str]] = {}
+    for mode in modes:
+        realtime = mode == "realtime"
+        tuning = RealtimeTuning() if realtime else None
+        if tuning is not None:
+            with RealtimeTuning() as probe:  # what this machine allows, recorded
+                problems["client"] = list(probe.problems)
+        with ServerProcess(metrics_port=-1, realtime=realtime) as srv:
+            results[mode] = {n: run_scenario(srv.address, stacks[n], ticks, warmup, tuning) for n in names}
+            if realtime:
+                problems["server"] = [str(p) for e in srv.logs if e.get("event") == "realtime_unavailable"
+                                      for p in e.get("problems", [])]
+    return {
+        "ticks": ticks,
+        "warmup": warmup,
+        "rate_hz": 500.0,
+        "results": results,
+        "realtime_problems": problems,
+        "target_p99_us": TARGET_P99_US,
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
 
 
+def report(res: dict[str, object]) -> str:
+    """The results as a text table (µs)."""
+    lines = [f"{res['ticks']} ticks at 500 Hz per run (first {res['warmup']} excluded); "
+             f"load average {res['machine']['load_avg']}"]  # type: ignore[index]
+    lines.append(f"{'':48s} {'p50':>7s} {'p99':>7s} {'p99.9':>7s} {'max':>7s}   (µs)")
+    results = res["results"]
+    assert isinstance(results, dict)
+    for mode, by_stack in results.items():
+        for name, r in by_stack.items():
+            rows = [("service round trip (Client.tick)", r["service_round_trip"]),
+                    ("  of which: server QP solve", r["server_solve"]),
+                    ("in-process tick (set_target + step)", r["in_process_tick"]),
+                    ("service floor (hold reply, no QP)", r["service_floor_hold"])]
+            verdict = "meets" if r["meets_target"] else "MISSES"
+            lines.append(f"[{mode}] {name}: statuses {r['statuses']}; p99 {verdict} the "
+                         f"{TARGET_P99_US:.0f} µs target")
+            for label, p in rows:
+                lines.append(f"  {label:46s} {p['p50_us']:7.0f} {p['p99_us']:7.0f} "
+                             f"{p['p99.9_us']:7.0f} {p['max_us']:7.0f}")
+    for who, probs in res["realtime_problems"].items():  # type: ignore[attr-defined]
+        for prob in probs:
+            lines.append(f"realtime not fully applied ({who}): {prob}")
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=250)
-    ap.add_argument("--address", help="a running server (default: start one here)")
+    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated: default, realtime")
+    ap.add_argument("--scenarios", default="panda_circle,one_level", help="comma-separated task stacks")
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
-    if args.address:
-        res = run(args.address, args.ticks, args.warmup)
-    else:
-        with ServerProcess(metrics_port=-1) as srv:
-            res = run(srv.address, args.ticks, args.warmup)
-    rows = [("service round trip (Client.tick)", res["service_round_trip"]),
-            ("  of which: server QP solve", res["server_solve"]),
-            ("in-process tick (set_target + step)", res["in_process_tick"]),
-            ("service floor (hold reply, no QP)", res["service_floor_hold"])]
-    print(f"{res['ticks']} ticks at {res['rate_hz']:.0f} Hz (first {res['warmup']} excluded), "
-          f"statuses {res['statuses']}; load average {res['machine']['load_avg']}")  # type: ignore[index]
-    print(f"{'':38s} {'p50':>9s} {'p99':>9s} {'p99.9':>9s} {'max':>9s}   (µs)")
-    for name, p in rows:
-        assert isinstance(p, dict)
-        print(f"{name:38s} {p['p50_us']:9.0f} {p['p99_us']:9.0f} {p['p99.9_us']:9.0f} {p['max_us']:9.0f}")
-    verdict = "meets" if res["meets_target"] else "MISSES"
-    print(f"service overhead at p50: {res['service_overhead_p50_us']:.0f} µs; "
-          f"p99 {verdict} the {TARGET_P99_US:.0f} µs target")
+    modes = [m for m in args.modes.split(",") if m]
+    names = [n for n in args.scenarios.split(",") if n]
+    stacks = ("panda_circle", "one_level")
+    unknown = [m for m in modes if m not in MODES] + [n for n in names if n not in stacks]
+    if unknown:
+        ap.error(f"unknown mode or scenario: {', '.join(unknown)}")
+    res = run(modes, names, args.ticks, args.warmup)
+    print(report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
     return 0

@@ -15,10 +15,10 @@ tick solves the QP:
 Two modes, each a fresh server process on loopback:
 
 - ``default``: ``qpkin serve`` as it ships;
-- ``realtime``: ``qpkin serve --realtime``, and this client process under the same
-  :class:`qpkin.realtime.RealtimeTuning` (SCHED_FIFO 50 on every thread and a 0 µs CPU
-  latency request), which a robot driver would use for its own loop. What the machine refuses
-  is printed and recorded.
+- ``realtime``: ``qpkin serve --realtime --cpus <last CPU>``, and this client process under
+  the same :class:`qpkin.realtime.RealtimeTuning` (SCHED_FIFO 50 on every thread, a 0 µs CPU
+  latency request) on the first CPU, as a robot driver would run its own loop. What the
+  machine refuses is printed and recorded.
 
 Per mode and stack:
 
@@ -186,7 +186,15 @@ def _tuned(tuning: RealtimeTuning | None) -> contextlib.AbstractContextManager[o
     """This process under ``tuning`` (entered after the Client exists: its threads included)."""
     if tuning is None:
         return contextlib.nullcontext()
-    return RealtimeTuning(tuning.priority, tuning.cpu_latency_us)
+    return RealtimeTuning(tuning.priority, tuning.cpu_latency_us, cpus=tuning.cpus)
+
+
+def cpu_split() -> tuple[str | None, tuple[int, ...] | None]:
+    """(server ``--cpus``, client CPUs): the last and the first allowed CPU (None with one CPU)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) < 2:
+        return None, None
+    return str(allowed[-1]), (allowed[0],)
 
 
 def run(modes: list[str], names: list[str], ticks: int, warmup: int) -> dict[str, object]:
@@ -196,11 +204,12 @@ def run(modes: list[str], names: list[str], ticks: int, warmup: int) -> dict[str
     problems: dict[str, list[str]] = {}
     for mode in modes:
         realtime = mode == "realtime"
-        tuning = RealtimeTuning() if realtime else None
+        server_cpus, client_cpus = cpu_split() if realtime else (None, None)
+        tuning = RealtimeTuning(cpus=client_cpus) if realtime else None
         if tuning is not None:
-            with RealtimeTuning() as probe:  # what this machine allows, recorded
+            with RealtimeTuning(cpus=client_cpus) as probe:  # what this machine allows, recorded
                 problems["client"] = list(probe.problems)
-        with ServerProcess(metrics_port=-1, realtime=realtime) as srv:
+        with ServerProcess(metrics_port=-1, realtime=realtime, cpus=server_cpus) as srv:
             results[mode] = {n: run_scenario(srv.address, stacks[n], ticks, warmup, tuning) for n in names}
             if realtime:
                 problems["server"] = [str(p) for e in srv.logs if e.get("event") == "realtime_unavailable"

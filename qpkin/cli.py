@@ -390,9 +390,18 @@ def serve_cmd(
             help="CPU wake-up latency request with --realtime, µs (-1: none).",
         ),
     ] = 0,
+    cpus: Annotated[
+        str | None,
+        typer.Option(
+            "--cpus", envvar="QPKIN_CPUS", help="Run the server's threads on these CPUs, e.g. 1 or 0,2."
+        ),
+    ] = None,
 ) -> None:
     commands = _service_commands()
-    tuning = commands.realtime_tuning(realtime, rt_priority, cpu_latency_us)
+    try:
+        tuning = commands.realtime_tuning(realtime, rt_priority, cpu_latency_us, cpus)
+    except ValueError as exc:  # InvalidInput
+        raise typer.BadParameter(str(exc)) from None
     code = commands.serve(config, host, port, metrics_port, tuning)
     raise typer.Exit(int(code))
 

@@ -11,7 +11,10 @@ sleeping thread. Two standard Linux knobs shorten those wake-ups:
   machine, where a halted vCPU is descheduled by the host and a wake-up costs tens of µs. It
   costs power (the CPUs never sleep) and is released when the request is closed.
 
-Both need privileges: root or ``CAP_SYS_NICE`` for FIFO, and write access to
+- **CPU affinity** (``cpus``, ``sched_setaffinity(2)``): keeping the controller and the driver
+  on different CPUs spares each wake-up a migration and a cold cache. Needs no privilege.
+
+The first two need privileges: root or ``CAP_SYS_NICE`` for FIFO, and write access to
 ``/dev/cpu_dma_latency`` (in a container: ``--cap-add SYS_NICE --device /dev/cpu_dma_latency``).
 :class:`RealtimeTuning` applies what it can and reports the rest in ``problems`` rather than
 failing, so a service without the privileges still serves, only with longer wake-ups.
@@ -29,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import os
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -95,6 +99,34 @@ def set_fifo(priority: int, tids: list[int] | None = None) -> tuple[list[int], l
     return changed, problems
 
 
+def check_cpus(cpus: Iterable[int]) -> frozenset[int]:
+    """``cpus`` as a non-empty set of CPUs this process may run on, or :class:`InvalidInput`."""
+    try:
+        chosen = frozenset(int(c) for c in cpus)
+    except (TypeError, ValueError):
+        raise InvalidInput("cpus", f"must be CPU numbers, got {cpus!r}") from None
+    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else frozenset(chosen)
+    if not chosen or not chosen <= allowed:
+        raise InvalidInput(
+            "cpus",
+            f"must be a non-empty subset of the CPUs allowed here {sorted(allowed)}, got {sorted(chosen)}",
+        )
+    return chosen
+
+
+def pin_threads(cpus: frozenset[int]) -> dict[int, set[int]]:
+    """Restrict every thread of this process to ``cpus``; returns each changed thread's old set."""
+    old: dict[int, set[int]] = {}
+    for tid in thread_ids():
+        try:
+            before = os.sched_getaffinity(tid)
+            os.sched_setaffinity(tid, cpus)
+        except OSError:  # the thread ended meanwhile
+            continue
+        old[tid] = before
+    return old
+
+
 def demote_current_thread() -> None:
     """Run the calling thread under the normal policy (SCHED_OTHER) again; no-op if it is."""
     if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
@@ -130,31 +162,41 @@ class CpuLatencyRequest:
 
 @dataclass
 class RealtimeTuning:
-    """SCHED_FIFO on every thread of the process plus a CPU latency request, best effort.
+    """SCHED_FIFO and a CPU set on every thread of the process, and a CPU latency request.
 
-    >>> with RealtimeTuning(priority=50, cpu_latency_us=0) as rt:  # doctest: +SKIP
+    >>> with RealtimeTuning(priority=50, cpu_latency_us=0, cpus=(1,)) as rt:  # doctest: +SKIP
     ...     print(rt.applied, rt.problems)
 
-    ``priority=None`` or ``cpu_latency_us=None`` skips that part. ``applied`` names what took
-    effect, ``problems`` what did not and why. Leaving the block restores SCHED_OTHER on the
-    threads it changed and releases the latency request.
+    ``priority=None``, ``cpu_latency_us=None`` or ``cpus=None`` (the default) skips that part.
+    ``applied`` names what took effect, ``problems`` what did not and why. Leaving the block
+    restores SCHED_OTHER and the old CPU sets on the threads it changed and releases the
+    latency request.
     """
 
     priority: int | None = DEFAULT_PRIORITY
     cpu_latency_us: int | None = DEFAULT_CPU_LATENCY_US
     device: str = CPU_LATENCY_DEVICE
+    cpus: Iterable[int] | None = None
     applied: list[str] = field(default_factory=list, init=False)
     problems: list[str] = field(default_factory=list, init=False)
     _request: CpuLatencyRequest | None = field(default=None, init=False, repr=False)
     _fifo_tids: list[int] = field(default_factory=list, init=False, repr=False)
+    _old_affinity: dict[int, set[int]] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        if self.cpus is not None:
+            self.cpus = check_cpus(self.cpus)
         if self.priority is not None:
             check_priority(self.priority)
         if self.cpu_latency_us is not None:
             check_cpu_latency(self.cpu_latency_us)
 
     def __enter__(self) -> RealtimeTuning:
+        if self.cpus is not None:
+            cpus = frozenset(self.cpus)
+            self._old_affinity = pin_threads(cpus)
+            listed = ",".join(map(str, sorted(cpus)))
+            self.applied.append(f"CPUs {listed} for {len(self._old_affinity)} threads")
         if self.priority is not None:
             self._fifo_tids, problems = set_fifo(self.priority)
             self.problems += problems
@@ -182,3 +224,7 @@ class RealtimeTuning:
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         self._fifo_tids = []
+        for tid, old in self._old_affinity.items():
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(tid, old)
+        self._old_affinity = {}

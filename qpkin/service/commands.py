@@ -7,7 +7,7 @@ code without the CLI.
   stream gets a final hold reply, and it returns 0. A bad ``--config`` returns 2, a port that
   cannot be bound 1. ``--realtime`` runs the server's threads under SCHED_FIFO and holds a CPU
   wake-up latency request (:mod:`qpkin.realtime`); what the process may not do is logged as a
-  ``realtime_unavailable`` warning and the server serves anyway.
+  ``realtime_unavailable`` warning and the server serves anyway. ``--cpus`` pins its threads.
 - :func:`health`: one standard gRPC health check; 0 when the server answers SERVING within
   ``timeout`` s, 1 otherwise. It waits for the server to come up for at most ``timeout``.
 """
@@ -119,15 +119,35 @@ def _warm_kernels() -> float:
     return kernels.warmup()
 
 
-def realtime_tuning(enabled: bool, priority: int, cpu_latency_us: int) -> RealtimeTuning | None:
-    """The ``--realtime`` options as a :class:`RealtimeTuning` (None when not enabled).
+def realtime_tuning(
+    enabled: bool, priority: int, cpu_latency_us: int, cpus: str | None = None
+) -> RealtimeTuning | None:
+    """The ``--realtime`` and ``--cpus`` options as a :class:`RealtimeTuning` (None: neither).
 
-    ``cpu_latency_us < 0`` leaves the CPU latency alone. Raises :class:`qpkin.InvalidInput`
-    for a priority outside 1–99.
+    ``cpu_latency_us < 0`` leaves the CPU latency alone; ``cpus`` is a comma-separated list of
+    CPU numbers (applies with or without ``--realtime``). Raises :class:`qpkin.InvalidInput`
+    for a priority outside 1–99 or CPUs this process may not use.
     """
-    if not enabled:
+    cpu_set = parse_cpus(cpus) if cpus else None
+    if not enabled and cpu_set is None:
         return None
-    return RealtimeTuning(priority=priority, cpu_latency_us=cpu_latency_us if cpu_latency_us >= 0 else None)
+    return RealtimeTuning(
+        priority=priority if enabled else None,
+        cpu_latency_us=cpu_latency_us if enabled and cpu_latency_us >= 0 else None,
+        cpus=cpu_set,
+    )
+
+
+def parse_cpus(text: str) -> frozenset[int]:
+    """``"1"`` or ``"0,2"`` → the CPU set (:class:`qpkin.InvalidInput` naming ``cpus``)."""
+    from ..errors import InvalidInput
+    from ..realtime import check_cpus
+
+    try:
+        values = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise InvalidInput("cpus", f"must be comma-separated CPU numbers, got {text!r}") from None
+    return check_cpus(values)
 
 
 def health(host: str, port: int, timeout: float) -> int:
@@ -167,6 +187,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                          help="SCHED_FIFO priority with --realtime (1-99)")
     p_serve.add_argument("--cpu-latency-us", type=int, default=DEFAULT_CPU_LATENCY_US,
                          help="CPU wake-up latency request with --realtime, µs (-1: none)")
+    p_serve.add_argument("--cpus", default=None,
+                         help="run the server's threads on these CPUs, e.g. 1 or 0,2")
     p_health = sub.add_parser("health", help="gRPC health probe (exit 0 when SERVING)")
     p_health.add_argument("--host", default=DEFAULT_HEALTH_HOST)
     p_health.add_argument("--port", type=int, default=DEFAULT_PORT)
@@ -174,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "serve":
         try:
-            rt = realtime_tuning(args.realtime, args.rt_priority, args.cpu_latency_us)
+            rt = realtime_tuning(args.realtime, args.rt_priority, args.cpu_latency_us, args.cpus)
         except ValueError as exc:
             parser.error(str(exc))
         return serve(args.config, args.host, args.port, args.metrics_port, rt)

@@ -34,6 +34,7 @@ class ServerProcess:
         env: extra environment variables.
         startup_timeout: seconds to wait for the ``serving`` event.
         realtime: pass ``--realtime`` (SCHED_FIFO and a CPU latency request, best effort).
+        cpus: pass ``--cpus`` (e.g. ``"1"``: the server's threads on CPU 1).
     """
 
     def __init__(
@@ -47,6 +48,7 @@ class ServerProcess:
         env: dict[str, str] | None = None,
         startup_timeout: float = 60.0,
         realtime: bool = False,
+        cpus: str | None = None,
     ) -> None:
         if command is None:
             command = [sys.executable, "-m", "qpkin.service.commands", "serve",
@@ -55,6 +57,8 @@ class ServerProcess:
                 command += ["--config", str(config)]
             if realtime:
                 command.append("--realtime")
+            if cpus:
+                command += ["--cpus", cpus]
         self.command = list(command)
         self.host = host
         self.env = dict(os.environ, **(env or {}))

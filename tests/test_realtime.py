@@ -34,6 +34,7 @@ from qpkin.realtime import (
     CpuLatencyRequest,
     RealtimeTuning,
     check_cpu_latency,
+    check_cpus,
     check_priority,
     demote_current_thread,
     set_fifo,
@@ -519,5 +520,71 @@ def test_a_server_without_cap_sys_nice_warns_and_serves() -> None:
         assert srv.events("realtime") == []  # nothing applied: FIFO refused, no latency request
         # the exec'd server is the setpriv process itself (setpriv execs, it does not fork)
         assert all(policy(tid)[0] == os.SCHED_OTHER for tid in live_tids(srv.proc.pid))
+        assert commands.health("127.0.0.1", srv.port, 5.0) == 0
+        assert srv.terminate() == 0
+
+
+# ----------------------------------------------------------------------------- CPU affinity
+
+ALLOWED_CPUS = sorted(os.sched_getaffinity(0))
+
+
+@SETTINGS
+@given(st.lists(st.integers(min_value=-4, max_value=4096), max_size=4))
+def test_check_cpus_accepts_exactly_the_nonempty_subsets_of_the_allowed_cpus(cpus: list[int]) -> None:
+    ok = bool(cpus) and set(cpus) <= set(ALLOWED_CPUS)
+    if ok:
+        assert check_cpus(cpus) == frozenset(cpus)
+    else:
+        with pytest.raises(InvalidInput) as info:
+            check_cpus(cpus)
+        assert info.value.field == "cpus"
+
+
+@pytest.mark.parametrize("text", ["x", "1,,a", "1.5"])
+def test_parse_cpus_names_the_field(text: str) -> None:
+    with pytest.raises(InvalidInput) as info:
+        commands.parse_cpus(text)
+    assert info.value.field == "cpus"
+
+
+def test_tuning_pins_every_thread_and_restores_the_old_sets() -> None:
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)
+    worker.start()
+    try:
+        before = {tid: os.sched_getaffinity(tid) for tid in live_tids()}
+        target = {ALLOWED_CPUS[0]}
+        with RealtimeTuning(priority=None, cpu_latency_us=None, cpus=target) as rt:
+            assert rt.problems == [] and rt.applied[0].startswith(f"CPUs {ALLOWED_CPUS[0]} for ")
+            assert {tid: os.sched_getaffinity(tid) for tid in live_tids()} == {t: target for t in before}
+        assert {tid: os.sched_getaffinity(tid) for tid in live_tids()} == before
+    finally:
+        stop.set()
+        worker.join()
+
+
+def test_cli_rejects_cpus_outside_the_allowed_set(no_serve: list[tuple[Any, ...]]) -> None:
+    res = CLI.invoke(cli.app, ["serve", "--cpus", str(max(ALLOWED_CPUS) + 1)])
+    assert res.exit_code == 2, res.output
+    assert no_serve == []
+
+
+def test_a_server_with_cpus_runs_every_thread_there() -> None:
+    cpu = ALLOWED_CPUS[-1]
+    with ServerProcess(cpus=str(cpu)) as srv:
+        assert srv.proc is not None
+        _wait_for_tuning_events(srv)
+        (event,) = srv.events("realtime")
+        assert event["applied"][0].startswith(f"CPUs {cpu} for ")
+        sets = {}
+        for tid in live_tids(srv.proc.pid):
+            try:
+                sets[tid] = os.sched_getaffinity(tid)
+            except ProcessLookupError:
+                continue
+        assert sets and all(s == {cpu} for s in sets.values()), sets
+        # --cpus alone changes no scheduling policy
+        assert policy(srv.proc.pid) == (os.SCHED_OTHER, 0)
         assert commands.health("127.0.0.1", srv.port, 5.0) == 0
         assert srv.terminate() == 0

@@ -13,6 +13,10 @@ services:
     ports:
       - "50051:50051"   # gRPC
       - "9100:9100"     # Prometheus /metrics
+    # lets `qpkin serve --realtime` (or QPKIN_REALTIME=1) use SCHED_FIFO as the image's
+    # unprivileged user; without it the server logs realtime_unavailable and serves anyway
+    ulimits:
+      rtprio: 99
     restart: unless-stopped
     stop_signal: SIGTERM
     stop_grace_period: 10s

@@ -44,6 +44,7 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,7 @@ if __package__ in (None, ""):  # run as a script from a checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import contextlib
+import functools
 
 from qpkin import config as qconfig
 from qpkin.client import Client
@@ -64,6 +66,10 @@ from qpkin.service.process import ServerProcess
 RADIUS, PERIOD = 0.1, 2.1
 TARGET_P99_US = 1000.0
 MODES = ("default", "realtime")
+
+#: Puts this process under a mode's tuning while entered (entered after the Client exists, so
+#: its gRPC threads are included).
+Tune = Callable[[], contextlib.AbstractContextManager[object]]
 
 
 def one_level_yaml() -> str:
@@ -115,7 +121,7 @@ def percentiles(samples_s: list[float]) -> dict[str, float]:
 
 
 def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
-                 tuning: RealtimeTuning | None) -> dict[str, object]:
+                 tune: Tune) -> dict[str, object]:
     """Service, in-process and floor of one task stack against the server at ``address``."""
     if "config_name" in source:
         ref = load_session_config(name=source["config_name"]).build()
@@ -132,7 +138,7 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
     solve: list[float] = []
     qs: list[np.ndarray] = []
     statuses: dict[str, int] = {}
-    with Client(address, name="bench", **source) as client, _tuned(tuning):
+    with Client(address, name="bench", **source) as client, tune():
         deadline = time.perf_counter()
         for k in range(ticks):
             T_d, V_d = targets[k]
@@ -148,7 +154,7 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
     # 2. in process, same inputs
     local: list[float] = []
     ref.set_target("tcp", pose=targets[0][0], twist=targets[0][1], twist_frame="world")
-    with _tuned(tuning):
+    with tune():
         deadline = time.perf_counter()
         for k in range(1, ticks):
             T_d, V_d = targets[k]
@@ -160,7 +166,7 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
 
     # 3. the floor: holds only (a repeated seq), no QP
     floor: list[float] = []
-    with Client(address, name="floor", **source) as client, _tuned(tuning):
+    with Client(address, name="floor", **source) as client, tune():
         client.tick(qs[0])
         deadline = time.perf_counter()
         for _ in range(max(warmup + 500, ticks // 4)):
@@ -182,13 +188,6 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
     }
 
 
-def _tuned(tuning: RealtimeTuning | None) -> contextlib.AbstractContextManager[object]:
-    """This process under ``tuning`` (entered after the Client exists: its threads included)."""
-    if tuning is None:
-        return contextlib.nullcontext()
-    return RealtimeTuning(tuning.priority, tuning.cpu_latency_us, cpus=tuning.cpus)
-
-
 def cpu_split() -> tuple[str | None, tuple[int, ...] | None]:
     """(server ``--cpus``, client CPUs): the last and the first allowed CPU (None with one CPU)."""
     allowed = sorted(os.sched_getaffinity(0))
@@ -205,12 +204,14 @@ def run(modes: list[str], names: list[str], ticks: int, warmup: int) -> dict[str
     for mode in modes:
         realtime = mode == "realtime"
         server_cpus, client_cpus = cpu_split() if realtime else (None, None)
-        tuning = RealtimeTuning(cpus=client_cpus) if realtime else None
-        if tuning is not None:
+        tune: Tune = contextlib.nullcontext
+        if realtime:
+            tune = functools.partial(RealtimeTuning, cpus=client_cpus)
+        if realtime:
             with RealtimeTuning(cpus=client_cpus) as probe:  # what this machine allows, recorded
                 problems["client"] = list(probe.problems)
         with ServerProcess(metrics_port=-1, realtime=realtime, cpus=server_cpus) as srv:
-            results[mode] = {n: run_scenario(srv.address, stacks[n], ticks, warmup, tuning) for n in names}
+            results[mode] = {n: run_scenario(srv.address, stacks[n], ticks, warmup, tune) for n in names}
             if realtime:
                 problems["server"] = [str(p) for e in srv.logs if e.get("event") == "realtime_unavailable"
                                       for p in e.get("problems", [])]

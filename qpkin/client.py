@@ -12,8 +12,9 @@ packs them by the task kinds the server announced. A commander on the same sessi
 ...     cmdr.set_targets({"tcp": {"pose": T_d}})
 
 The Control stream is lockstep: :meth:`Client.tick` writes one request and waits for its reply.
-Internally the client runs a private grpc.aio event loop on the calling thread, so a tick costs
-no thread hand-off. A Client is not thread-safe: use one per thread.
+Internally the client runs a private grpc.aio event loop on the calling thread, so a tick adds
+no thread hand-off of its own (gRPC's threads still do theirs). A Client is not thread-safe: use
+one per thread.
 """
 
 from __future__ import annotations

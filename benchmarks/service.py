@@ -138,7 +138,8 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
     solve: list[float] = []
     qs: list[np.ndarray] = []
     statuses: dict[str, int] = {}
-    with Client(address, name="bench", **source) as client, tune():
+    yaml_text, name = source.get("config_yaml"), source.get("config_name")
+    with Client(address, yaml_text, name, name="bench") as client, tune():
         deadline = time.perf_counter()
         for k in range(ticks):
             T_d, V_d = targets[k]
@@ -166,7 +167,8 @@ def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
 
     # 3. the floor: holds only (a repeated seq), no QP
     floor: list[float] = []
-    with Client(address, name="floor", **source) as client, tune():
+    yaml_text, name = source.get("config_yaml"), source.get("config_name")
+    with Client(address, yaml_text, name, name="floor") as client, tune():
         client.tick(qs[0])
         deadline = time.perf_counter()
         for _ in range(max(warmup + 500, ticks // 4)):

@@ -69,3 +69,10 @@ class ConfigError(QpkinError):
         self.source = source
         head = f"{source}: " if source else ""
         super().__init__(head + "; ".join(self.problems))
+
+
+class ModelWarning(UserWarning):
+    """A robot model was loaded with something left out or defaulted (a mesh, a velocity limit).
+
+    The message names the files, links or joints concerned and what qpkin did instead.
+    """

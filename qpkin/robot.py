@@ -12,9 +12,9 @@ Units: rad, rad/s, m.
 
 from __future__ import annotations
 
-import re
-import xml.etree.ElementTree as ET
+import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Literal
@@ -24,7 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels, se3
-from .errors import InvalidInput, QpkinError, UnknownFrame
+from .couplings import Coupling, CouplingState, read_couplings
+from .errors import InvalidInput, ModelWarning, QpkinError, UnknownFrame
+from .urdf import DroppedMesh, PreparedUrdf, prepare_urdf
 from .validation import vector
 
 Array = NDArray[np.float64]
@@ -35,6 +37,10 @@ DEFAULT_V_MAX = 2.0
 #: Prefix of the MJCF custom numerics that carry per-joint velocity limits (rad/s).
 V_MAX_NUMERIC_PREFIX = "qpkin/v_max/"
 BUILTINS = ("panda", "iiwa14", "ur5e", "planar3r")
+#: Default distance (rad or m) of the default home pose from each joint limit.
+HOME_MARGIN = 0.05
+#: ... but never more than this fraction of the joint's range.
+HOME_RANGE_FRACTION = 0.1
 
 _ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 _EYE4 = np.eye(4)
@@ -61,47 +67,47 @@ def builtin_model_path(name: str, ext: str = "xml") -> Path:
     return Path(str(resources.files("qpkin") / "models" / f"{name}.{ext}"))
 
 
-def _urdf_velocity_limits(path: Path) -> dict[str, float]:
-    """``<limit velocity=…>`` of every joint of a URDF file, in rad/s."""
-    limits: dict[str, float] = {}
-    for joint in ET.parse(path).getroot().iter("joint"):
-        limit = joint.find("limit")
-        if limit is not None and limit.get("velocity") is not None:
-            limits[joint.get("name", "")] = float(limit.get("velocity", "nan"))
-    return limits
+def _compile_urdf(
+    path: Path, package_dirs: Sequence[str | Path], dynamic: bool
+) -> tuple[mujoco.MjSpec, mujoco.MjModel, PreparedUrdf]:
+    """Parse and compile a URDF; a collision mesh MuJoCo cannot compile is dropped and recorded.
+
+    MuJoCo names a URDF mesh asset after its file name and reports a bad mesh (too many faces,
+    zero volume, …) with that name or path; such a mesh is excluded and the file compiled
+    again, so one broken mesh does not shut out the kinematics.
+    """
+    exclude: dict[str, str] = {}
+    while True:
+        prepared = prepare_urdf(path, package_dirs, dynamic=dynamic, exclude=exclude)
+        try:
+            spec = mujoco.MjSpec.from_string(prepared.text)
+            spec.modelfiledir = str(path.parent) + "/"
+            return spec, spec.compile(), prepared
+        except ValueError as exc:
+            msg = str(exc)
+            bad = [
+                f
+                for files in prepared.collision_meshes.values()
+                for f in files
+                if f not in exclude and (f in msg or f"'{Path(f).stem}'" in msg)
+            ]
+            if not bad:
+                raise
+            first_line = msg.strip().splitlines()[0] if msg.strip() else "compile error"
+            for f in bad:
+                exclude[f] = f"MuJoCo could not compile it ({first_line})"
 
 
-#: MuJoCo compiler settings for URDF: keep fixed links (tool frames) as bodies, drop visuals, and
-#: accept kinematics-only files without <inertial> (tiny bounded masses; kinematics unaffected).
-_URDF_COMPILER = (
-    '<mujoco><compiler discardvisual="true" fusestatic="false" '
-    'boundmass="1e-6" boundinertia="1e-9"/></mujoco>'
-)
+def model_spec(path: Path, package_dirs: Sequence[str | Path] = ()) -> mujoco.MjSpec:
+    """An MjSpec of an MJCF or URDF file for a simulated plant (inertias kept).
 
-
-def urdf_text_for_mujoco(path: Path) -> str:
-    """The URDF text with :data:`_URDF_COMPILER` added (unless it has its own <mujoco> block)."""
-    text = path.read_text()
-    if "<mujoco" in text:
-        return text
-    return re.sub(r"(<robot[^>]*>)", r"\1" + _URDF_COMPILER, text, count=1)
-
-
-def model_spec(path: Path) -> mujoco.MjSpec:
-    """An MjSpec of an MJCF or URDF file, parsed exactly as :meth:`Robot.load` parses it.
-
-    For editing a copy of a robot's model (e.g. adding actuators for simulation).
+    URDF goes through :func:`qpkin.urdf.prepare_urdf` like :meth:`Robot.load` (same mesh
+    resolution, compiler settings and dropped meshes) but keeps ``<inertial>``. For editing a
+    copy of a robot's model (e.g. adding actuators for simulation).
     """
     if path.suffix.lower() == ".urdf":
-        spec = mujoco.MjSpec.from_string(urdf_text_for_mujoco(path))
-        spec.modelfiledir = str(path.parent) + "/"
-        return spec
+        return _compile_urdf(path, package_dirs, dynamic=True)[0]
     return mujoco.MjSpec.from_file(str(path))
-
-
-def _load_urdf(path: Path) -> mujoco.MjModel:
-    """Load a URDF through MuJoCo, keeping fixed links (tool frames) as bodies."""
-    return mujoco.MjModel.from_xml_string(urdf_text_for_mujoco(path))
 
 
 def rotate_jacobian(R: Array, J: Array) -> Array:
@@ -117,12 +123,64 @@ def space_from_world_aligned(p: Array, J: Array) -> Array:
     return J
 
 
+@dataclass(frozen=True)
+class JointInfo:
+    """What qpkin understood about one 1-DoF joint (``qpkin robots --inspect``).
+
+    ``role``: ``"controlled"`` (in :attr:`Robot.joint_names`), ``"follower"`` (driven by a
+    coupling) or ``"held"`` (not selected: stays at its reference position). ``lower``/``upper``
+    in rad (hinge) or m (slide), ±inf when unlimited; ``v_max`` in rad/s or m/s (controlled
+    joints only, else nan). ``*_source`` say where each value came from.
+    """
+
+    name: str
+    kind: str
+    role: str
+    lower: float
+    upper: float
+    range_source: str
+    v_max: float
+    v_source: str
+    home: float
+
+
+@dataclass(frozen=True)
+class ModelSummary:
+    """Everything :meth:`Robot.summary` reports: joints, couplings, frames, geometry, notes."""
+
+    name: str
+    source: str
+    joints: tuple[JointInfo, ...]
+    couplings: tuple[Coupling, ...]
+    held_multi_dof: tuple[str, ...]
+    frames: tuple[str, ...]
+    collision_geoms: Mapping[str, tuple[str, ...]]
+    dropped_meshes: tuple[DroppedMesh, ...]
+    notes: tuple[str, ...]
+
+
+def _geom_label(model: mujoco.MjModel, g: int) -> str:
+    name = model.geom(g).name
+    kind = mujoco.mjtGeom(int(model.geom_type[g])).name.removeprefix("mjGEOM_").lower()
+    if kind == "mesh" and int(model.geom_dataid[g]) >= 0:
+        kind = f"mesh {model.mesh(int(model.geom_dataid[g])).name}"
+    return f"{name} ({kind})" if name else kind
+
+
 class Robot:
-    """A serial arm: the MuJoCo model, the controlled joints, their limits, and its frames.
+    """A robot's kinematic model: the MuJoCo model, the controlled joints, limits and frames.
 
     Build it with :meth:`load` (MJCF or URDF) or :meth:`builtin`. The controlled joints are a
-    subset of the model's 1-DoF joints (hinge or slide); the others stay at their reference
-    position ``qpos0``. The robot owns its ``MjData``: it never touches a caller's model.
+    subset of the model's 1-DoF joints (hinge or slide) that are not followers of a coupling
+    (:mod:`qpkin.couplings`); followers move with their leader, every other joint (unselected
+    1-DoF joints, a floating root's free joint, ball joints) stays at its reference position
+    ``qpos0``. The robot owns its ``MjData``: it never touches a caller's model.
+
+    Home pose :attr:`q_home` (rad, m): ``home`` when given (a mapping joint → value, the other
+    joints from the default, or one value per controlled joint; each inside its range); else
+    the model's ``home`` keyframe when it lies inside the ranges; else the reference pose
+    (zero for URDF) clipped into [q_min + m, q_max − m] with m = min(``home_margin``,
+    ``HOME_RANGE_FRACTION``·(q_max − q_min)), so the default start sits off every limit.
     """
 
     def __init__(
@@ -132,38 +190,68 @@ class Robot:
         velocity_limits: Mapping[str, float] | None = None,
         default_v_max: float = DEFAULT_V_MAX,
         name: str = "robot",
+        *,
+        home: Mapping[str, float] | Sequence[float] | Array | None = None,
+        home_margin: float = HOME_MARGIN,
+        model_velocity_limits: Mapping[str, float] | None = None,
+        unspecified_velocity: Sequence[str] = (),
     ) -> None:
         self.name = name
         #: The file the model was loaded from (None when built from an MjModel).
         self.source_path: Path | None = None
+        #: Folders searched for ``package://`` URIs when loading (and re-reading) the file.
+        self.package_dirs: tuple[str, ...] = ()
+        #: Collision meshes of the file that were left out (missing file, unsupported format).
+        self.dropped_meshes: tuple[DroppedMesh, ...] = ()
         self.model = model
         self.data = mujoco.MjData(model)
-        all_joints = [
-            model.joint(j).name
-            for j in range(model.njnt)
-            if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
+        self._couplings = CouplingState(read_couplings(model))
+        followers = {c.follower: c for c in self._couplings.couplings}
+        one_dof = [
+            model.joint(j).name for j in range(model.njnt) if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
         ]
-        chosen = list(joints) if joints is not None else all_joints
-        for j in chosen:
-            if j not in all_joints:
-                raise UnknownFrame(j, all_joints, kind="joint")
-        if len(set(chosen)) != len(chosen):
-            raise InvalidInput("joints", "a joint is listed twice")
+        independent = [j for j in one_dof if j not in followers]
+        if joints is not None:
+            chosen = list(joints)
+            if not chosen:
+                raise InvalidInput(
+                    "joints", "the joint list is empty; give at least one hinge or slide joint"
+                )
+            for j in chosen:
+                if j in followers:
+                    leader = followers[j].leader
+                    raise InvalidInput(
+                        "joints",
+                        f"joint {j!r} is a follower of a coupling (it follows {leader!r}); select "
+                        f"its leader instead: it is not a controlled joint",
+                    )
+                if j not in independent:
+                    raise UnknownFrame(j, independent, kind="joint")
+            if len(set(chosen)) != len(chosen):
+                raise InvalidInput("joints", "a joint is listed twice")
+        else:
+            chosen = independent
+            if not chosen:
+                raise InvalidInput(
+                    "path",
+                    f"the model has no independent hinge or slide joint to control "
+                    f"({model.njnt} joints, {len(followers)} of them followers): qpkin controls "
+                    f"1-DoF joints",
+                )
         ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in chosen]
         self.joint_names: tuple[str, ...] = tuple(chosen)
         self.n = len(ids)
         self._q_shape = (self.n,)
         self._qpos_adr = np.array([model.jnt_qposadr[i] for i in ids], dtype=np.intp)
         self._dof_adr = np.array([model.jnt_dofadr[i] for i in ids], dtype=np.intp)
-        lo = np.full(self.n, -np.inf)
-        hi = np.full(self.n, np.inf)
-        for k, i in enumerate(ids):
-            if model.jnt_limited[i]:
-                lo[k], hi[k] = model.jnt_range[i]
-        self.q_min: Array = lo
-        self.q_max: Array = hi
-        self.v_max: Array = self._velocity_limits(velocity_limits or {}, default_v_max)
-        self.q_home: Array = self._home()
+        self._range_source: dict[str, str] = {}
+        self.q_min, self.q_max = self._ranges(ids)
+        self._v_source: dict[str, str] = {}
+        self.v_max: Array = self._velocity_limits(
+            velocity_limits or {}, model_velocity_limits or {}, unspecified_velocity, default_v_max
+        )
+        self.home_margin = float(home_margin)
+        self.q_home: Array = self._home(home)
         self._frames: dict[str, tuple[int, int]] = {}
         for s in range(model.nsite):
             self._frames.setdefault(model.site(s).name, (_FRAME_SITE, s))
@@ -181,6 +269,7 @@ class Robot:
             (self.data.site_xpos, self.data.site_xmat),
             (self.data.xpos, self.data.xmat),
         )
+        self._couplings.apply(self._qpos)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -188,30 +277,82 @@ class Robot:
         cls,
         path: str | Path,
         joints: Sequence[str] | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
+        home: Mapping[str, float] | Sequence[float] | Array | None = None,
+        *,
         velocity_limits: Mapping[str, float] | None = None,
         default_v_max: float = DEFAULT_V_MAX,
+        home_margin: float = HOME_MARGIN,
     ) -> Robot:
         """Load an MJCF (``.xml``) or URDF (``.urdf``) file.
 
-        Velocity limits (rad/s), in order of precedence: ``velocity_limits`` (joint → value),
-        the URDF ``<limit velocity=…>`` or MJCF custom numeric ``qpkin/v_max/<joint>``, then
-        ``default_v_max``.
+        URDF: mesh URIs (``package://``, ``file://``, relative) resolve as
+        :mod:`qpkin.urdf` documents, searching ``package_dirs`` first; visual geometry and
+        inertias are not read (kinematics only); a collision mesh that cannot be found or read
+        is dropped with one :class:`ModelWarning` naming the files and their links; a
+        ``<mimic>`` joint becomes a follower (:mod:`qpkin.couplings`), as does the follower
+        ``joint1`` of an MJCF ``<equality><joint>``.
+
+        Velocity limits (rad/s or m/s), in order of precedence: ``velocity_limits`` (joint →
+        value, controlled joints only), the URDF ``<limit velocity=…>`` or MJCF custom numeric
+        ``qpkin/v_max/<joint>``, then ``default_v_max``. ``velocity="0"`` in a URDF means "not
+        given" (the default applies, with a warning naming the joint). Limits that the file
+        gives for joints that are not controlled are ignored. ``home``: see :class:`Robot`.
         """
         p = Path(path)
         if not p.is_file():
             raise InvalidInput("path", f"no such model file: {p}")
-        limits: dict[str, float] = {}
+        dirs = tuple(str(d) for d in (package_dirs or ()))
+        urdf: PreparedUrdf | None = None
         try:
             if p.suffix.lower() == ".urdf":
-                model = _load_urdf(p)
-                limits.update(_urdf_velocity_limits(p))
+                _, model, urdf = _compile_urdf(p, dirs, dynamic=False)
             else:
                 model = mujoco.MjModel.from_xml_path(str(p))
         except ValueError as exc:  # MuJoCo reports parse/compile errors as ValueError
+            if isinstance(exc, InvalidInput):
+                raise
             raise InvalidInput("path", f"MuJoCo could not load {p}: {exc}") from None
-        limits.update(velocity_limits or {})
-        robot = cls(model, joints, limits, default_v_max, name=p.stem)
+        robot = cls(
+            model,
+            joints,
+            velocity_limits,
+            default_v_max,
+            name=p.stem,
+            home=home,
+            home_margin=home_margin,
+            model_velocity_limits=urdf.velocity_limits if urdf else None,
+            unspecified_velocity=urdf.unspecified_velocity if urdf else (),
+        )
         robot.source_path = p.resolve()
+        robot.package_dirs = dirs
+        if urdf is not None:
+            robot.dropped_meshes = urdf.dropped_meshes
+            robot._notes = tuple(
+                f"floating joint {j!r} is held at its reference pose (read as fixed)"
+                for j in urdf.held_floating
+            )
+            if urdf.ignored_mimics:
+                warnings.warn(
+                    f"{p.name}: <mimic> ignored, the joint is independent: "
+                    + "; ".join(f"{j}: {why}" for j, why in urdf.ignored_mimics)
+                    + " (fix the file, or leave the joint out of joints=)",
+                    ModelWarning,
+                    stacklevel=2,
+                )
+                robot._notes += tuple(f"<mimic> of {j} ignored: {why}" for j, why in urdf.ignored_mimics)
+            for j in urdf.unspecified_range:
+                if j in robot._range_source and robot._range_source[j] == "unlimited":
+                    robot._range_source[j] = "unlimited (URDF lower = upper: not given)"
+            if urdf.dropped_meshes:
+                warnings.warn(
+                    f"{p.name}: {len(urdf.dropped_meshes)} collision mesh(es) left out, the "
+                    f"kinematics are complete: "
+                    + "; ".join(d.describe() for d in urdf.dropped_meshes)
+                    + " (give package_dirs, or see `qpkin robots --inspect`)",
+                    ModelWarning,
+                    stacklevel=2,
+                )
         return robot
 
     @classmethod
@@ -220,36 +361,233 @@ class Robot:
         name: str,
         joints: Sequence[str] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
+        home: Mapping[str, float] | Sequence[float] | Array | None = None,
     ) -> Robot:
         """One of the packaged models: ``panda``, ``iiwa14``, ``ur5e``, ``planar3r``."""
-        robot = cls.load(builtin_model_path(name), joints, velocity_limits)
+        robot = cls.load(builtin_model_path(name), joints, home=home, velocity_limits=velocity_limits)
         robot.name = name
         return robot
 
-    def _velocity_limits(self, given: Mapping[str, float], default: float) -> Array:
+    _notes: tuple[str, ...] = ()
+
+    def _ranges(self, ids: Sequence[int]) -> tuple[Array, Array]:
+        """[q_min, q_max] of the controlled joints, narrowed so linear followers stay in range.
+
+        A linear follower q_F = c + a1 q_L with range [l_F, u_F] confines its leader to
+        [(l_F − c)/a1, (u_F − c)/a1] (bounds swapped when a1 < 0).
+        """
+        model = self.model
+        lo = np.full(self.n, -np.inf)
+        hi = np.full(self.n, np.inf)
+        for k, i in enumerate(ids):
+            name = self.joint_names[k]
+            if model.jnt_limited[i]:
+                lo[k], hi[k] = model.jnt_range[i]
+                self._range_source[name] = "model"
+            else:
+                self._range_source[name] = "unlimited"
+        index = {j: k for k, j in enumerate(self.joint_names)}
+        for c in self._couplings.couplings:
+            k = index.get(c.leader or "", -1)
+            f = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c.follower)
+            if k < 0 or not c.linear or c.polycoef[1] == 0 or not model.jnt_limited[f]:
+                continue
+            ends = [
+                c.leader_ref + (b - c.follower_ref - c.polycoef[0]) / c.polycoef[1]
+                for b in model.jnt_range[f]
+            ]
+            f_lo, f_hi = min(ends), max(ends)
+            if f_lo > lo[k] or f_hi < hi[k]:
+                lo[k], hi[k] = max(lo[k], f_lo), min(hi[k], f_hi)
+                self._range_source[self.joint_names[k]] += f", narrowed by follower {c.follower}"
+            if lo[k] > hi[k]:
+                raise InvalidInput(
+                    "joints", f"joint {self.joint_names[k]!r}: its follower {c.follower!r} leaves it no range"
+                )
+        return lo, hi
+
+    def _velocity_limits(
+        self,
+        given: Mapping[str, float],
+        from_file: Mapping[str, float],
+        unspecified: Sequence[str],
+        default: float,
+    ) -> Array:
         names = set(self.joint_names)
         for j in given:
             if j not in names:
                 raise UnknownFrame(j, self.joint_names, kind="joint")
+        if not (np.isfinite(default) and default > 0):
+            raise InvalidInput("default_v_max", f"must be finite and > 0, got {default!r}")
         v = np.full(self.n, float(default))
+        zero: list[str] = []
         for k, j in enumerate(self.joint_names):
+            self._v_source[j] = "default_v_max"
             key = V_MAX_NUMERIC_PREFIX + j
             nid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_NUMERIC, key)
             if nid >= 0:
                 v[k] = float(self.model.numeric_data[self.model.numeric_adr[nid]])
+                self._v_source[j] = f"MJCF numeric {key}"
+            if j in from_file:
+                v[k] = float(from_file[j])
+                self._v_source[j] = "URDF <limit velocity>"
+            elif j in unspecified:
+                zero.append(j)
+                self._v_source[j] = 'default_v_max (URDF velocity="0": not given)'
             if j in given:
                 v[k] = float(given[j])
-        if not np.all(np.isfinite(v)) or np.any(v <= 0):
-            raise InvalidInput("velocity_limits", "every joint velocity limit must be finite and > 0")
+                self._v_source[j] = "velocity_limits"
+        bad = [j for k, j in enumerate(self.joint_names) if not (np.isfinite(v[k]) and v[k] > 0)]
+        if bad:
+            raise InvalidInput(
+                "velocity_limits",
+                f"every joint velocity limit must be finite and > 0; not so for {', '.join(bad)}",
+            )
+        pending = [j for j in zero if self._v_source[j].startswith("default_v_max")]
+        if pending:
+            warnings.warn(
+                f'{", ".join(pending)}: URDF <limit velocity="0"> means "not given"; using '
+                f"default_v_max = {default:g} (set velocity_limits to choose)",
+                ModelWarning,
+                stacklevel=4,
+            )
         return v
 
-    def _home(self) -> Array:
+    def _home(self, home: Mapping[str, float] | Sequence[float] | Array | None) -> Array:
+        """:attr:`q_home` (see the class docstring)."""
+        lo, hi = self.q_min, self.q_max
         kid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
-        qpos = self.model.key_qpos[kid] if kid >= 0 else self.model.qpos0
+        keyframe = kid >= 0 and self.model.key_qpos.shape[0] > kid
+        qpos = self.model.key_qpos[kid] if keyframe else self.model.qpos0
         q = np.array(qpos[self._qpos_adr], dtype=np.float64)
-        mid = np.where(np.isfinite(self.q_min + self.q_max), 0.5 * (self.q_min + self.q_max), 0.0)
-        inside = (q >= self.q_min) & (q <= self.q_max)
-        return np.where(inside, q, mid)
+        if not (keyframe and np.all((q >= lo) & (q <= hi))):
+            width = hi - lo
+            m = np.where(np.isfinite(width), np.minimum(self.home_margin, HOME_RANGE_FRACTION * width), 0.0)
+            q = np.clip(q, lo + m, hi - m)  # ±inf bounds leave q as it is
+        if home is None:
+            return q
+        if isinstance(home, Mapping):
+            index = {j: k for k, j in enumerate(self.joint_names)}
+            for j, value in home.items():
+                if j not in index:
+                    raise UnknownFrame(j, self.joint_names, kind="joint")
+                q[index[j]] = float(value)
+            q = vector(q, self.n, "home")
+        else:
+            q = vector(home, self.n, "home").copy()
+        out = [j for k, j in enumerate(self.joint_names) if not lo[k] <= q[k] <= hi[k]]
+        if out:
+            raise InvalidInput(
+                "home",
+                "outside the joint range: "
+                + ", ".join(f"{j} = {q[self.joint_names.index(j)]:.6g} not in "
+                            f"[{lo[self.joint_names.index(j)]:.6g}, {hi[self.joint_names.index(j)]:.6g}]"
+                            for j in out),
+            )  # fmt: skip
+        return q
+
+    # ------------------------------------------------------------------ couplings, geometry
+    @property
+    def couplings(self) -> tuple[Coupling, ...]:
+        """The model's couplings (followers and their leaders), in topological order."""
+        return self._couplings.couplings
+
+    def joint_positions(self, q: object) -> dict[str, float]:
+        """Every 1-DoF joint of the model → its position (rad, m) at controlled positions q.
+
+        Controlled joints take q, followers follow their leader (:mod:`qpkin.couplings`), the
+        other joints sit at their reference position: the full configuration a driver sends.
+        """
+        self.update(self.check_q(q))
+        m = self.model
+        return {
+            m.joint(j).name: float(self._qpos[m.jnt_qposadr[j]])
+            for j in range(m.njnt)
+            if int(m.jnt_type[j]) in _ONE_DOF_JOINTS
+        }
+
+    def joint_velocities(self, q: object, qdot: object) -> dict[str, float]:
+        """Every 1-DoF joint → its velocity (rad/s, m/s) for controlled velocities qdot at q.
+
+        A follower moves at (dq_F/dq_L) q̇_L; joints that are not controlled are at rest.
+        """
+        self.update(self.check_q(q))
+        v = np.zeros(self.model.nv)
+        v[self._dof_adr] = vector(qdot, self.n, "qdot")
+        for k, c in enumerate(self._couplings.couplings):
+            if c.leader_dof >= 0:
+                v[c.follower_dof] = self._couplings.slopes[k] * v[c.leader_dof]
+        m = self.model
+        return {
+            m.joint(j).name: float(v[m.jnt_dofadr[j]])
+            for j in range(m.njnt)
+            if int(m.jnt_type[j]) in _ONE_DOF_JOINTS
+        }
+
+    @property
+    def collision_geoms(self) -> dict[str, tuple[int, ...]]:
+        """Body name → MuJoCo ids of its collision geoms (nonzero ``contype`` or ``conaffinity``).
+
+        The MuJoCo convention: visual-only geoms have contype = conaffinity = 0. URDF
+        ``<collision>`` elements become such geoms (visuals are not loaded).
+        """
+        m = self.model
+        out: dict[str, list[int]] = {}
+        for g in range(m.ngeom):
+            if int(m.geom_contype[g]) or int(m.geom_conaffinity[g]):
+                out.setdefault(m.body(int(m.geom_bodyid[g])).name, []).append(g)
+        return {k: tuple(v) for k, v in out.items()}
+
+    def summary(self) -> ModelSummary:
+        """What qpkin understood of the model (``qpkin robots --inspect`` prints it)."""
+        m = self.model
+        index = {j: k for k, j in enumerate(self.joint_names)}
+        followers = {c.follower for c in self.couplings}
+        positions = self.joint_positions(self.q_home)
+        joints: list[JointInfo] = []
+        held_multi: list[str] = []
+        for j in range(m.njnt):
+            name = m.joint(j).name
+            jtype = int(m.jnt_type[j])
+            if jtype not in _ONE_DOF_JOINTS:
+                kind = mujoco.mjtJoint(jtype).name.removeprefix("mjJNT_").lower()
+                held_multi.append(f"{name or '(unnamed)'} ({kind})")
+                continue
+            kind = "hinge" if jtype == int(mujoco.mjtJoint.mjJNT_HINGE) else "slide"
+            if name in index:
+                k = index[name]
+                info = JointInfo(
+                    name, kind, "controlled", float(self.q_min[k]), float(self.q_max[k]),
+                    self._range_source[name], float(self.v_max[k]), self._v_source[name], positions[name],
+                )  # fmt: skip
+            else:
+                lim = bool(m.jnt_limited[j])
+                lo, hi = (float(m.jnt_range[j][0]), float(m.jnt_range[j][1])) if lim else (-np.inf, np.inf)
+                role = "follower" if name in followers else "held"
+                info = JointInfo(
+                    name,
+                    kind,
+                    role,
+                    lo,
+                    hi,
+                    "model" if lim else "unlimited",
+                    float("nan"),
+                    "—",
+                    positions[name],
+                )
+            joints.append(info)
+        geoms = {body: tuple(_geom_label(m, g) for g in ids) for body, ids in self.collision_geoms.items()}
+        return ModelSummary(
+            name=self.name,
+            source=str(self.source_path) if self.source_path else "(MjModel)",
+            joints=tuple(joints),
+            couplings=self.couplings,
+            held_multi_dof=tuple(held_multi),
+            frames=self.frames,
+            collision_geoms=geoms,
+            dropped_meshes=self.dropped_meshes,
+            notes=self._notes,
+        )
 
     # ------------------------------------------------------------------ frames
     @property
@@ -280,6 +618,8 @@ class Robot:
         if key == self._q_key:
             return
         self._qpos[self._qpos_adr] = q
+        if self._couplings:
+            self._couplings.apply(self._qpos)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
         self._q_key = key
@@ -312,22 +652,24 @@ class Robot:
         """6×nv world-aligned Jacobian of a frame on *all* model dofs, at the last :meth:`update`.
 
         The robot's own buffer, not a copy: the next call overwrites it. Columns
-        :attr:`dof_index` are :meth:`jac_world_aligned`. For the compiled kernels.
+        :attr:`dof_index` are :meth:`jac_world_aligned`. For the compiled kernels. A leader's
+        column already includes its followers' (J_L + (dq_F/dq_L) J_F, :mod:`qpkin.couplings`).
         """
         kind, i = fid
         if kind == _FRAME_SITE:
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
         else:
             mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
+        if self._couplings:
+            self._couplings.fold(self._jac)
         return self._jac
 
     def jac_world_aligned(self, fid: tuple[int, int]) -> Array:
-        """6×n world-aligned Jacobian (ṗ, ω) of a frame at the last :meth:`update`."""
-        kind, i = fid
-        if kind == _FRAME_SITE:
-            mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
-        else:
-            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
+        """6×n world-aligned Jacobian (ṗ, ω) of a frame at the last :meth:`update`.
+
+        Followers are folded into their leaders' columns (:meth:`jac_world_aligned_model`).
+        """
+        self.jac_world_aligned_model(fid)
         if self._all_dofs:
             return self._jac.copy()
         return self._jac[:, self._dof_adr]

@@ -24,7 +24,7 @@ from ..limits import (
     JointVelocityLimit,
     Limit,
 )
-from ..robot import Robot, builtin_model_path
+from ..robot import HOME_MARGIN, Robot, builtin_model_path
 from ..tasks import (
     DampingTask,
     FrameTask,
@@ -53,10 +53,30 @@ def model_path(cfg: m.QpkinConfig) -> Path:
     return p if p.is_absolute() else cfg.base_dir / p
 
 
+def package_dirs(cfg: m.QpkinConfig) -> tuple[str, ...]:
+    """robot.package_dirs, each relative to the YAML file's folder."""
+    return tuple(str(p if (p := Path(d)).is_absolute() else cfg.base_dir / p) for d in cfg.robot.package_dirs)
+
+
+def home_margin(cfg: m.QpkinConfig) -> float:
+    """How far (rad, m) the default home sits off each limit: the joint_position margin, ≥ 0.05."""
+    margins = [lim.margin for lim in cfg.limits if isinstance(lim, m.JointPositionLimitSpec)]
+    return max([HOME_MARGIN, *margins])
+
+
 def build_robot(cfg: m.QpkinConfig) -> Robot:
     """A new :class:`~qpkin.Robot` for the configuration (its own MjData each call)."""
     spec = cfg.robot
-    robot = Robot.load(model_path(cfg), spec.joints, dict(spec.velocity_limits), spec.default_v_max)
+    home = spec.home
+    robot = Robot.load(
+        model_path(cfg),
+        spec.joints,
+        package_dirs(cfg),
+        home=dict(home) if isinstance(home, dict) else (list(home) if home is not None else None),
+        velocity_limits=dict(spec.velocity_limits),
+        default_v_max=spec.default_v_max,
+        home_margin=home_margin(cfg),
+    )
     if spec.builtin is not None:
         robot.name = spec.builtin
     return robot

@@ -263,7 +263,9 @@ class RobotSpec(_Model):
         default=None,
         min_length=1,
         description="The controlled joints (a subset of the model's hinge/slide joints, in "
-        "this order). Default: every 1-DoF joint. The others stay at their reference position.",
+        "this order; not a coupling's follower). Default: every 1-DoF joint that follows no "
+        "other. Limits the file gives for other joints are ignored; the others stay at their "
+        "reference position.",
     )
     velocity_limits: dict[str, Annotated[float, Field(gt=0, le=1000)]] = Field(
         default_factory=dict,
@@ -277,11 +279,24 @@ class RobotSpec(_Model):
         description="Velocity limit in rad/s (> 0) for a joint that has none in the model or "
         "in velocity_limits.",
     )
+    package_dirs: list[Annotated[str, Field(min_length=1)]] = Field(
+        default_factory=list,
+        description="Folders searched first for `package://NAME/...` mesh URIs of a URDF "
+        "(relative to this YAML file); then ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and the URDF's "
+        "own ancestors.",
+    )
+    home: JointValues | None = Field(
+        default=None,
+        description="The home pose in rad (m for slide joints), inside the joint ranges: a "
+        "list (one per controlled joint) or a mapping joint → value (the others at the "
+        "default). Default: the model's `home` keyframe, else the zero pose clipped into the "
+        "ranges and moved off each limit (by the joint_position margin, at least 0.05).",
+    )
     q0: JointValues | None = Field(
         default=None,
         description="Initial joint positions in rad for `qpkin run` and for filling partial "
         "initial targets: a list (one per controlled joint) or a mapping joint → rad (the "
-        "other joints at home). Default: the model's `home` keyframe.",
+        "other joints at home). Default: robot.home.",
     )
 
     @model_validator(mode="after")

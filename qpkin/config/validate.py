@@ -19,12 +19,13 @@ import difflib
 import inspect
 import math
 import types
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
-from ..errors import ConfigError, InvalidInput, QpkinError, UnknownFrame
+from ..errors import ConfigError, InvalidInput, ModelWarning, QpkinError, UnknownFrame
 from ..robot import Robot
 from . import build as b
 from . import models as m
@@ -215,16 +216,26 @@ def _load_robot(cfg: m.QpkinConfig) -> tuple[Robot | None, list[Problem]]:
     if not path.is_file():
         return None, [(where, f"no such model file: {path}")]
     try:
-        full = Robot.load(path)
+        with warnings.catch_warnings():  # the robot is loaded again below, warning then
+            warnings.simplefilter("ignore", ModelWarning)
+            full = Robot.load(path, package_dirs=b.package_dirs(cfg))
     except QpkinError as exc:
         return None, [(where, str(exc.problem if isinstance(exc, InvalidInput) else exc))]
     problems: list[Problem] = []
     every = full.joint_names
+    leaders = {c.follower: c.leader for c in full.couplings}
     chosen = tuple(spec.joints) if spec.joints is not None else every
     if spec.joints is not None:
         seen: dict[str, int] = {}
         for i, j in enumerate(spec.joints):
-            if j not in every:
+            if j in leaders:
+                problems.append(
+                    (
+                        ("robot", "joints", i),
+                        f"joint {j!r} follows {leaders[j]!r} (a coupling): list its leader",
+                    )
+                )
+            elif j not in every:
                 problems.append((("robot", "joints", i), _known("joint", j, every)))
             elif j in seen:
                 problems.append((("robot", "joints", i), f"joint {j!r} is listed twice"))
@@ -232,10 +243,15 @@ def _load_robot(cfg: m.QpkinConfig) -> tuple[Robot | None, list[Problem]]:
     for j in spec.velocity_limits:
         if j not in chosen:
             problems.append((("robot", "velocity_limits", j), _known("joint", j, chosen)))
+    if spec.home is not None:
+        problems += _joint_values(spec.home, chosen, ("robot", "home"))
     if problems:
         return None, problems
     try:
         return b.build_robot(cfg), []
+    except InvalidInput as exc:
+        field = ("robot", "home") if exc.field == "home" else ("robot",)
+        return None, [(field, exc.problem if exc.field == "home" else str(exc))]
     except QpkinError as exc:
         return None, [(("robot",), str(exc))]
 

@@ -231,6 +231,8 @@ class Robot:
                 raise InvalidInput("joints", "a joint is listed twice")
         else:
             chosen = independent
+            if model.nbody <= 1:
+                raise InvalidInput("path", "the model is empty: it has no body besides the world")
             if not chosen:
                 raise InvalidInput(
                     "path",
@@ -245,11 +247,15 @@ class Robot:
         self._qpos_adr = np.array([model.jnt_qposadr[i] for i in ids], dtype=np.intp)
         self._dof_adr = np.array([model.jnt_dofadr[i] for i in ids], dtype=np.intp)
         self._range_source: dict[str, str] = {}
+        self._range_notes: list[str] = []
         self.q_min, self.q_max = self._ranges(ids)
         self._v_source: dict[str, str] = {}
         self.v_max: Array = self._velocity_limits(
             velocity_limits or {}, model_velocity_limits or {}, unspecified_velocity, default_v_max
         )
+        self._given_v = dict(velocity_limits or {})
+        self._file_v = dict(model_velocity_limits or {})
+        self._unspecified_v = tuple(unspecified_velocity)
         self.home_margin = float(home_margin)
         self.q_home: Array = self._home(home)
         self._frames: dict[str, tuple[int, int]] = {}
@@ -332,15 +338,16 @@ class Robot:
                 f"floating joint {j!r} is held at its reference pose (read as fixed)"
                 for j in urdf.held_floating
             )
-            if urdf.ignored_mimics:
+            independent = [(j, why) for j, why in urdf.ignored_mimics if why.endswith("is independent")]
+            if independent:
                 warnings.warn(
-                    f"{p.name}: <mimic> ignored, the joint is independent: "
-                    + "; ".join(f"{j}: {why}" for j, why in urdf.ignored_mimics)
+                    f"{p.name}: <mimic> ignored: "
+                    + "; ".join(f"{j}: {why}" for j, why in independent)
                     + " (fix the file, or leave the joint out of joints=)",
                     ModelWarning,
                     stacklevel=2,
                 )
-                robot._notes += tuple(f"<mimic> of {j} ignored: {why}" for j, why in urdf.ignored_mimics)
+            robot._notes += tuple(f"<mimic> of {j} ignored: {why}" for j, why in urdf.ignored_mimics)
             for j in urdf.unspecified_range:
                 if j in robot._range_source and robot._range_source[j] == "unlimited":
                     robot._range_source[j] = "unlimited (URDF lower = upper: not given)"
@@ -370,6 +377,36 @@ class Robot:
 
     _notes: tuple[str, ...] = ()
 
+    def subset(
+        self,
+        joints: Sequence[str],
+        home: Mapping[str, float] | Sequence[float] | Array | None = None,
+    ) -> Robot:
+        """A robot on the same (read-only) MuJoCo model controlling ``joints``.
+
+        The limits the file gives and the ``velocity_limits`` this robot was given (for the
+        joints kept) carry over; nothing is read or compiled again. Its own MjData.
+        """
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ModelWarning)  # said once, when the file was loaded
+            robot = type(self)(
+                self.model,
+                joints,
+                {j: v for j, v in self._given_v.items() if j in joints},
+                self.default_v_max,
+                name=self.name,
+                home=home,
+                home_margin=self.home_margin,
+                model_velocity_limits=self._file_v,
+                unspecified_velocity=self._unspecified_v,
+            )
+        robot.source_path, robot.package_dirs = self.source_path, self.package_dirs
+        robot.dropped_meshes, robot._notes = self.dropped_meshes, self._notes
+        for j in robot.joint_names:
+            if self._range_source.get(j, "").startswith("unlimited ("):
+                robot._range_source[j] = self._range_source[j]
+        return robot
+
     def _ranges(self, ids: Sequence[int]) -> tuple[Array, Array]:
         """[q_min, q_max] of the controlled joints, narrowed so linear followers stay in range.
 
@@ -397,13 +434,19 @@ class Robot:
                 for b in model.jnt_range[f]
             ]
             f_lo, f_hi = min(ends), max(ends)
-            if f_lo > lo[k] or f_hi < hi[k]:
-                lo[k], hi[k] = max(lo[k], f_lo), min(hi[k], f_hi)
-                self._range_source[self.joint_names[k]] += f", narrowed by follower {c.follower}"
-            if lo[k] > hi[k]:
-                raise InvalidInput(
-                    "joints", f"joint {self.joint_names[k]!r}: its follower {c.follower!r} leaves it no range"
+            new_lo, new_hi = max(lo[k], f_lo), min(hi[k], f_hi)
+            leader = self.joint_names[k]
+            if new_hi - new_lo <= 0.0 < hi[k] - lo[k]:
+                self._range_notes.append(
+                    f"the range of follower {c.follower} [{model.jnt_range[f][0]:.6g}, "
+                    f"{model.jnt_range[f][1]:.6g}] contradicts its coupling to {leader} (it would "
+                    f"leave {leader} no range): not applied, {c.follower} may leave its range"
                 )
+            elif new_lo > lo[k] or new_hi < hi[k]:
+                lo[k], hi[k] = new_lo, new_hi
+                self._range_source[leader] += f", narrowed by follower {c.follower}"
+        if self._range_notes:
+            warnings.warn("; ".join(self._range_notes), ModelWarning, stacklevel=4)
         return lo, hi
 
     def _velocity_limits(
@@ -417,6 +460,7 @@ class Robot:
         for j in given:
             if j not in names:
                 raise UnknownFrame(j, self.joint_names, kind="joint")
+        self.default_v_max = float(default)
         if not (np.isfinite(default) and default > 0):
             raise InvalidInput("default_v_max", f"must be finite and > 0, got {default!r}")
         v = np.full(self.n, float(default))
@@ -586,7 +630,7 @@ class Robot:
             frames=self.frames,
             collision_geoms=geoms,
             dropped_meshes=self.dropped_meshes,
-            notes=self._notes,
+            notes=(*self._notes, *self._range_notes),
         )
 
     # ------------------------------------------------------------------ frames

@@ -154,7 +154,7 @@ def _merge_compiler(root: ET.Element, settings: Mapping[str, str]) -> None:
 def _velocity_limits(root: ET.Element) -> tuple[dict[str, float], tuple[str, ...]]:
     given: dict[str, float] = {}
     unspecified: list[str] = []
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):
         limit = joint.find("limit")
         name = joint.get("name", "")
         if limit is None or limit.get("velocity") is None or joint.get("type") in ("fixed", "floating"):
@@ -174,21 +174,25 @@ _ONE_DOF_TYPES = ("revolute", "continuous", "prismatic")
 
 
 def _check_mimics(root: ET.Element) -> tuple[tuple[str, str], ...]:
-    """Remove each ``<mimic>`` that cannot hold; return (joint, reason) for each."""
-    types = {j.get("name", ""): j.get("type", "") for j in root.iter("joint")}
+    """Remove each ``<mimic>`` that cannot hold; return (joint, reason) for each.
+
+    A mimic on a fixed (or other non-1-DoF) joint couples nothing; one whose leader is not a
+    1-DoF joint of the file leaves its joint independent (the reason says so).
+    """
+    types = {j.get("name", ""): j.get("type", "") for j in root.findall("joint")}
     ignored: list[tuple[str, str]] = []
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):
         mimic = joint.find("mimic")
         if mimic is None:
             continue
         name, leader = joint.get("name", ""), mimic.get("joint", "")
         reason = ""
         if types.get(name) not in _ONE_DOF_TYPES:
-            reason = f"it is a {types.get(name)!r} joint, not revolute, continuous or prismatic"
+            reason = f"it is a {types.get(name)} joint: nothing to couple"
         elif leader not in types:
-            reason = f"its leader {leader!r} is not a joint of the file"
+            reason = f"its leader {leader!r} is not a joint of the file: {name} is independent"
         elif types[leader] not in _ONE_DOF_TYPES:
-            reason = f"its leader {leader!r} is a {types[leader]!r} joint"
+            reason = f"its leader {leader!r} is a {types[leader]} joint: {name} is independent"
         if reason:
             joint.remove(mimic)
             ignored.append((name, reason))
@@ -222,7 +226,7 @@ def prepare_urdf(
     urdf_dir = path.resolve().parent
     dropped: list[DroppedMesh] = []
     kept: dict[str, list[str]] = {}
-    for link in root.iter("link"):
+    for link in root.findall("link"):
         lname = link.get("name", "")
         for visual in link.findall("visual"):
             link.remove(visual)
@@ -255,14 +259,14 @@ def prepare_urdf(
     ignored_mimics = _check_mimics(root)
     same = tuple(
         j.get("name", "")
-        for j in root.iter("joint")
+        for j in root.findall("joint")
         if j.get("type") in ("revolute", "prismatic")
         and (lim := j.find("limit")) is not None
         and lim.get("lower") is not None
         and lim.get("lower") == lim.get("upper")
     )
     held = []
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):
         if joint.get("type") == "floating":
             joint.set("type", "fixed")
             held.append(joint.get("name", ""))

@@ -747,6 +747,21 @@ class Robot:
             return space_from_world_aligned(T[:3, 3], J)
         raise InvalidInput("ref", f"unknown Jacobian reference {ref!r}; use world_aligned, body or space")
 
+    def chain(self, frame: str) -> tuple[str, ...]:
+        """The controlled joints between the base and ``frame``, base first.
+
+        E.g. ``robot.subset(robot.chain("left_hand"))`` controls one arm of a humanoid.
+        """
+        kind, i = self.frame_id(frame)
+        body = int(self.model.site_bodyid[i]) if kind == _FRAME_SITE else i
+        names = set(self.joint_names)
+        path: list[str] = []
+        while body > 0:
+            first, count = int(self.model.body_jntadr[body]), int(self.model.body_jntnum[body])
+            path += [self.model.joint(j).name for j in range(first + count - 1, first - 1, -1)]
+            body = int(self.model.body_parentid[body])
+        return tuple(j for j in reversed(path) if j in names)
+
     def dof_precedes(self) -> NDArray[np.bool_]:
         """(n, n) mask: entry [k, j] is True when joint k lies between the base and joint j."""
         out = np.zeros((self.n, self.n), dtype=bool)

@@ -36,6 +36,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,7 +80,7 @@ def urdf_files() -> list[str]:
     return [] if d is None else sorted(str(p.relative_to(d)) for p in d.rglob("*.urdf"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load(rel: str) -> qpkin.Robot:
     """``Robot.load`` of one file (cached: each file is compiled once per process)."""
     d = robots_dir()
@@ -150,8 +151,8 @@ def _urdf_positions(
     return values, slope
 
 
-@functools.lru_cache(maxsize=None)
-def _pinocchio(rel: str) -> tuple[object, object]:
+@functools.cache
+def _pinocchio(rel: str) -> tuple[Any, Any]:
     import pinocchio as pin
 
     d = robots_dir()
@@ -176,16 +177,16 @@ def pinocchio_errors(rel: str, chain: Chain, seed: int = 0) -> tuple[float, floa
     robot = load(rel).subset(chain.joints)
     pm, pd = _pinocchio(rel)
     mimics = urdf_mimics(d / rel)
-    fid = pm.getFrameId(chain.link)  # type: ignore[attr-defined]
+    fid = pm.getFrameId(chain.link)
     rng = np.random.default_rng(seed)
     fk_err = jac_err = 0.0
     for _ in range(N_CONFIGS):
         q = random_q(robot, rng)
         values, slope = _urdf_positions(dict(zip(robot.joint_names, q.tolist(), strict=True)), mimics)
         qp = pin.neutral(pm)
-        for jid in range(1, pm.njoints):  # type: ignore[attr-defined]
-            jm = pm.joints[jid]  # type: ignore[attr-defined]
-            v = values.get(pm.names[jid], 0.0)  # type: ignore[attr-defined]
+        for jid in range(1, pm.njoints):
+            jm = pm.joints[jid]
+            v = values.get(pm.names[jid], 0.0)
             if jm.nq == 2:
                 qp[jm.idx_q : jm.idx_q + 2] = (np.cos(v), np.sin(v))
             elif jm.nq == 1:
@@ -194,14 +195,14 @@ def pinocchio_errors(rel: str, chain: Chain, seed: int = 0) -> tuple[float, floa
         J_all = pin.computeFrameJacobian(pm, pd, qp, fid, pin.LOCAL)
         J_ref = np.zeros((6, robot.n))
         col = {nm: k for k, nm in enumerate(robot.joint_names)}
-        for jid in range(1, pm.njoints):  # type: ignore[attr-defined]
-            nm = pm.names[jid]  # type: ignore[attr-defined]
+        for jid in range(1, pm.njoints):
+            nm = pm.names[jid]
             root, s = slope.get(nm, ("", 0.0))
-            if root in col and pm.joints[jid].nv == 1:  # type: ignore[attr-defined]
-                J_ref[:, col[root]] += s * J_all[:, pm.joints[jid].idx_v]  # type: ignore[attr-defined]
+            if root in col and pm.joints[jid].nv == 1:
+                J_ref[:, col[root]] += s * J_all[:, pm.joints[jid].idx_v]
         T = robot.fk(q, chain.link)
         J = robot.jacobian(q, chain.link, "body")
-        M = pd.oMf[fid]  # type: ignore[attr-defined]
+        M = pd.oMf[fid]
         fk_err = max(fk_err, float(np.abs(T[:3, 3] - M.translation).max()))
         fk_err = max(fk_err, float(np.abs(T[:3, :3] - M.rotation).max()))
         jac_err = max(jac_err, float(np.abs(J - J_ref).max()))
@@ -294,12 +295,12 @@ def main(argv: list[str] | None = None) -> int:
     print("| model | chains | DoF | RMS (mm) worst chain | max (mm) | FALLBACK | bad commands |")
     print("|---|---|---|---|---|---|---|")
     for f, rs in per_model.items():
-        worst = max(rs, key=lambda r: float(r["rms_m"]))  # type: ignore[arg-type]
-        dofs = sorted({int(r["n"]) for r in rs})  # type: ignore[call-overload]
+        worst = max(rs, key=lambda r: float(r["rms_m"]))
+        dofs = sorted({int(r["n"]) for r in rs})
         print(
-            f"| {f} | {len(rs)} | {dofs[0]}–{dofs[-1]} | {1e3 * float(worst['rms_m']):.3f} ({worst['link']}) "  # type: ignore[arg-type]
-            f"| {1e3 * max(float(r['max_m']) for r in rs):.3f} | {sum(int(r['fallback_ticks']) for r in rs)} "  # type: ignore[call-overload, arg-type]
-            f"| {sum(int(r['bad_commands']) for r in rs)} |"  # type: ignore[call-overload]
+            f"| {f} | {len(rs)} | {dofs[0]}–{dofs[-1]} | {1e3 * float(worst['rms_m']):.3f} ({worst['link']}) "
+            f"| {1e3 * max(float(r['max_m']) for r in rs):.3f} | {sum(int(r['fallback_ticks']) for r in rs)} "
+            f"| {sum(int(r['bad_commands']) for r in rs)} |"
         )
     out = {
         "command": "python benchmarks/robot_models.py",

@@ -319,26 +319,120 @@ def solvers_cmd() -> None:
         console.print(f"{name}{'  (default)' if name == DEFAULT else ''}", highlight=False)
 
 
-_ROBOTS_HELP = """List the builtin robots (robot.builtin) with their joints and frames.
+_ROBOTS_HELP = """List the builtin robots (robot.builtin), or inspect a model file.
+
+With --inspect PATH (an MJCF .xml or URDF .urdf file): what qpkin understood of it, the first
+command to run on your own robot. The joints with their ranges and velocity limits and where
+each came from, the couplings (mimic joints), the frames, the collision geometry per link, the
+meshes that were left out, and the joints held at their reference pose.
 
 \b
-Example:
+Examples:
   qpkin robots
+  qpkin robots --inspect my_arm.urdf --package-dir ~/ws/src
+  qpkin robots --inspect my_arm.urdf --joints shoulder,elbow,wrist
 """
 
 
+def _range_text(lo: float, hi: float) -> str:
+    if not (math.isfinite(lo) or math.isfinite(hi)):
+        return "unlimited"
+    return f"[{lo:.4g}, {hi:.4g}]"
+
+
+def _print_summary(console: Console, s: Any) -> None:
+    """Render a :class:`qpkin.robot.ModelSummary` as tables."""
+    controlled = [j for j in s.joints if j.role == "controlled"]
+    console.print(f"[bold]{s.name}[/bold]  {s.source}", highlight=False)
+    console.print(
+        f"{len(controlled)} controlled joints, {len(s.couplings)} couplings, {len(s.frames)} frames"
+    )
+    t = Table(title="Joints")
+    for col in ("joint", "type", "role", "range", "range from", "v_max", "v_max from", "home"):
+        t.add_column(col, overflow="fold")
+    for j in s.joints:
+        v = f"{j.v_max:.4g}" if math.isfinite(j.v_max) else "—"
+        t.add_row(
+            j.name,
+            j.kind,
+            j.role,
+            _range_text(j.lower, j.upper),
+            j.range_source,
+            v,
+            j.v_source,
+            f"{j.home:.4g}",
+        )
+    console.print(t)
+    if s.couplings:
+        c = Table(title="Couplings (followers are not controlled; they follow their leader)")
+        c.add_column("follower")
+        c.add_column("leader")
+        c.add_column("law", overflow="fold")
+        for cp in s.couplings:
+            c.add_row(cp.follower, cp.leader or "—", cp.describe())
+        console.print(c)
+    if s.held_multi_dof:
+        console.print("Held at their reference pose: " + ", ".join(s.held_multi_dof), highlight=False)
+    console.print("Frames: " + ", ".join(s.frames), highlight=False)
+    g = Table(title="Collision geoms per link")
+    g.add_column("link")
+    g.add_column("geoms", overflow="fold")
+    for link, geoms in s.collision_geoms.items():
+        g.add_row(link, ", ".join(geoms))
+    console.print(g if s.collision_geoms else "Collision geoms: none")
+    if s.dropped_meshes:
+        d = Table(title=f"Meshes left out ({len(s.dropped_meshes)})")
+        d.add_column("mesh", overflow="fold")
+        d.add_column("link")
+        d.add_column("reason", overflow="fold")
+        for m in s.dropped_meshes:
+            d.add_row(m.uri, m.link, m.reason)
+        console.print(d)
+    for note in s.notes:
+        console.print(f"note: {note}", highlight=False)
+
+
 @app.command("robots", help=_ROBOTS_HELP)
-def robots_cmd() -> None:
+def robots_cmd(
+    inspect: Annotated[
+        Path | None, typer.Option("--inspect", help="An MJCF (.xml) or URDF (.urdf) file to inspect.")
+    ] = None,
+    joints: Annotated[
+        list[str] | None,
+        typer.Option("--joints", help="The controlled joints (comma-separated or repeated); default: all."),
+    ] = None,
+    package_dir: Annotated[
+        list[Path] | None,
+        typer.Option("--package-dir", help="A folder searched first for package:// URIs (repeatable)."),
+    ] = None,
+) -> None:
+    import warnings
+
+    from .errors import ModelWarning, QpkinError
     from .robot import BUILTINS, Robot
 
     console = _console()
-    t = Table(title="Builtin robots")
-    for col in ("name", "DoF", "joints", "frames"):
-        t.add_column(col, overflow="fold")
-    for name in BUILTINS:
-        r = Robot.builtin(name)
-        t.add_row(name, str(r.n), ", ".join(r.joint_names), ", ".join(r.frames))
-    console.print(t)
+    if inspect is None:
+        if joints or package_dir:
+            _console(stderr=True).print("--joints and --package-dir need --inspect PATH", highlight=False)
+            raise typer.Exit(EXIT_INVALID)
+        t = Table(title="Builtin robots")
+        for col in ("name", "DoF", "joints", "frames"):
+            t.add_column(col, overflow="fold")
+        for name in BUILTINS:
+            r = Robot.builtin(name)
+            t.add_row(name, str(r.n), ", ".join(r.joint_names), ", ".join(r.frames))
+        console.print(t)
+        return
+    names = [j for arg in joints for j in arg.split(",") if j] if joints else None
+    try:
+        with warnings.catch_warnings():  # the summary shows the same information
+            warnings.simplefilter("ignore", ModelWarning)
+            robot = Robot.load(inspect, names, package_dirs=package_dir)
+    except QpkinError as exc:
+        _console(stderr=True).print(f"cannot load {inspect}: {exc}", highlight=False)
+        raise typer.Exit(EXIT_INVALID) from None
+    _print_summary(console, robot.summary())
 
 
 def _service_commands() -> Any:

@@ -69,10 +69,16 @@ class Coupling:
         return a[1] + d * (2.0 * a[2] + d * (3.0 * a[3] + d * 4.0 * a[4]))
 
     def describe(self) -> str:
-        """``F = F⁰ + a0 + a1 (L − L⁰) …`` in words a user reads in ``qpkin robots --inspect``."""
+        """The law in words, for ``qpkin robots --inspect``.
+
+        Linear: ``F = a1·L + c`` with c = q_F⁰ + a0 − a1 q_L⁰; else the polynomial in Δ.
+        """
         a = self.polycoef
         if self.leader is None:
             return f"{self.follower} held at {self.follower_ref + a[0]:.6g}"
+        if self.linear:
+            c = self.follower_ref + a[0] - a[1] * self.leader_ref
+            return f"{self.follower} = {a[1]:.6g}·{self.leader} {'-' if c < 0 else '+'} {abs(c):.6g}"
         terms = [f"{a[1]:.6g}·Δ"] + [f"{c:.6g}·Δ^{k}" for k, c in enumerate(a[2:], start=2) if c]
         base = self.follower_ref + a[0]
         return (

@@ -141,12 +141,12 @@ class IdealPlant:
 # --------------------------------------------------------------------------------------------
 
 
-def _load_spec(path: Path) -> mujoco.MjSpec:
+def _load_spec(path: Path, package_dirs: Sequence[str] = ()) -> mujoco.MjSpec:
     """An MjSpec of an MJCF or URDF file, parsed the way :meth:`Robot.load` parses it."""
     if not path.is_file():
         raise InvalidInput("model_path", f"no such model file: {path}")
     try:
-        return model_spec(path)
+        return model_spec(path, package_dirs)
     except ValueError as exc:
         raise InvalidInput("model_path", f"MuJoCo could not load {path}: {exc}") from None
 
@@ -337,7 +337,7 @@ class MujocoPlant:
         if model_path is not None:
             return _load_spec(Path(model_path))
         if robot.source_path is not None:
-            return _load_spec(robot.source_path)
+            return _load_spec(robot.source_path, robot.package_dirs)
         raise InvalidInput(
             "model_path",
             f"robot {robot.name!r} was not loaded from a file: pass its model file as model_path",

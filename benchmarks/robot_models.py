@@ -292,15 +292,19 @@ def main(argv: list[str] | None = None) -> int:
         per_model.setdefault(str(r["file"]), []).append(r)
     print(f"{len(loaded)} of {len(files)} URDFs load; refused: {refused}")
     print(f"{len(rows)} chains; Pinocchio max |ΔFK| = {pin_max[0]:.2e}, max |ΔJ_b| = {pin_max[1]:.2e}")
-    print("| model | chains | DoF | RMS (mm) worst chain | max (mm) | FALLBACK | bad commands |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| model | chains | DoF | RMS median (mm) | RMS worst (mm), chain end | max (mm) | FALLBACK | bad |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for f, rs in per_model.items():
-        worst = max(rs, key=lambda r: float(r["rms_m"]))
-        dofs = sorted({int(r["n"]) for r in rs})
+        rms = [float(str(r["rms_m"])) for r in rs]
+        worst = rs[int(np.argmax(rms))]
+        dofs = sorted({int(str(r["n"])) for r in rs})
         print(
-            f"| {f} | {len(rs)} | {dofs[0]}–{dofs[-1]} | {1e3 * float(worst['rms_m']):.3f} ({worst['link']}) "
-            f"| {1e3 * max(float(r['max_m']) for r in rs):.3f} | {sum(int(r['fallback_ticks']) for r in rs)} "
-            f"| {sum(int(r['bad_commands']) for r in rs)} |"
+            f"| {f} | {len(rs)} | {dofs[0]}–{dofs[-1]} | {1e3 * float(np.median(rms)):.3f} "
+            f"| {1e3 * max(rms):.3f} ({worst['link']}) | {1e3 * max(float(str(r['max_m'])) for r in rs):.3f} "
+            f"| {sum(int(str(r['fallback_ticks'])) for r in rs)} "
+            f"| {sum(int(str(r['bad_commands'])) for r in rs)} |"
         )
     out = {
         "command": "python benchmarks/robot_models.py",

@@ -305,10 +305,10 @@ class Robot:
         given" (the default applies, with a warning naming the joint). Limits that the file
         gives for joints that are not controlled are ignored. ``home``: see :class:`Robot`.
         """
-        p = Path(path)
+        p = Path(path).expanduser()
         if not p.is_file():
             raise InvalidInput("path", f"no such model file: {p}")
-        dirs = tuple(str(d) for d in (package_dirs or ()))
+        dirs = tuple(str(Path(d).expanduser()) for d in (package_dirs or ()))
         urdf: PreparedUrdf | None = None
         try:
             if p.suffix.lower() == ".urdf":

@@ -206,6 +206,7 @@ class Robot:
         self.model = model
         self.data = mujoco.MjData(model)
         self._couplings = CouplingState(read_couplings(model))
+        self._coupled = bool(self._couplings)  # a plain bool for the per-tick checks
         followers = {c.follower: c for c in self._couplings.couplings}
         one_dof = [
             model.joint(j).name for j in range(model.njnt) if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
@@ -662,7 +663,7 @@ class Robot:
         if key == self._q_key:
             return
         self._qpos[self._qpos_adr] = q
-        if self._couplings:
+        if self._coupled:
             self._couplings.apply(self._qpos)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
@@ -704,7 +705,7 @@ class Robot:
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
         else:
             mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
-        if self._couplings:
+        if self._coupled:
             self._couplings.fold(self._jac)
         return self._jac
 

@@ -339,16 +339,16 @@ class Robot:
                 f"floating joint {j!r} is held at its reference pose (read as fixed)"
                 for j in urdf.held_floating
             )
-            independent = [(j, why) for j, why in urdf.ignored_mimics if why.endswith("is independent")]
+            independent = [m for m in urdf.ignored_mimics if m.independent]
             if independent:
                 warnings.warn(
                     f"{p.name}: <mimic> ignored: "
-                    + "; ".join(f"{j}: {why}" for j, why in independent)
+                    + "; ".join(f"{m.joint}: {m.reason}" for m in independent)
                     + " (fix the file, or leave the joint out of joints=)",
                     ModelWarning,
                     stacklevel=2,
                 )
-            robot._notes += tuple(f"<mimic> of {j} ignored: {why}" for j, why in urdf.ignored_mimics)
+            robot._notes += tuple(f"<mimic> of {m.joint} ignored: {m.reason}" for m in urdf.ignored_mimics)
             for j in urdf.unspecified_range:
                 if j in robot._range_source and robot._range_source[j] == "unlimited":
                     robot._range_source[j] = "unlimited (URDF lower = upper: not given)"

@@ -65,6 +65,16 @@ class DroppedMesh:
 
 
 @dataclass(frozen=True)
+class IgnoredMimic:
+    """A ``<mimic>`` that cannot hold and was removed: ``independent`` when its joint is a
+    1-DoF joint that now moves on its own (its leader is missing or not 1-DoF)."""
+
+    joint: str
+    reason: str
+    independent: bool
+
+
+@dataclass(frozen=True)
 class PreparedUrdf:
     """A URDF made ready for MuJoCo, and what was learnt or changed on the way.
 
@@ -76,9 +86,8 @@ class PreparedUrdf:
     - ``collision_meshes``: link → resolved mesh files kept as collision geometry;
     - ``held_floating``: ``floating`` joints written as fixed (a floating root stays at its
       reference pose in qpkin, so the kinematics are the same);
-    - ``ignored_mimics``: (joint, reason) of each ``<mimic>`` that cannot hold (its leader is
-      not a 1-DoF joint of the file, or the joint itself is not); the tag is removed and the
-      joint is independent;
+    - ``ignored_mimics``: each ``<mimic>`` that cannot hold (its leader is not a 1-DoF joint of
+      the file, or the joint itself is not); the tag is removed;
     - ``unspecified_range``: revolute/prismatic joints with ``lower == upper`` (exporters'
       "not given"; MuJoCo reads them as unlimited).
     """
@@ -89,7 +98,7 @@ class PreparedUrdf:
     dropped_meshes: tuple[DroppedMesh, ...]
     collision_meshes: Mapping[str, tuple[str, ...]]
     held_floating: tuple[str, ...] = ()
-    ignored_mimics: tuple[tuple[str, str], ...] = ()
+    ignored_mimics: tuple[IgnoredMimic, ...] = ()
     unspecified_range: tuple[str, ...] = ()
 
 
@@ -173,29 +182,30 @@ def _velocity_limits(root: ET.Element) -> tuple[dict[str, float], tuple[str, ...
 _ONE_DOF_TYPES = ("revolute", "continuous", "prismatic")
 
 
-def _check_mimics(root: ET.Element) -> tuple[tuple[str, str], ...]:
-    """Remove each ``<mimic>`` that cannot hold; return (joint, reason) for each.
+def _check_mimics(root: ET.Element) -> tuple[IgnoredMimic, ...]:
+    """Remove each ``<mimic>`` that cannot hold, and say why.
 
     A mimic on a fixed (or other non-1-DoF) joint couples nothing; one whose leader is not a
-    1-DoF joint of the file leaves its joint independent (the reason says so).
+    1-DoF joint of the file leaves its joint independent.
     """
     types = {j.get("name", ""): j.get("type", "") for j in root.findall("joint")}
-    ignored: list[tuple[str, str]] = []
+    ignored: list[IgnoredMimic] = []
     for joint in root.findall("joint"):
         mimic = joint.find("mimic")
         if mimic is None:
             continue
         name, leader = joint.get("name", ""), mimic.get("joint", "")
-        reason = ""
         if types.get(name) not in _ONE_DOF_TYPES:
-            reason = f"it is a {types.get(name)} joint: nothing to couple"
+            ignored.append(IgnoredMimic(name, f"it is a {types.get(name)} joint: nothing to couple", False))
         elif leader not in types:
-            reason = f"its leader {leader!r} is not a joint of the file: {name} is independent"
+            why = f"its leader {leader!r} is not a joint of the file: {name} is independent"
+            ignored.append(IgnoredMimic(name, why, True))
         elif types[leader] not in _ONE_DOF_TYPES:
-            reason = f"its leader {leader!r} is a {types[leader]} joint: {name} is independent"
-        if reason:
-            joint.remove(mimic)
-            ignored.append((name, reason))
+            why = f"its leader {leader!r} is a {types[leader]} joint: {name} is independent"
+            ignored.append(IgnoredMimic(name, why, True))
+        else:
+            continue
+        joint.remove(mimic)
     return tuple(ignored)
 
 

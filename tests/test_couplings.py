@@ -80,6 +80,15 @@ def test_leader_column_is_the_chain_rule_fold(panda: qpkin.Robot) -> None:
             np.testing.assert_allclose(panda.jacobian(q, link, "body"), ref, atol=1e-12)
 
 
+def _step_coupled(ctrl: qpkin.Controller, q: np.ndarray) -> np.ndarray:
+    """One tick (not FALLBACK); the right finger equals the left one to COUPLING_TOL after it."""
+    cmd = ctrl.step(q)
+    assert cmd.status is not qpkin.Status.FALLBACK
+    pos = ctrl.robot.joint_positions(cmd.q_next)
+    assert abs(pos["panda_finger_joint2"] - pos["panda_finger_joint1"]) <= COUPLING_TOL
+    return cmd.q_next
+
+
 def test_a_finger_task_moves_both_fingers_and_the_coupling_holds(panda: qpkin.Robot) -> None:
     """Only the leader is controlled; a task on the *right* finger (moved only by the follower)
     reaches its target, so the leader's column carries the follower's motion."""
@@ -95,11 +104,7 @@ def test_a_finger_task_moves_both_fingers_and_the_coupling_holds(panda: qpkin.Ro
     q = robot.q_home.copy()
     left0 = robot.fk(q, "panda_leftfinger")[:3, 3].copy()
     for _ in range(200):
-        cmd = ctrl.step(q)
-        assert cmd.status is not qpkin.Status.FALLBACK
-        q = cmd.q_next
-        pos = robot.joint_positions(q)
-        assert abs(pos["panda_finger_joint2"] - pos["panda_finger_joint1"]) <= COUPLING_TOL
+        q = _step_coupled(ctrl, q)
     assert q[0] == pytest.approx(0.03, abs=1e-6)
     np.testing.assert_allclose(robot.fk(q, "panda_rightfinger")[:3, 3], target, atol=1e-6)
     np.testing.assert_allclose(robot.fk(q, "panda_leftfinger")[:3, 3], left_target, atol=1e-6)
@@ -120,11 +125,7 @@ def test_arm_and_hand_closed_loop_keeps_the_coupling(panda: qpkin.Robot) -> None
     grip.set_target(q=[0.035])
     gaps = []
     for _ in range(200):
-        cmd = ctrl.step(q)
-        assert cmd.status is not qpkin.Status.FALLBACK
-        q = cmd.q_next
-        pos = panda.joint_positions(q)
-        assert abs(pos["panda_finger_joint2"] - pos["panda_finger_joint1"]) <= COUPLING_TOL
+        q = _step_coupled(ctrl, q)
         gaps.append(
             np.linalg.norm(panda.fk(q, "panda_leftfinger")[:3, 3] - panda.fk(q, "panda_rightfinger")[:3, 3])
         )

@@ -269,3 +269,18 @@ def test_mimic_naming_a_missing_leader_warns_and_leaves_the_joint_independent(tm
     with pytest.warns(ModelWarning, match="j2: its leader 'nope' is not a joint of the file"):
         robot = qpkin.Robot.load(path)
     assert robot.joint_names == ("j1", "j2") and robot.couplings == ()
+
+
+def test_inactive_equality_is_not_a_coupling_and_one_without_leader_holds(tmp_path: Path) -> None:
+    path = tmp_path / "eq.xml"
+    path.write_text(
+        '<mujoco><compiler angle="radian"/><worldbody><body><joint name="a" axis="0 0 1"/><geom size="0.1"/>'
+        '<body pos="0.2 0 0"><joint name="b" axis="0 0 1"/><geom size="0.1"/>'
+        '<body pos="0.2 0 0"><joint name="c" axis="0 0 1"/><geom size="0.1"/></body></body></body>'
+        '</worldbody><equality><joint joint1="b" joint2="a" active="false"/>'
+        '<joint joint1="c" polycoef="0.25 0 0 0 0"/></equality></mujoco>'
+    )
+    robot = qpkin.Robot.load(path)
+    assert robot.joint_names == ("a", "b")  # b is free (inactive equality), c is held
+    assert robot.joint_positions([0.1, 0.2])["c"] == 0.25
+    assert robot.couplings[0].describe() == "c held at 0.25"

@@ -10,6 +10,7 @@ from .controller import Command, Controller
 from .errors import (
     ConfigError,
     InvalidInput,
+    ModelWarning,
     QpkinError,
     SolverUnavailable,
     UnknownFrame,
@@ -25,6 +26,7 @@ __all__ = [
     "ConfigError",
     "Controller",
     "InvalidInput",
+    "ModelWarning",
     "QpkinError",
     "Robot",
     "SolverUnavailable",

@@ -68,6 +68,12 @@ class Coupling:
         a = self.polycoef
         return a[1] + d * (2.0 * a[2] + d * (3.0 * a[3] + d * 4.0 * a[4]))
 
+    def curvature(self, q_leader: float) -> float:
+        """d²q_F/dq_L² at ``q_leader``."""
+        d = q_leader - self.leader_ref
+        a = self.polycoef
+        return 2.0 * a[2] + d * (6.0 * a[3] + d * 12.0 * a[4])
+
     def describe(self) -> str:
         """The law in words, for ``qpkin robots --inspect``.
 
@@ -152,6 +158,26 @@ class CouplingState:
             x = float(qpos[c.leader_qpos]) if c.leader_qpos >= 0 else c.leader_ref
             qpos[c.follower_qpos] = c.position(x)
             self.slopes[k] = c.slope(x) if c.leader_qpos >= 0 else 0.0
+
+    def groups(self, qpos: Array, dof_index: Sequence[int]) -> list[list[tuple[int, float, float]]]:
+        """Per controlled joint k, the model dofs it drives: (dof, dq_dof/dθ_k, d²q_dof/dθ_k²).
+
+        The joint itself is (dof_k, 1, 0); a follower F of a dof with (s, c) in group k adds
+        (dof_F, p′ s, p″ s² + p′ c) by the chain rule (p the coupling polynomial at its leader).
+        """
+        where = {int(d): k for k, d in enumerate(dof_index)}
+        out: list[list[tuple[int, float, float]]] = [[(int(d), 1.0, 0.0)] for d in dof_index]
+        entry: dict[int, tuple[int, float, float]] = {int(d): (k, 1.0, 0.0) for d, k in where.items()}
+        for c in self.couplings:
+            if c.leader_dof < 0 or c.leader_dof not in entry:
+                continue
+            k, s, cv = entry[c.leader_dof]
+            x = float(qpos[c.leader_qpos])
+            p1, p2 = c.slope(x), c.curvature(x)
+            item = (k, p1 * s, p2 * s * s + p1 * cv)
+            entry[c.follower_dof] = item
+            out[k].append((c.follower_dof, item[1], item[2]))
+        return out
 
     def fold(self, J: Array) -> None:
         """J_L += (dq_F/dq_L) J_F for every coupling, last follower first, in place (6×nv)."""

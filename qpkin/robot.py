@@ -110,6 +110,16 @@ def model_spec(path: Path, package_dirs: Sequence[str | Path] = ()) -> mujoco.Mj
     return mujoco.MjSpec.from_file(str(path))
 
 
+def se3_ad(S: Array) -> Array:
+    """ad_S = [[ω̂, v̂], [0, ω̂]] (6×6) of a twist S = (v, ω): [ad_S] X = [S, X] (Lie bracket)."""
+    out = np.zeros((6, 6))
+    W = se3.hat(S[3:])
+    out[:3, :3] = W
+    out[:3, 3:] = se3.hat(S[:3])
+    out[3:, 3:] = W
+    return out
+
+
 def rotate_jacobian(R: Array, J: Array) -> Array:
     """[R J_v; R J_ω] for a 6×n Jacobian J (one batched matmul), e.g. R = Rᵀ_wf for the body."""
     n = J.shape[1]
@@ -207,6 +217,7 @@ class Robot:
         self.data = mujoco.MjData(model)
         self._couplings = CouplingState(read_couplings(model))
         self._coupled = bool(self._couplings)  # a plain bool for the per-tick checks
+        self._ancestors: list[frozenset[int]] | None = None
         followers = {c.follower: c for c in self._couplings.couplings}
         one_dof = [
             model.joint(j).name for j in range(model.njnt) if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
@@ -762,6 +773,50 @@ class Robot:
             path += [self.model.joint(j).name for j in range(first + count - 1, first - 1, -1)]
             body = int(self.model.body_parentid[body])
         return tuple(j for j in reversed(path) if j in names)
+
+    def space_jacobian_derivative(self, fid: tuple[int, int]) -> Array:
+        """dS (n, 6, n): dS[k, :, j] = ∂S_j/∂θ_k of the space Jacobian S at the last :meth:`update`.
+
+        For model dofs a, b of a chain, ∂S_b/∂q_a = ad_{S_a} S_b when a lies between the base
+        and b (else 0), ad_{(v,ω)} = [[ω̂, v̂], [0, ω̂]]. A controlled joint k drives the dofs
+        G(k) = {k and its followers}, dof a at rate s_a = dq_a/dθ_k (curvature c_a), so the
+        folded column S_j = Σ_{b∈G(j)} s_b S_b has
+        ∂S_j/∂θ_k = Σ_{a∈G(k)} Σ_{b∈G(j), a≺b} s_a s_b ad_{S_a} S_b + [k = j] Σ_{b∈G(j)} c_b S_b.
+        """
+        kind, i = fid
+        if kind == _FRAME_SITE:
+            mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, i)
+        else:
+            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
+        S = space_from_world_aligned(self.pose(fid)[:3, 3], self._jac.copy())  # raw, not folded
+        groups = self._couplings.groups(self._qpos, self._dof_adr.tolist())
+        ancestors = self._dof_ancestors()
+        out = np.zeros((self.n, 6, self.n))
+        for k, gk in enumerate(groups):
+            for a, s_a, _ in gk:
+                ad = se3_ad(S[:, a])
+                for j, gj in enumerate(groups):
+                    for b, s_b, _ in gj:
+                        if a in ancestors[b]:
+                            out[k, :, j] += s_a * s_b * (ad @ S[:, b])
+            for b, _, c_b in gk:
+                if c_b:
+                    out[k, :, k] += c_b * S[:, b]
+        return out
+
+    def _dof_ancestors(self) -> list[frozenset[int]]:
+        """Per model dof, the dofs between the base and it (cached)."""
+        if self._ancestors is None:
+            out: list[frozenset[int]] = []
+            for d in range(self.model.nv):
+                chain: set[int] = set()
+                parent = int(self.model.dof_parentid[d])
+                while parent >= 0:
+                    chain.add(parent)
+                    parent = int(self.model.dof_parentid[parent])
+                out.append(frozenset(chain))
+            self._ancestors = out
+        return self._ancestors
 
     def dof_precedes(self) -> NDArray[np.bool_]:
         """(n, n) mask: entry [k, j] is True when joint k lies between the base and joint j."""

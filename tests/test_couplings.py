@@ -284,3 +284,28 @@ def test_inactive_equality_is_not_a_coupling_and_one_without_leader_holds(tmp_pa
     assert robot.joint_names == ("a", "b")  # b is free (inactive equality), c is held
     assert robot.joint_positions([0.1, 0.2])["c"] == 0.25
     assert robot.couplings[0].describe() == "c held at 0.25"
+
+
+def test_manipulability_gradient_differentiates_the_followers(
+    coupled: qpkin.Robot, panda: qpkin.Robot
+) -> None:
+    """∇m of ManipulabilityTask equals central finite differences of m on coupled robots
+    (the MJCF polynomial chain, and the panda fingers with the arm)."""
+    h = 1e-6
+    for robot, frame, rng_seed in ((coupled, "tip", 1), (panda, "panda_rightfinger", 2)):
+        task = tasks.ManipulabilityTask("m", frame=frame)
+        task.bind(robot)
+        rng = np.random.default_rng(rng_seed)
+        for _ in range(3):
+            q = rm.random_q(robot, rng) * 0.8
+            robot.update(q)
+            grad = task.gradient(robot)
+            fd = np.zeros(robot.n)
+            for k in range(robot.n):
+                dq = np.zeros(robot.n)
+                dq[k] = h
+                robot.update(q + dq)
+                mp = task.manipulability(robot)
+                robot.update(q - dq)
+                fd[k] = (mp - task.manipulability(robot)) / (2 * h)
+            np.testing.assert_allclose(grad, fd, atol=1e-7)

@@ -11,7 +11,8 @@ objective. Placed at a level below the primary tasks they give the chapter's
   Jacobian (J⁺J form when there are fewer joints than rows). The gradient is analytic:
   ∂m/∂θ_k = m · tr(J⁺ ∂J/∂θ_k), and for the space Jacobian of a chain
   ∂S_j/∂θ_k = ad_{S_k} S_j when joint k precedes joint j (else 0), with
-  ad_{(v,ω)} = [[ω̂, v̂], [0, ω̂]]. K scales it to rad/s.
+  ad_{(v,ω)} = [[ω̂, v̂], [0, ω̂]] (:meth:`qpkin.Robot.space_jacobian_derivative`, which also
+  differentiates coupled joints). K scales it to rad/s.
 """
 
 from __future__ import annotations
@@ -19,9 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from .. import se3
 from ..robot import Robot
 from .base import Array, JointSpaceTask
 
@@ -47,18 +46,6 @@ class JointLimitCenteringTask(JointSpaceTask):
         return self.centering_direction(q), self._selection, np.zeros(self.dim)
 
 
-def _ad(S: Array) -> Array:
-    """Stack of ad_{S_k} (n, 6, 6) for the columns S_k = (v, ω) of S (6, n)."""
-    n = S.shape[1]
-    out = np.zeros((n, 6, 6))
-    for k in range(n):
-        W = se3.hat(S[3:, k])
-        out[k, :3, :3] = W
-        out[k, :3, 3:] = se3.hat(S[:3, k])
-        out[k, 3:, 3:] = W
-    return out
-
-
 class ManipulabilityTask(JointSpaceTask):
     """Climb the manipulability m(θ) = √det(J Jᵀ) of ``frame`` (all joints)."""
 
@@ -66,12 +53,10 @@ class ManipulabilityTask(JointSpaceTask):
         super().__init__(name, joints=None, **kw)
         self.frame = frame
         self._fid = (0, 0)
-        self._precedes: NDArray[np.bool_] = np.zeros((0, 0), dtype=bool)
 
     def _bind(self, robot: Robot) -> None:
         super()._bind(robot)
         self._fid = robot.frame_id(self.frame)
-        self._precedes = robot.dof_precedes()
 
     def manipulability(self, robot: Robot) -> float:
         """m = √det(J Jᵀ) (or √det(JᵀJ) when n < 6) at the last ``robot.update``."""
@@ -83,7 +68,7 @@ class ManipulabilityTask(JointSpaceTask):
         """∇_θ m (n,) at the last ``robot.update``; see the module docstring."""
         S = robot.jac(self._fid, "space")
         m = self.manipulability(robot)
-        dS = np.einsum("kab,bj->kaj", _ad(S), S) * self._precedes[:, None, :]
+        dS = robot.space_jacobian_derivative(self._fid)  # ∂S_j/∂θ_k, couplings included
         grad: Array = m * np.einsum("ja,kaj->k", np.linalg.pinv(S), dS)
         return grad
 

@@ -110,13 +110,17 @@ def model_spec(path: Path, package_dirs: Sequence[str | Path] = ()) -> mujoco.Mj
     return mujoco.MjSpec.from_file(str(path))
 
 
-def se3_ad(S: Array) -> Array:
-    """ad_S = [[ω̂, v̂], [0, ω̂]] (6×6) of a twist S = (v, ω): [ad_S] X = [S, X] (Lie bracket)."""
-    out = np.zeros((6, 6))
-    W = se3.hat(S[3:])
-    out[:3, :3] = W
-    out[:3, 3:] = se3.hat(S[:3])
-    out[3:, 3:] = W
+def _ad_stack(S: Array) -> Array:
+    """ad_{S_e} = [[ω̂, v̂], [0, ω̂]] (m, 6, 6) for each column S_e = (v, ω) of S (6, m)."""
+    m = S.shape[1]
+    out = np.zeros((m, 6, 6))
+    for off, rows in ((0, S[3:]), (3, S[:3])):  # ω̂ on the diagonal blocks, v̂ top right
+        x, y, z = rows
+        blocks = [(0, off)] if off else [(0, 0), (3, 3)]
+        for r, c in blocks:
+            out[:, r + 0, c + 1], out[:, r + 0, c + 2] = -z, y
+            out[:, r + 1, c + 0], out[:, r + 1, c + 2] = z, -x
+            out[:, r + 2, c + 0], out[:, r + 2, c + 1] = -y, x
     return out
 
 
@@ -217,7 +221,7 @@ class Robot:
         self.data = mujoco.MjData(model)
         self._couplings = CouplingState(read_couplings(model))
         self._coupled = bool(self._couplings)  # a plain bool for the per-tick checks
-        self._ancestors: list[frozenset[int]] | None = None
+        self._ancestors: NDArray[np.bool_] | None = None
         followers = {c.follower: c for c in self._couplings.couplings}
         one_dof = [
             model.joint(j).name for j in range(model.njnt) if int(model.jnt_type[j]) in _ONE_DOF_JOINTS
@@ -789,46 +793,43 @@ class Robot:
         else:
             mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, i)
         S = space_from_world_aligned(self.pose(fid)[:3, 3], self._jac.copy())  # raw, not folded
-        groups = self._couplings.groups(self._qpos, self._dof_adr.tolist())
-        ancestors = self._dof_ancestors()
-        out = np.zeros((self.n, 6, self.n))
-        for k, gk in enumerate(groups):
-            for a, s_a, _ in gk:
-                ad = se3_ad(S[:, a])
-                for j, gj in enumerate(groups):
-                    for b, s_b, _ in gj:
-                        if a in ancestors[b]:
-                            out[k, :, j] += s_a * s_b * (ad @ S[:, b])
-            for b, _, c_b in gk:
-                if c_b:
-                    out[k, :, k] += c_b * S[:, b]
+        if self._coupled:
+            entries = [
+                (k, dof, s, c)
+                for k, g in enumerate(self._couplings.groups(self._qpos, self._dof_adr.tolist()))
+                for dof, s, c in g
+            ]
+            owner = np.array([e[0] for e in entries], dtype=np.intp)
+            dofs = np.array([e[1] for e in entries], dtype=np.intp)
+            rate = np.array([e[2] for e in entries])
+            curv = np.array([e[3] for e in entries])
+        else:
+            owner, dofs = np.arange(self.n), self._dof_adr
+            rate, curv = np.ones(self.n), np.zeros(self.n)
+        Se = S[:, dofs]  # (6, m): the screw of each driven dof
+        ad = _ad_stack(Se)
+        weight = self._dof_ancestors()[np.ix_(dofs, dofs)] * np.outer(rate, rate)  # [a ≺ b] s_a s_b
+        pair: Array = np.einsum("eab,bf->eaf", ad, Se) * weight[:, None, :]  # (m, 6, m)
+        if not self._coupled:
+            return pair
+        member = np.zeros((self.n, len(owner)))
+        member[owner, np.arange(len(owner))] = 1.0
+        out: Array = np.einsum("ke,eaf,jf->kaj", member, pair, member, optimize=True)
+        for e in np.flatnonzero(curv):
+            out[owner[e], :, owner[e]] += curv[e] * Se[:, e]
         return out
 
-    def _dof_ancestors(self) -> list[frozenset[int]]:
-        """Per model dof, the dofs between the base and it (cached)."""
+    def _dof_ancestors(self) -> NDArray[np.bool_]:
+        """(nv, nv) mask: [a, b] is True when model dof a lies between the base and dof b (cached)."""
         if self._ancestors is None:
-            out: list[frozenset[int]] = []
+            mask = np.zeros((self.model.nv, self.model.nv), dtype=bool)
             for d in range(self.model.nv):
-                chain: set[int] = set()
                 parent = int(self.model.dof_parentid[d])
                 while parent >= 0:
-                    chain.add(parent)
+                    mask[parent, d] = True
                     parent = int(self.model.dof_parentid[parent])
-                out.append(frozenset(chain))
-            self._ancestors = out
+            self._ancestors = mask
         return self._ancestors
-
-    def dof_precedes(self) -> NDArray[np.bool_]:
-        """(n, n) mask: entry [k, j] is True when joint k lies between the base and joint j."""
-        out = np.zeros((self.n, self.n), dtype=bool)
-        where = {int(d): k for k, d in enumerate(self._dof_adr)}
-        for j, d in enumerate(self._dof_adr):
-            parent = int(self.model.dof_parentid[d])
-            while parent >= 0:
-                if parent in where:
-                    out[where[parent], j] = True
-                parent = int(self.model.dof_parentid[parent])
-        return out
 
     def clip_to_limits(self, q: Array) -> Array:
         """q clipped into [q_min, q_max]."""

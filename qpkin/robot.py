@@ -831,6 +831,14 @@ class Robot:
             self._ancestors = mask
         return self._ancestors
 
+    def dof_precedes(self) -> NDArray[np.bool_]:
+        """(n, n) mask: entry [k, j] is True when joint k lies between the base and joint j.
+
+        Couplings are not in it: :meth:`space_jacobian_derivative` is the derivative that
+        includes them.
+        """
+        return self._dof_ancestors()[np.ix_(self._dof_adr, self._dof_adr)].copy()
+
     def clip_to_limits(self, q: Array) -> Array:
         """q clipped into [q_min, q_max]."""
         return np.clip(q, self.q_min, self.q_max)

@@ -3,7 +3,9 @@
 ``qpkin.cli`` registers them; ``python -m qpkin.service.commands serve|health`` runs the same
 code without the CLI.
 
-- :func:`serve`: runs until SIGTERM or SIGINT, then health goes NOT_SERVING, every open Control
+- :func:`serve`: health answers NOT_SERVING until the tick path is warm (the kernels loaded and
+  a dry session of ``--config`` run, :mod:`qpkin.service.warm`), then SERVING; it runs until
+  SIGTERM or SIGINT, then health goes NOT_SERVING, every open Control
   stream gets a final hold reply, and it returns 0. A bad ``--config`` returns 2, a port that
   cannot be bound 1. ``--realtime`` runs the server's threads under SCHED_FIFO and holds a CPU
   wake-up latency request (:mod:`qpkin.realtime`); what the process may not do is logged as a
@@ -91,32 +93,12 @@ async def _run_until_signal(server: object, log: object, realtime: RealtimeTunin
             log.warning("realtime_unavailable", "realtime_unavailable", problems=realtime.problems)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
-    # Compile (or load from the numba cache) the tick kernels off the event loop, so the first
-    # tick of the first session does not pay for it; health already answers meanwhile.
-    warm = loop.run_in_executor(None, _warm_kernels)
-
-    def _warmed(f: asyncio.Future[float]) -> None:
-        exc = f.exception()
-        if exc is not None:  # the first tick will compile instead; the service keeps running
-            log.error("kernels_warmup_failed", detail=repr(exc))
-        else:
-            log.info("kernels_ready", seconds=round(f.result(), 3))
-
-    warm.add_done_callback(_warmed)
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
     await stop.wait()
     log.info("signal", detail="stopping: final hold to open streams")
     await server.stop()
     return 0
-
-
-def _warm_kernels() -> float:
-    from .. import kernels
-    from ..realtime import demote_current_thread
-
-    demote_current_thread()  # a compile must not hold a CPU at FIFO priority
-    return kernels.warmup()
 
 
 def realtime_tuning(

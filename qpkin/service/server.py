@@ -40,6 +40,7 @@ from .session import (
     Session,
     TickResult,
 )
+from .warm import CompileCounter, warm_tick_path
 
 SERVICE_NAME: str = pb.DESCRIPTOR.services_by_name["ControllerService"].full_name
 #: Requests a client may pipeline before the reader stops reading (gRPC flow control then
@@ -450,12 +451,23 @@ class Server:
         self.service: ControllerService | None = None
         self._grpc: Any = None
         self._sweeper: asyncio.Task[None] | None = None
+        self._compiles: CompileCounter | None = None
 
     async def start(self) -> None:
-        """Validate the default config, bind, start serving, mark health SERVING."""
+        """Validate the default config, bind, warm the tick path, then mark health SERVING.
+
+        From the moment the port is bound until the warm-up is done (:mod:`qpkin.service.warm`:
+        kernels loaded, a dry session of the default config run) health answers NOT_SERVING, and
+        the ``listening`` event is logged; ``tick_path_warm`` reports the warm-up, and
+        ``serving`` is logged once health says SERVING. A warm-up that fails raises
+        RuntimeError: a server that cannot tick does not report SERVING.
+        """
+        cfg = None
         if self.config is not None:
             cfg = await asyncio.to_thread(load_session_config, path=self.config)
             await asyncio.to_thread(cfg.build)
+        for name in ("", SERVICE_NAME):
+            await self.health.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
         self.service = ControllerService(self.metrics, self.log, self.config)
         server = grpc.aio.server(options=[("grpc.so_reuseport", 0)])
         pb_grpc.add_ControllerServiceServicer_to_server(self.service, server)
@@ -472,11 +484,29 @@ class Server:
             self.metrics_port = await asyncio.to_thread(
                 self.metrics.serve, self.host, self.requested_metrics_port
             )
+        self.log.info("listening", host=self.host, port=self.port, metrics_port=self.metrics_port)
+        await self._warm(cfg)
         for name in ("", SERVICE_NAME):
             await self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
         self._sweeper = asyncio.create_task(self._sweep_forever())
         self.log.info("serving", host=self.host, port=self.port, metrics_port=self.metrics_port,
                       config=str(self.config) if self.config else None)
+
+    async def _warm(self, cfg: SessionConfig | None) -> None:
+        """Warm the tick path off the event loop (health answers NOT_SERVING meanwhile)."""
+        try:
+            report, self._compiles = await asyncio.to_thread(warm_tick_path, cfg)
+        except Exception as exc:
+            raise RuntimeError(f"warming the tick path failed: {exc!r}") from exc
+        self.log.info("tick_path_warm", **report.as_log())
+        if self._compiles is not None:
+            log = self.log
+
+            def late(name: str) -> None:  # a kernel compiled on the tick path: worth knowing
+                log.warning(f"late_compile:{name}", "late_compile", kernel=name)
+
+            self._compiles.on_late = late
+            self._compiles.mark_ready()
 
     async def _sweep_forever(self) -> None:
         while True:
@@ -496,4 +526,6 @@ class Server:
         if self._grpc is not None:
             await self._grpc.stop(grace)
         self.metrics.stop()
+        if self._compiles is not None:
+            self._compiles.close()
         self.log.info("stopped")

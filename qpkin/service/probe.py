@@ -1,0 +1,92 @@
+"""A session that checks a running server end to end: ``python -m qpkin.service.probe``.
+
+It opens a session on the server's default config, streams ``ticks`` Control messages back to
+back with a frame target moving along world y (``y = y₀ + amplitude · sin(k · 0.01)``, k the
+tick, m), integrates the replies' ``q_next`` as an ideal robot would, and counts the reply
+statuses. It also records the longest time between two consecutive requests (client clock,
+s): the server holds with STALE_STATE when that exceeds the session's ``state_timeout_s``.
+
+The probe passes when every reply is OK or CONSTRAINED (no STALE_STATE, FALLBACK, ...) and no
+gap reached ``state_timeout_s``. The first reply of a stream is a hold with status OK.
+
+Used by ``scripts/image-check.sh`` (inside the image) and by the fresh-start tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Statuses a healthy session may answer with.
+PASSING = frozenset({"OK", "CONSTRAINED"})
+
+
+@dataclass(frozen=True)
+class ProbeResult:
+    """Status counts, the longest request gap (s) and the session's ``state_timeout_s`` (s)."""
+
+    statuses: dict[str, int]
+    ticks: int
+    max_gap_s: float
+    state_timeout_s: float
+
+    @property
+    def passed(self) -> bool:
+        """Every reply OK or CONSTRAINED, and every gap below ``state_timeout_s``."""
+        return set(self.statuses) <= PASSING and self.max_gap_s < self.state_timeout_s
+
+
+def probe(
+    address: str, ticks: int = 600, task: str = "tcp", frame: str = "tcp", amplitude: float = 0.03
+) -> ProbeResult:
+    """Run one probe session against ``address`` (``host:port``); see the module docstring.
+
+    The session's robot must be a builtin model (``qpkin robots``) with frame ``frame``, and its
+    config a frame task called ``task``.
+    """
+    from ..client import Client
+    from ..robot import Robot
+
+    statuses: dict[str, int] = {}
+    max_gap = 0.0
+    with Client(address, name="qpkin-probe") as client:
+        info = client.info
+        robot = Robot.builtin(info.robot)
+        q = robot.q_home.copy()
+        T0 = robot.fk(q, frame)
+        previous: float | None = None
+        for k in range(ticks):
+            T = T0.copy()
+            T[1, 3] += amplitude * np.sin(k * 0.01)
+            now = time.perf_counter()
+            if previous is not None:
+                max_gap = max(max_gap, now - previous)
+            previous = now
+            cmd = client.tick(q, targets={task: {"pose": T}})
+            statuses[cmd.status.name] = statuses.get(cmd.status.name, 0) + 1
+            if len(cmd.q_next):
+                q = np.asarray(cmd.q_next)
+        timeout = info.state_timeout_s
+    return ProbeResult(statuses, ticks, max_gap, timeout)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the result as one JSON line; exit 0 when it passed, 1 otherwise."""
+    parser = argparse.ArgumentParser(prog="python -m qpkin.service.probe", description=__doc__.split("\n")[0])
+    parser.add_argument("--address", default="127.0.0.1:50051", help="host:port of the server")
+    parser.add_argument("--ticks", type=int, default=600, help="Control messages to send")
+    parser.add_argument("--task", default="tcp", help="frame task to move")
+    parser.add_argument("--frame", default="tcp", help="its frame (for the starting pose)")
+    args = parser.parse_args(argv)
+    result = probe(args.address, args.ticks, args.task, args.frame)
+    print(json.dumps({**asdict(result), "max_gap_s": round(result.max_gap_s, 4), "passed": result.passed}))
+    return 0 if result.passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

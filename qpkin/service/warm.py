@@ -1,0 +1,224 @@
+"""Warming the tick path before a server reports SERVING.
+
+A fresh process pays for three things on its first ticks: numba loads (or compiles) each kernel
+on its first call, the controller's first solves set up the solver, and the service's own
+conversions run for the first time. On a 2-core machine that is 0.5–2 s with a warm numba cache
+(≈10 s with a cold one), far beyond a session's ``state_timeout_s`` (0.1 s by default), so a
+session opened right after start would trip its watchdog (STALE_STATE). :func:`warm_tick_path`
+does all of it before the server marks its health SERVING:
+
+1. :func:`seed_numba_cache`: copy a pre-compiled numba cache shipped read-only in an image
+   (``$QPKIN_NUMBA_CACHE_SEED``) into the writable ``$NUMBA_CACHE_DIR`` (a tmpfs under
+   ``--read-only``; numba only uses a cache directory it can write to);
+2. the kernels' own warm-up (every kernel for the tick's argument types);
+3. a dry session of the served config through the service's own path: a ControlRequest parsed by
+   :func:`convert.parse_control`, :meth:`Session.tick` (first tick: hold; then controller steps)
+   and :func:`convert.control_reply`, with no client and no network.
+
+While it runs, numba compilations are counted (:class:`CompileCounter`): ``compiled == 0`` in the
+report means every kernel came from the on-disk cache, i.e. the shipped cache is valid for this
+interpreter, numba version, source and CPU. After SERVING the counter stays installed
+(:meth:`CompileCounter.late`) so a kernel compiled on the tick path later is logged.
+
+``python -m qpkin.service.warm [CONFIG]`` runs the same warm-up once and prints the report (the
+Docker image builds its numba cache with it).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .configs import SessionConfig, load_session_config
+
+#: Environment variable naming a read-only, pre-compiled numba cache to copy from.
+SEED_ENV = "QPKIN_NUMBA_CACHE_SEED"
+#: Control messages of the dry session: the first is a hold, the others step the controller.
+DRY_TICKS = 4
+
+
+@dataclass(frozen=True)
+class WarmReport:
+    """What :func:`warm_tick_path` did.
+
+    ``seconds``: wall time of the whole warm-up (s). ``seeded_files``: cache files copied from the
+    seed. ``jit``: the kernels run compiled by numba. ``compiled``: numba compilations during the
+    warm-up (0: all kernels loaded from the cache). ``compiled_kernels``: their names.
+    ``dry_ticks``: control messages of the dry session, ``dry_status``: its last status.
+    """
+
+    seconds: float
+    seeded_files: int
+    jit: bool
+    compiled: int
+    compiled_kernels: tuple[str, ...] = field(default_factory=tuple)
+    dry_ticks: int = 0
+    dry_status: str = ""
+
+    def as_log(self) -> dict[str, Any]:
+        """The fields as a JSON-able dict (for the ``tick_path_warm`` log event)."""
+        return {
+            "seconds": round(self.seconds, 3),
+            "seeded_files": self.seeded_files,
+            "jit": self.jit,
+            "compiled": self.compiled,
+            "compiled_kernels": list(self.compiled_kernels),
+            "dry_ticks": self.dry_ticks,
+            "dry_status": self.dry_status,
+        }
+
+
+class CompileCounter:
+    """A numba event listener counting qpkin's kernels compiled (``numba:compile`` events of
+    functions defined in qpkin; a load from the cache is not one).
+
+    ``on_late(name)`` is called for every compilation after :meth:`mark_ready` (from the
+    compiling thread), so a server can log kernels compiled while it serves.
+    """
+
+    def __init__(self) -> None:
+        import numba.core.event
+
+        ev: Any = numba.core.event  # numba's functions carry no type annotations
+
+        class _Listener(ev.Listener):  # type: ignore[misc]  # a base class of type Any
+            def on_start(inner, event: Any) -> None:  # noqa: N805 - closure over the counter
+                self._started(event)
+
+            def on_end(inner, event: Any) -> None:  # noqa: N805
+                pass
+
+        self._ev = ev
+        self._listener = _Listener()
+        self._lock = threading.Lock()
+        self.names: list[str] = []
+        self._ready = False
+        self.on_late: Callable[[str], None] | None = None
+        ev.register("numba:compile", self._listener)
+
+    def _started(self, event: Any) -> None:
+        data = event.data or {}
+        py_func: Any = getattr(data.get("dispatcher"), "py_func", None)
+        if not getattr(py_func, "__module__", "").startswith("qpkin"):
+            return  # numba's own overloads, compiled inside a qpkin kernel's compilation
+        name = str(py_func.__name__)
+        with self._lock:
+            if not self._ready:
+                self.names.append(name)
+                return
+        if self.on_late is not None:
+            self.on_late(name)
+
+    def mark_ready(self) -> None:
+        """From now on compilations are *late* (reported through ``on_late``)."""
+        with self._lock:
+            self._ready = True
+
+    def close(self) -> None:
+        """Stop listening."""
+        self._ev.unregister("numba:compile", self._listener)
+
+
+def seed_numba_cache(seed: str | Path | None = None, cache_dir: str | Path | None = None) -> int:
+    """Copy the cache files of ``seed`` that ``cache_dir`` lacks; returns how many were copied.
+
+    Defaults: ``$QPKIN_NUMBA_CACHE_SEED`` and ``$NUMBA_CACHE_DIR``; nothing happens (0) when
+    either is unset, the seed does not exist, or both name the same directory. Files already
+    in ``cache_dir`` are kept (they are newer or the same). Modification times are copied too.
+    """
+    seed = seed if seed is not None else os.environ.get(SEED_ENV)
+    cache_dir = cache_dir if cache_dir is not None else os.environ.get("NUMBA_CACHE_DIR")
+    if not seed or not cache_dir:
+        return 0
+    src, dst = Path(seed), Path(cache_dir)
+    if not src.is_dir() or (dst.exists() and src.resolve() == dst.resolve()):
+        return 0
+    copied = 0
+    for path in src.rglob("*"):
+        if not path.is_file():
+            continue
+        target = dst / path.relative_to(src)
+        if target.exists():
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, target)
+        copied += 1
+    return copied
+
+
+def dry_session(cfg: SessionConfig, ticks: int = DRY_TICKS) -> str:
+    """Run ``ticks`` Control messages of ``cfg`` through the service path; the last status.
+
+    The robot starts at its home configuration and stays there: the tasks hold the measured
+    state (their targets are initialised from it), so the controller solves its real problem
+    with zero error. Nothing leaves the process.
+    """
+    from ..proto.qpkin.v1 import controller_pb2 as pb
+    from . import convert
+    from .session import Role, Session
+
+    ctrl = cfg.build()
+    now = time.monotonic()
+    session = Session("warm-up", cfg, ctrl, now)
+    client = session.attach("warm-up", Role.WRITER, now)
+    stream = session.open_stream(client.client_id, now)
+    q = ctrl.robot.q_home.tolist()
+    status = ""
+    for seq in range(1, ticks + 1):
+        now += ctrl.dt
+        inp = convert.parse_control(pb.ControlRequest(seq=seq, q=q), ctrl)
+        result = session.tick(stream, inp, now)
+        convert.control_reply(result)
+        status = result.status.name
+    session.close_stream(stream)
+    return status
+
+
+def warm_tick_path(
+    cfg: SessionConfig | None, counter: CompileCounter | None = None
+) -> tuple[WarmReport, CompileCounter | None]:
+    """Seed the numba cache, warm the kernels, run a dry session of ``cfg`` (module docstring).
+
+    ``counter``: an installed :class:`CompileCounter` to use (None: one is installed here when
+    the kernels run under numba). Returns the report and the counter (still listening, so a
+    server can report later compilations; call ``close`` to stop it). Raises what the kernels or
+    the config raise: a server that cannot tick must not report SERVING.
+    """
+    from .. import kernels
+
+    t0 = time.perf_counter()
+    seeded = seed_numba_cache()
+    jit = kernels.compiled()  # creates the dispatchers (imports numba); compiles nothing
+    if counter is None and jit:
+        counter = CompileCounter()
+    kernels.warmup()
+    status, ticks = "", 0
+    if cfg is not None:
+        status, ticks = dry_session(cfg), DRY_TICKS
+    names = tuple(counter.names) if counter is not None else ()
+    report = WarmReport(time.perf_counter() - t0, seeded, jit, len(names), names, ticks, status)
+    return report, counter
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m qpkin.service.warm [CONFIG]``: warm once and print the report (exit 0)."""
+    import json
+
+    args = sys.argv[1:] if argv is None else argv
+    cfg = load_session_config(path=args[0]) if args else None
+    report, counter = warm_tick_path(cfg)
+    if counter is not None:
+        counter.close()
+    print(json.dumps(report.as_log()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -2,14 +2,17 @@
 #
 #   docker compose up --build
 #
-# `sim` waits until `qpkin` is healthy (the image's HEALTHCHECK runs `qpkin health`), then
-# drives a MuJoCo-simulated panda through the service at 500 Hz with a 20 Hz commander.
+# `sim` waits until `qpkin` is healthy (the image's HEALTHCHECK runs `qpkin health`, SERVING once
+# the tick path is warm), then drives a MuJoCo-simulated panda through the service at 500 Hz
+# with a 20 Hz commander. Both run as the image runs in scripts/image-check.sh: the image's own
+# CMD, a read-only root filesystem and a tmpfs on /tmp (the numba cache is copied there).
 services:
   qpkin:
     build: .
     image: qpkin:latest
-    # the image's CMD plus an explicit bind address, so other containers can reach it
-    command: ["qpkin", "serve", "--config", "/etc/qpkin/panda.yaml", "--host", "0.0.0.0"]
+    read_only: true
+    tmpfs:
+      - /tmp
     ports:
       - "50051:50051"   # gRPC
       - "9100:9100"     # Prometheus /metrics
@@ -24,6 +27,9 @@ services:
   sim:
     build: .            # the same image (cached layers): nothing to pull
     image: qpkin:latest
+    read_only: true
+    tmpfs:
+      - /tmp
     depends_on:
       qpkin:
         condition: service_healthy

@@ -164,6 +164,16 @@ Exit codes: 0 ok, 1 run failed, 2 invalid config or usage, 130 interrupted (file
 """
 
 
+def _installed(module: str) -> bool:
+    """True when ``module`` can be imported (without importing it)."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ImportError:  # a finder that refuses it
+        return False
+
+
 @app.command("run", help=_RUN_HELP)
 def run_cmd(
     config: Annotated[
@@ -189,6 +199,10 @@ def run_cmd(
     from .runner import plant_spec, resolved_servo, run, write_outputs
 
     console = _console()
+    if not _installed("matplotlib"):  # report.png needs the `report` extra
+        console.print("qpkin run writes report.png with matplotlib, which is not installed: "
+                      "python -m pip install 'qpkin\\[report]'", highlight=False)
+        raise typer.Exit(EXIT_FAILED)
     try:
         try:
             path = _resolve_config(config)

@@ -62,6 +62,12 @@ async def _serve(
     from .server import Server
 
     assert isinstance(log, EventLog)
+    # from the start, so that a SIGTERM during the warm-up or right after SERVING is a clean stop
+    # (it takes effect once start() returns) and not the default action's death by signal
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
     server = Server(host=host, port=port, metrics_port=metrics_port, config=config, log=log)
     try:
         await server.start()
@@ -74,13 +80,15 @@ async def _serve(
         await server.stop(0.0)
         return 1
     try:
-        return await _run_until_signal(server, log, realtime)
+        return await _run_until_signal(server, log, realtime, stop)
     finally:
         if realtime is not None:
             realtime.close()
 
 
-async def _run_until_signal(server: object, log: object, realtime: RealtimeTuning | None) -> int:
+async def _run_until_signal(
+    server: object, log: object, realtime: RealtimeTuning | None, stop: asyncio.Event
+) -> int:
     from .logs import EventLog
     from .server import Server
 
@@ -91,10 +99,6 @@ async def _run_until_signal(server: object, log: object, realtime: RealtimeTunin
             log.info("realtime", applied=realtime.applied)
         if realtime.problems:
             log.warning("realtime_unavailable", "realtime_unavailable", problems=realtime.problems)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, stop.set)
     await stop.wait()
     log.info("signal", detail="stopping: final hold to open streams")
     await server.stop()

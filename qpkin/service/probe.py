@@ -28,12 +28,18 @@ PASSING = frozenset({"OK", "CONSTRAINED"})
 
 @dataclass(frozen=True)
 class ProbeResult:
-    """Status counts, the longest request gap (s) and the session's ``state_timeout_s`` (s)."""
+    """Status counts, the longest request gap (s) and the session's ``state_timeout_s`` (s).
+
+    ``slow``: (tick, gap s) of every gap of at least half ``state_timeout_s``; ``not_passing``:
+    (tick, status) of every reply that is not OK or CONSTRAINED (at most 20 of each).
+    """
 
     statuses: dict[str, int]
     ticks: int
     max_gap_s: float
     state_timeout_s: float
+    slow: tuple[tuple[int, float], ...] = ()
+    not_passing: tuple[tuple[int, str], ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -54,6 +60,8 @@ def probe(
 
     statuses: dict[str, int] = {}
     max_gap = 0.0
+    gaps: list[tuple[int, float]] = []
+    bad: list[tuple[int, str]] = []
     with Client(address, name="qpkin-probe") as client:
         info = client.info
         robot = Robot.builtin(info.robot)
@@ -66,13 +74,18 @@ def probe(
             now = time.perf_counter()
             if previous is not None:
                 max_gap = max(max_gap, now - previous)
+                if now - previous >= 0.5 * info.state_timeout_s and len(gaps) < 20:
+                    gaps.append((k, round(now - previous, 4)))
             previous = now
             cmd = client.tick(q, targets={task: {"pose": T}})
-            statuses[cmd.status.name] = statuses.get(cmd.status.name, 0) + 1
+            name = cmd.status.name
+            statuses[name] = statuses.get(name, 0) + 1
+            if name not in PASSING and len(bad) < 20:
+                bad.append((k, name))
             if len(cmd.q_next):
                 q = np.asarray(cmd.q_next)
         timeout = info.state_timeout_s
-    return ProbeResult(statuses, ticks, max_gap, timeout)
+    return ProbeResult(statuses, ticks, max_gap, timeout, tuple(gaps), tuple(bad))
 
 
 def main(argv: list[str] | None = None) -> int:

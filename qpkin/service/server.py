@@ -40,7 +40,7 @@ from .session import (
     Session,
     TickResult,
 )
-from .warm import CompileCounter, warm_tick_path
+from .warm import Warmup
 
 SERVICE_NAME: str = pb.DESCRIPTOR.services_by_name["ControllerService"].full_name
 #: Requests a client may pipeline before the reader stops reading (gRPC flow control then
@@ -451,7 +451,7 @@ class Server:
         self.service: ControllerService | None = None
         self._grpc: Any = None
         self._sweeper: asyncio.Task[None] | None = None
-        self._compiles: CompileCounter | None = None
+        self._warmup: Warmup | None = None
 
     async def start(self) -> None:
         """Validate the default config, bind, warm the tick path, then mark health SERVING.
@@ -462,6 +462,7 @@ class Server:
         ``serving`` is logged once health says SERVING. A warm-up that fails raises
         RuntimeError: a server that cannot tick does not report SERVING.
         """
+        self._warmup = await asyncio.to_thread(Warmup)  # before anything touches a kernel
         cfg = None
         if self.config is not None:
             cfg = await asyncio.to_thread(load_session_config, path=self.config)
@@ -494,19 +495,18 @@ class Server:
 
     async def _warm(self, cfg: SessionConfig | None) -> None:
         """Warm the tick path off the event loop (health answers NOT_SERVING meanwhile)."""
+        assert self._warmup is not None  # made at the top of start()
         try:
-            report, self._compiles = await asyncio.to_thread(warm_tick_path, cfg)
+            report = await asyncio.to_thread(self._warmup.run, cfg)
         except Exception as exc:
             raise RuntimeError(f"warming the tick path failed: {exc!r}") from exc
         self.log.info("tick_path_warm", **report.as_log())
-        if self._compiles is not None:
-            log = self.log
+        log = self.log
 
-            def late(name: str) -> None:  # a kernel compiled on the tick path: worth knowing
-                log.warning(f"late_compile:{name}", "late_compile", kernel=name)
+        def late(name: str) -> None:  # a kernel compiled on the tick path: worth knowing
+            log.warning(f"late_compile:{name}", "late_compile", kernel=name)
 
-            self._compiles.on_late = late
-            self._compiles.mark_ready()
+        self._warmup.serving(late)
 
     async def _sweep_forever(self) -> None:
         while True:
@@ -526,6 +526,6 @@ class Server:
         if self._grpc is not None:
             await self._grpc.stop(grace)
         self.metrics.stop()
-        if self._compiles is not None:
-            self._compiles.close()
+        if self._warmup is not None:
+            self._warmup.close()
         self.log.info("stopped")

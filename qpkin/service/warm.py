@@ -15,10 +15,14 @@ does all of it before the server marks its health SERVING:
    :func:`convert.parse_control`, :meth:`Session.tick` (first tick: hold; then controller steps)
    and :func:`convert.control_reply`, with no client and no network.
 
-While it runs, numba compilations are counted (:class:`CompileCounter`): ``compiled == 0`` in the
-report means every kernel came from the on-disk cache, i.e. the shipped cache is valid for this
-interpreter, numba version, source and CPU. After SERVING the counter stays installed
-(:meth:`CompileCounter.late`) so a kernel compiled on the tick path later is logged.
+4. once warm, a full garbage collection and ``gc.freeze()`` (:meth:`Warmup.serving`): the
+   collector never again traverses the objects of the start-up, whose full collection would
+   otherwise stall a session for 0.2–0.4 s.
+
+From the start, numba compilations are counted (:class:`CompileCounter`): ``compiled == 0`` in
+the report means every kernel came from the on-disk cache, i.e. the shipped cache is valid for
+this interpreter, numba version, source and CPU. After SERVING the counter stays installed, so a
+kernel compiled on the tick path later is reported (the server logs ``late_compile``).
 
 ``python -m qpkin.service.warm [CONFIG]`` runs the same warm-up once and prints the report (the
 Docker image builds its numba cache with it).
@@ -26,6 +30,7 @@ Docker image builds its numba cache with it).
 
 from __future__ import annotations
 
+import gc
 import os
 import shutil
 import sys
@@ -181,30 +186,67 @@ def dry_session(cfg: SessionConfig, ticks: int = DRY_TICKS) -> str:
     return status
 
 
-def warm_tick_path(
-    cfg: SessionConfig | None, counter: CompileCounter | None = None
-) -> tuple[WarmReport, CompileCounter | None]:
-    """Seed the numba cache, warm the kernels, run a dry session of ``cfg`` (module docstring).
+class Warmup:
+    """The warm-up of one server process, begun before anything touches a kernel.
 
-    ``counter``: an installed :class:`CompileCounter` to use (None: one is installed here when
-    the kernels run under numba). Returns the report and the counter (still listening, so a
-    server can report later compilations; call ``close`` to stop it). Raises what the kernels or
-    the config raise: a server that cannot tick must not report SERVING.
+    Creating it seeds the numba cache and, when the kernels run under numba, installs the
+    :class:`CompileCounter` (so compilations caused by validating the config count too);
+    :meth:`run` warms the kernels and runs the dry session; :meth:`serving` freezes the heap and
+    turns later compilations into ``on_late`` calls; :meth:`close` stops listening.
     """
-    from .. import kernels
 
-    t0 = time.perf_counter()
-    seeded = seed_numba_cache()
-    jit = kernels.compiled()  # creates the dispatchers (imports numba); compiles nothing
-    if counter is None and jit:
-        counter = CompileCounter()
-    kernels.warmup()
-    status, ticks = "", 0
-    if cfg is not None:
-        status, ticks = dry_session(cfg), DRY_TICKS
-    names = tuple(counter.names) if counter is not None else ()
-    report = WarmReport(time.perf_counter() - t0, seeded, jit, len(names), names, ticks, status)
-    return report, counter
+    def __init__(self) -> None:
+        from .. import kernels
+
+        self._t0 = time.perf_counter()
+        self.seeded = seed_numba_cache()
+        self.jit = kernels.compiled()  # creates the dispatchers (imports numba); compiles nothing
+        self.counter = CompileCounter() if self.jit else None
+
+    def run(self, cfg: SessionConfig | None) -> WarmReport:
+        """Warm the kernels and run a dry session of ``cfg`` (None: the kernels only).
+
+        Raises what the kernels or the config raise: a server that cannot tick must not report
+        SERVING.
+        """
+        from .. import kernels
+
+        kernels.warmup()
+        status, ticks = "", 0
+        if cfg is not None:
+            status, ticks = dry_session(cfg), DRY_TICKS
+        names = tuple(self.counter.names) if self.counter is not None else ()
+        seconds = time.perf_counter() - self._t0
+        return WarmReport(seconds, self.seeded, self.jit, len(names), names, ticks, status)
+
+    def serving(self, on_late: Callable[[str], None] | None = None) -> None:
+        """The server is about to report SERVING: collect, then freeze the heap, and report
+        compilations from now on through ``on_late(kernel_name)``.
+
+        ``gc.freeze()`` moves every object alive now (the imported libraries, the warm kernels:
+        ≈180 000 objects) into the permanent generation, so the collector never traverses them
+        again: a full collection of that heap takes 0.2–0.4 s on a 2-core machine, and one
+        during a session would stall its ticks past ``state_timeout_s``.
+        """
+        gc.collect()
+        gc.freeze()
+        if self.counter is not None:
+            self.counter.on_late = on_late
+            self.counter.mark_ready()
+
+    def close(self) -> None:
+        """Stop counting compilations."""
+        if self.counter is not None:
+            self.counter.close()
+
+
+def warm_tick_path(cfg: SessionConfig | None) -> WarmReport:
+    """Seed, warm and dry-run in one call (:class:`Warmup`), then stop counting; the report."""
+    warmup = Warmup()
+    try:
+        return warmup.run(cfg)
+    finally:
+        warmup.close()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,10 +255,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     cfg = load_session_config(path=args[0]) if args else None
-    report, counter = warm_tick_path(cfg)
-    if counter is not None:
-        counter.close()
-    print(json.dumps(report.as_log()))
+    print(json.dumps(warm_tick_path(cfg).as_log()))
     return 0
 
 

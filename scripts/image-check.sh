@@ -136,7 +136,7 @@ if [ -n "$runtime" ]; then
   alive() { [ "$("$engine" inspect "$cid" --format '{{.State.Running}}')" = true ]; }
   server_log() { "$engine" logs "$cid" 2>&1; }
   probe_addr=127.0.0.1:50051; hc_extra=()
-  stop_server() { "$engine" stop -t 15 "$cid" >/dev/null; "$engine" inspect "$cid" --format '{{.State.ExitCode}}'; }
+  stop_server() { "$engine" stop -t 15 "$cid" >/dev/null; rc=$("$engine" inspect "$cid" --format '{{.State.ExitCode}}'); }
 else
   [ "$(id -u)" = 0 ] || fail "the chroot path needs root"
   mnt=$(podman image mount "$tag")
@@ -165,7 +165,7 @@ else
   alive() { kill -0 "$srv" 2>/dev/null; }
   server_log() { cat "$logs/serve.log"; }
   probe_addr=127.0.0.1:$port; hc_extra=(--port "$port")
-  stop_server() { kill -TERM "$srv"; local rc=0; wait "$srv" || rc=$?; srv=""; echo "$rc"; }
+  stop_server() { kill -TERM "$srv"; rc=0; wait "$srv" || rc=$?; srv=""; }
 fi
 step "running the image read-only with a tmpfs on /tmp ($([ -n "$runtime" ] && echo "$engine run --read-only --tmpfs /tmp" || echo "chroot into a read-only bind mount; a write to /opt/qpkin failed as it must"))"
 
@@ -176,9 +176,11 @@ for _ in $(seq 300); do
   sleep 0.2
 done
 [ -n "$up" ] || { server_log | tail -20; fail "the HEALTHCHECK never passed"; }
-step "SERVING through the image's HEALTHCHECK $(python3 -c "import time; print(f'{time.time() - $t_start:.2f}')") s after the CMD started, as user $user"
+t_up=$(date +%s.%N)
 warm=$(server_log | grep '"event": "tick_path_warm"' | tail -1)
 [ -n "$warm" ] || fail "no tick_path_warm event in the server's log"
+serving_ts=$(server_log | grep '"event": "serving"' | tail -1 | jq -r '.ts')
+step "SERVING through the image's HEALTHCHECK $(python3 -c "print(f'{$t_up - $t_start:.2f}')") s after the CMD started, as user $user (the server logged serving after $(python3 -c "print(f'{$serving_ts - $t_start:.2f}')") s)"
 step "warm-up: $(jq -c '{seconds, seeded_files, jit, compiled, dry_status}' <<<"$warm")"
 [ "$(jq -r '.jit' <<<"$warm")" = true ] || fail "the kernels do not run compiled by numba"
 [ "$(jq -r '.compiled' <<<"$warm")" = 0 ] \
@@ -194,7 +196,7 @@ late=$(server_log | grep -c '"event": "late_compile"' || true)
 step "where the bytes go (/opt/qpkin, MB):"
 in_image python - /opt/qpkin < scripts/image_sizes.py | sed 's/^/  /'
 
-rc=$(stop_server)
+stop_server  # sets rc
 step "SIGTERM: exit code $rc"
 [ "$rc" = 0 ] || { server_log | tail -20; fail "the server did not exit 0 on SIGTERM"; }
 step "OK"

@@ -93,10 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m qpkin.service.probe", description=__doc__.split("\n")[0])
     parser.add_argument("--address", default="127.0.0.1:50051", help="host:port of the server")
     parser.add_argument("--ticks", type=int, default=600, help="Control messages to send")
+    parser.add_argument("--robot", default="panda", help="builtin robot of the server's config")
     parser.add_argument("--task", default="tcp", help="frame task to move")
     parser.add_argument("--frame", default="tcp", help="its frame (for the starting pose)")
     args = parser.parse_args(argv)
-    result = probe(args.address, args.ticks, args.task, args.frame)
+    result = probe(args.address, args.ticks, args.robot, args.task, args.frame)
     print(json.dumps({**asdict(result), "max_gap_s": round(result.max_gap_s, 4), "passed": result.passed}))
     return 0 if result.passed else 1
 

@@ -48,25 +48,35 @@ class ProbeResult:
 
 
 def probe(
-    address: str, ticks: int = 600, task: str = "tcp", frame: str = "tcp", amplitude: float = 0.03
+    address: str,
+    ticks: int = 600,
+    robot: str = "panda",
+    task: str = "tcp",
+    frame: str = "tcp",
+    amplitude: float = 0.03,
 ) -> ProbeResult:
     """Run one probe session against ``address`` (``host:port``); see the module docstring.
 
-    The session's robot must be a builtin model (``qpkin robots``) with frame ``frame``, and its
-    config a frame task called ``task``.
+    The server's default config must drive the builtin ``robot`` (``qpkin robots``) and have a
+    frame task called ``task`` on frame ``frame`` (the packaged panda_circle does). The model is
+    loaded before the session opens, so the stream starts at once (no lease expiry meanwhile).
+    Raises :class:`qpkin.InvalidInput` (field ``robot``) when the session's robot differs.
     """
     from ..client import Client
+    from ..errors import InvalidInput
     from ..robot import Robot
 
+    model = Robot.builtin(robot)
+    q = model.q_home.copy()
+    T0 = model.fk(q, frame)
     statuses: dict[str, int] = {}
     max_gap = 0.0
     gaps: list[tuple[int, float]] = []
     bad: list[tuple[int, str]] = []
     with Client(address, name="qpkin-probe") as client:
         info = client.info
-        robot = Robot.builtin(info.robot)
-        q = robot.q_home.copy()
-        T0 = robot.fk(q, frame)
+        if info.robot != model.name:
+            raise InvalidInput("robot", f"the session drives {info.robot!r}, not {model.name!r}")
         previous: float | None = None
         for k in range(ticks):
             T = T0.copy()
@@ -97,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", default="tcp", help="frame task to move")
     parser.add_argument("--frame", default="tcp", help="its frame (for the starting pose)")
     args = parser.parse_args(argv)
-    result = probe(args.address, args.ticks, args.robot, args.task, args.frame)
+    result = probe(args.address, args.ticks, robot=args.robot, task=args.task, frame=args.frame)
     print(json.dumps({**asdict(result), "max_gap_s": round(result.max_gap_s, 4), "passed": result.passed}))
     return 0 if result.passed else 1
 

@@ -5,10 +5,11 @@
 #   scripts/image-check.sh            # build it and check it (docker/podman, or chroot)
 #
 # Stage 1 installs the service's dependencies and then qpkin into a virtual environment
-# (/opt/qpkin), drops the test suites the wheels ship, and pre-compiles the numba kernels of the
-# served config into /opt/qpkin/numba-cache. Stage 2 is a clean python:3.11-slim with that
-# environment, an unprivileged user and no build tools. Only what serving needs is installed:
-# the `report` extra (matplotlib) and MuJoCo's OpenGL rendering are not (docs/docker.md).
+# (/opt/qpkin), drops the test suites and debug symbols the wheels ship, and pre-compiles the
+# numba kernels of the served config into /opt/qpkin/numba-cache. Stage 2 is a clean
+# python:3.11-slim with that environment, an unprivileged user and no build tools. Only what
+# serving needs is installed: the `report` extra (matplotlib) and MuJoCo's OpenGL rendering are
+# not (docs/docker.md).
 #
 # The root filesystem can be read-only: the server writes nothing but the numba cache, which it
 # copies at start from the read-only seed in the image into $NUMBA_CACHE_DIR on the /tmp tmpfs.

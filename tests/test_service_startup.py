@@ -134,15 +134,18 @@ def test_a_read_only_seed_cache_gives_a_warm_up_without_compiling(
 ) -> None:
     seed, _, _ = cold_start
     os.chmod(seed, 0o555)  # read-only, as in the image (root ignores it; the copy is what counts)
-    cache = tmp_path / "numba"
-    env = {"NUMBA_CACHE_DIR": str(cache), SEED_ENV: str(seed)}
-    with ServerProcess(command=qpkin_serve(), env=env) as srv:
-        [warm] = srv.events("tick_path_warm")
-        files = sum(1 for p in seed.rglob("*") if p.is_file())
-        assert warm["seeded_files"] == files > 0
-        assert warm["jit"] and warm["compiled"] == 0, warm
-        check_first_session(srv)
-        assert srv.terminate() == 0
+    try:
+        cache = tmp_path / "numba"
+        env = {"NUMBA_CACHE_DIR": str(cache), SEED_ENV: str(seed)}
+        with ServerProcess(command=qpkin_serve(), env=env) as srv:
+            [warm] = srv.events("tick_path_warm")
+            files = sum(1 for p in seed.rglob("*") if p.is_file())
+            assert warm["seeded_files"] == files > 0
+            assert warm["jit"] and warm["compiled"] == 0, warm
+            check_first_session(srv)
+            assert srv.terminate() == 0
+    finally:
+        os.chmod(seed, 0o755)
 
 
 def test_seed_copies_only_missing_files_and_keeps_times(tmp_path: Path) -> None:

@@ -5,7 +5,10 @@
 - :mod:`.server`: the grpc.aio server, health, reflection, shutdown;
 - :mod:`.metrics`, :mod:`.logs`: Prometheus metrics, structured rate-limited logs;
 - :mod:`.commands`: ``serve`` and ``health``;
-- :mod:`.configs`: the hook to ``qpkin.config``.
+- :mod:`.configs`: the hook to ``qpkin.config``;
+- :mod:`.warm`: the start-up warm-up that health waits for (numba cache seed, kernels, a dry
+  session, a frozen heap);
+- :mod:`.probe`: a checking session against a running server (``python -m qpkin.service.probe``).
 
 The client is :class:`qpkin.client.Client`. See docs/service.md.
 """

@@ -1,11 +1,13 @@
 """Warming the tick path before a server reports SERVING.
 
-A fresh process pays for three things on its first ticks: numba loads (or compiles) each kernel
-on its first call, the controller's first solves set up the solver, and the service's own
-conversions run for the first time. On a 2-core machine that is 0.5–2 s with a warm numba cache
-(≈10 s with a cold one), far beyond a session's ``state_timeout_s`` (0.1 s by default), so a
-session opened right after start would trip its watchdog (STALE_STATE). :func:`warm_tick_path`
-does all of it before the server marks its health SERVING:
+A fresh process pays for several things on its first ticks: numba loads (or compiles) each
+kernel on its first call, the controller's first solves set up the solver, the service's own
+conversions run for the first time, and the first full garbage collection traverses everything
+the start-up imported. On a 2-core machine that is 0.5–2 s with a warm numba cache (≈10 s with a
+cold one), far beyond a session's ``state_timeout_s`` (0.1 s by default), so a session opened
+right after start would trip its watchdog (STALE_STATE). :class:`Warmup`, created before anything
+touches a kernel, does all of it before the server marks its health SERVING
+(:func:`warm_tick_path` runs steps 1–3 in one call):
 
 1. :func:`seed_numba_cache`: copy a pre-compiled numba cache shipped read-only in an image
    (``$QPKIN_NUMBA_CACHE_SEED``) into the writable ``$NUMBA_CACHE_DIR`` (a tmpfs under
@@ -13,8 +15,7 @@ does all of it before the server marks its health SERVING:
 2. the kernels' own warm-up (every kernel for the tick's argument types);
 3. a dry session of the served config through the service's own path: a ControlRequest parsed by
    :func:`convert.parse_control`, :meth:`Session.tick` (first tick: hold; then controller steps)
-   and :func:`convert.control_reply`, with no client and no network.
-
+   and :func:`convert.control_reply`, with no client and no network;
 4. once warm, a full garbage collection and ``gc.freeze()`` (:meth:`Warmup.serving`): the
    collector never again traverses the objects of the start-up, whose full collection would
    otherwise stall a session for 0.2–0.4 s.
@@ -51,12 +52,13 @@ DRY_TICKS = 4
 
 @dataclass(frozen=True)
 class WarmReport:
-    """What :func:`warm_tick_path` did.
+    """What a :class:`Warmup` did.
 
-    ``seconds``: wall time of the whole warm-up (s). ``seeded_files``: cache files copied from the
-    seed. ``jit``: the kernels run compiled by numba. ``compiled``: numba compilations during the
-    warm-up (0: all kernels loaded from the cache). ``compiled_kernels``: their names.
-    ``dry_ticks``: control messages of the dry session, ``dry_status``: its last status.
+    ``seconds``: wall time from the seed copy to the end of the dry session (s).
+    ``seeded_files``: cache files copied from the seed. ``jit``: the kernels run compiled by
+    numba. ``compiled``: qpkin kernels numba compiled (0: all loaded from the cache), counted
+    from the Warmup's creation. ``compiled_kernels``: their names. ``dry_ticks``: control
+    messages of the dry session, ``dry_status``: its last status.
     """
 
     seconds: float

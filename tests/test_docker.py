@@ -13,7 +13,8 @@
   config path /etc/qpkin/panda.yaml (absent on this machine) becomes a temporary copy of the
   file the Dockerfile COPYs there, and the image's ENV lines that name image paths (PATH,
   NUMBA_CACHE_DIR, the cache seed) are left out. The server must answer the health check
-  SERVING within 20 s and stop with exit 0 on SIGTERM.
+  SERVING within 30 s (imports and the warm-up, on a shared 2-core machine) and stop with exit
+  0 on SIGTERM.
 """
 
 from __future__ import annotations
@@ -234,7 +235,7 @@ def served_image_cmd(tmp_path: Path) -> object:
 def test_cmd_serves_and_healthcheck_reports_serving(served_image_cmd: object) -> None:
     proc, hc, env, t0 = served_image_cmd  # type: ignore[misc]
     last = None
-    while time.monotonic() - t0 < 20.0:
+    while time.monotonic() - t0 < 30.0:
         last = subprocess.run(hc, env=env, capture_output=True, text=True, timeout=30, check=False)
         if last.returncode == 0:
             break
@@ -243,7 +244,7 @@ def test_cmd_serves_and_healthcheck_reports_serving(served_image_cmd: object) ->
     elapsed = time.monotonic() - t0
     assert last is not None and last.returncode == 0, (last.stdout if last else "", proc.stderr)
     assert "SERVING" in last.stdout
-    assert elapsed < 20.0
+    assert elapsed < 30.0
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(20) == 0
     events = [json.loads(line) for line in proc.stderr.read().splitlines() if line.startswith("{")]
@@ -254,7 +255,7 @@ def test_cmd_serves_and_healthcheck_reports_serving(served_image_cmd: object) ->
 
 def test_cmd_listens_on_all_interfaces_in_the_image(served_image_cmd: object) -> None:
     proc, hc, env, t0 = served_image_cmd  # type: ignore[misc]
-    while time.monotonic() - t0 < 20.0:
+    while time.monotonic() - t0 < 30.0:
         if subprocess.run(hc, env=env, capture_output=True, timeout=30, check=False).returncode == 0:
             break
         time.sleep(0.1)

@@ -31,7 +31,8 @@ import grpc
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from qpkin.service.probe import probe
+from qpkin.errors import InvalidInput
+from qpkin.service.probe import ProbeResult, probe
 from qpkin.service.process import ServerProcess
 from qpkin.service.warm import SEED_ENV, seed_numba_cache
 
@@ -222,4 +223,21 @@ def test_serving_event_payload_is_json_with_the_bound_ports() -> None:
         assert listening["port"] == serving["port"] == srv.port > 0
         assert listening["ts"] <= srv.events("tick_path_warm")[0]["ts"] <= serving["ts"]
         json.dumps(srv.logs)
+        with pytest.raises(InvalidInput, match="robot"):  # the served config drives a panda
+            probe(srv.address, 10, robot="ur5e")
         assert srv.terminate() == 0
+
+
+@pytest.mark.parametrize(
+    ("statuses", "gap", "passed"),
+    [
+        ({"OK": 9, "CONSTRAINED": 1}, 0.05, True),
+        ({"OK": 10}, 0.1, False),  # a gap of state_timeout_s is already stale
+        ({"OK": 9, "STALE_STATE": 1}, 0.01, False),
+        ({"OK": 9, "FALLBACK": 1}, 0.01, False),
+    ],
+)
+def test_probe_passes_only_on_ok_or_constrained_below_the_timeout(
+    statuses: dict[str, int], gap: float, passed: bool
+) -> None:
+    assert ProbeResult(statuses, 10, gap, 0.1).passed is passed

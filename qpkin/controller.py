@@ -25,7 +25,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -39,9 +38,7 @@ from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
 from .solvers import Solver, make
 from .status import Status
-from .tasks import Task
-from .tasks.frame import FrameTask, OrientationTask, PositionTask
-from .tasks.relative import RelativeFrameTask
+from .tasks import PoseReferenced, Task
 from .validation import positive
 
 IntegrateFrom = Literal["measured", "reference"]
@@ -49,7 +46,6 @@ IntegrateFrom = Literal["measured", "reference"]
 FALLBACK_DAMPING = 1e-3
 #: Largest constraint violation of a backend's answer that still counts as solved (as solve_levels).
 RESIDUAL_TOL = 1e-6
-_CARTESIAN = (FrameTask, PositionTask, OrientationTask, RelativeFrameTask)
 _new_command = object.__new__
 
 
@@ -83,8 +79,9 @@ class Controller:
         solver: a backend name (``qpkin.solvers.available()``) or a Solver instance factory name.
         damping: λ ≥ 0 added to every level's Hessian (rad/s regulariser weight).
         integrate_from: ``"measured"`` or ``"reference"`` (module docstring).
-        singular_threshold: smallest singular value of a top-level Cartesian task Jacobian
-            below which the status is NEAR_SINGULAR (0 disables the check).
+        singular_threshold: smallest singular value of a top-level Cartesian task Jacobian (a
+            :class:`~qpkin.tasks.PoseReferenced` task) below which the status is NEAR_SINGULAR
+            (0 disables the check).
         shortcut: take a level's unconstrained minimiser when it is feasible (exact: it is then
             the QP optimum) and call the backend only otherwise. ``False`` calls the backend on
             every level of every tick.
@@ -127,7 +124,7 @@ class Controller:
         self._solvers: list[Solver] = [make(solver) for _ in range(n_levels)]
         top = min(t.priority for t in tasks)
         self._top_cartesian_names = frozenset(
-            t.name for t in tasks if isinstance(t, _CARTESIAN) and t.priority == top
+            t.name for t in tasks if isinstance(t, PoseReferenced) and t.priority == top
         )
         self.qdot_prev = np.zeros(robot.n)
         self.q_ref: Array | None = None
@@ -227,13 +224,6 @@ class Controller:
             for j in self._box_order.tolist()
         )  # fmt: skip
         return Bounds(self._lb.copy(), self._ub.copy(), self._G, self._h, boxes, ())
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> Controller:
-        """Build a controller from a YAML task-stack file (schema: ``qpkin schema``)."""
-        from .config import load
-
-        return load(path).build_controller()
 
     # ------------------------------------------------------------------ targets
     def set_target(self, task_name: str, **target: Any) -> None:

@@ -45,8 +45,8 @@ from .status import Status
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
 
-#: Task kinds whose error is reported (the others are objectives without a target).
-TRACKED_KINDS = ("frame", "relative_frame", "position", "orientation", "posture")
+#: Display unit and scale of each SI unit a task's error part declares.
+DISPLAY_UNITS = {"m": ("mm", 1e3), "rad": ("mrad", 1e3)}
 
 
 @dataclass(frozen=True)
@@ -149,26 +149,17 @@ class RunResult:
 
 
 def error_channels(ctrl: Controller, cfg: QpkinConfig) -> tuple[ErrorChannel, ...]:
-    """The reported errors of every tracked task, over its controlled axes."""
+    """The reported errors of every task, over its controlled axes: one channel per part its
+    class declares (``Task.error_parts``; objectives declare none)."""
     out: list[ErrorChannel] = []
-    kinds = {t.name: t.kind for t in cfg.tasks}
     for name, task in ctrl.tasks.items():
-        kind = kinds[name]
-        if kind not in TRACKED_KINDS:
-            continue
         mask = [bool(x) for x in task.mask]
-        if kind in ("frame", "relative_frame"):
-            groups = [("position", "mm", 1e3, range(0, 3)), ("orientation", "mrad", 1e3, range(3, 6))]
-        elif kind == "position":
-            groups = [("position", "mm", 1e3, range(0, 3))]
-        elif kind == "orientation":
-            groups = [("orientation", "mrad", 1e3, range(0, 3))]
-        else:
-            groups = [("joint", "mrad", 1e3, range(0, task.dim))]
-        for quantity, unit, scale, rng in groups:
+        for part in task.error_parts:
+            unit, scale = DISPLAY_UNITS.get(part.unit, (part.unit, 1.0))
+            rng = range(task.dim)[part.start : part.stop]
             rows = tuple(i for i in rng if mask[i])
             if rows:
-                out.append(ErrorChannel(name, quantity, unit, rows, scale))
+                out.append(ErrorChannel(name, part.quantity, unit, rows, scale))
     return tuple(out)
 
 

@@ -116,10 +116,11 @@ def test_packaged_config_is_commented_as_a_tutorial(name: str) -> None:
     assert "qpkin run" in text
 
 
-def test_controller_from_yaml_is_load_then_build() -> None:
-    ctrl = qpkin.Controller.from_yaml(qc.packaged("panda_circle"))
+def test_load_then_build_is_the_one_way_from_yaml_to_a_controller() -> None:
+    ctrl = qc.load(qc.packaged("panda_circle")).build_controller()
     assert set(ctrl.tasks) == {"tcp", "posture"}
     assert ctrl.dt == 0.002
+    assert not hasattr(qpkin.Controller, "from_yaml")
 
 
 def test_default_config_is_the_one_the_issue_describes() -> None:

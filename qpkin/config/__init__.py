@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from .kinds import config_model
 from .models import QpkinConfig
 from .validate import validate_text
 
@@ -25,6 +26,7 @@ __all__ = [
     "PACKAGED",
     "QpkinConfig",
     "config_hash",
+    "config_model",
     "json_schema",
     "load",
     "loads",
@@ -80,8 +82,9 @@ def load(path: str | Path) -> QpkinConfig:
 
 
 def json_schema() -> dict[str, Any]:
-    """The JSON Schema of a configuration file, generated from the pydantic models."""
-    schema = QpkinConfig.model_json_schema()
+    """The JSON Schema of a configuration file, generated from the pydantic models of the kinds
+    registered now (:func:`config_model`)."""
+    schema = config_model().model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "qpkin task stack"
     return schema

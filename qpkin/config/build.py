@@ -17,26 +17,11 @@ from scipy.spatial.transform import Rotation
 from .. import se3
 from ..controller import Controller
 from ..errors import InvalidInput
-from ..limits import (
-    FrameSpeedLimit,
-    JointAccelerationLimit,
-    JointPositionLimit,
-    JointVelocityLimit,
-    Limit,
-)
+from ..limits import JointPositionLimit, Limit
 from ..robot import HOME_MARGIN, Robot, builtin_model_path
-from ..tasks import (
-    DampingTask,
-    FrameTask,
-    JointLimitCenteringTask,
-    ManipulabilityTask,
-    OrientationTask,
-    PositionTask,
-    PostureTask,
-    RelativeFrameTask,
-    Task,
-)
+from ..tasks import JointReferenced, PoseReferenced, Task
 from ..trajectory import Circle, FigureEight, Hold, MinJerk, Trajectory, Waypoints
+from . import kinds
 from . import models as m
 from .references import JointSine, MinJerkSequence, Reference
 
@@ -60,7 +45,7 @@ def package_dirs(cfg: m.QpkinConfig) -> tuple[str, ...]:
 
 def home_margin(cfg: m.QpkinConfig) -> float:
     """How far (rad, m) the default home sits off each limit: the joint_position margin, ≥ 0.05."""
-    margins = [lim.margin for lim in cfg.limits if isinstance(lim, m.JointPositionLimitSpec)]
+    margins = [lim.margin for lim in cfg.limits if issubclass(kinds.limit_class(lim), JointPositionLimit)]
     return max([HOME_MARGIN, *margins])
 
 
@@ -117,90 +102,36 @@ def rotation_of(spec: m._Rotation, default: Array) -> Array:
     return np.array(default, dtype=np.float64)
 
 
-def task_axes(spec: Any, robot: Robot) -> tuple[str, ...]:
-    """The axis names of a task spec (before masking)."""
-    if isinstance(spec, (m.FrameTaskSpec, m.RelativeFrameTaskSpec)):
-        return m.AXIS_NAMES_POSE
-    if isinstance(spec, m.PositionTaskSpec):
-        return m.AXIS_NAMES_POSE[:3]
-    if isinstance(spec, m.OrientationTaskSpec):
-        return m.AXIS_NAMES_POSE[3:]
-    joints = getattr(spec, "joints", None)
-    return tuple(joints) if joints is not None else robot.joint_names
-
-
-def mask_bools(spec: Any, robot: Robot) -> list[bool] | None:
-    """The task mask as booleans per axis (axis names converted), or None for every axis."""
-    mask = spec.mask
-    if mask is None:
-        return None
-    if all(isinstance(x, bool) for x in mask):
-        return [bool(x) for x in mask]
-    axes = task_axes(spec, robot)
-    return [a in mask for a in axes]
-
-
-def build_task(spec: Any, robot: Robot) -> Task:
-    """One task object from its spec."""
-    kw: dict[str, Any] = {
-        "gain": spec.gain,
-        "weight": spec.weight,
-        "priority": spec.priority,
-        "mask": mask_bools(spec, robot),
-    }
-    if isinstance(spec, m.FrameTaskSpec):
-        return FrameTask(spec.name, frame=spec.frame, error=spec.error, twist_frame=spec.twist_frame, **kw)
-    if isinstance(spec, m.PositionTaskSpec):
-        return PositionTask(spec.name, frame=spec.frame, **kw)
-    if isinstance(spec, m.OrientationTaskSpec):
-        return OrientationTask(spec.name, frame=spec.frame, **kw)
-    if isinstance(spec, m.PostureTaskSpec):
-        return PostureTask(spec.name, joints=spec.joints, **kw)
-    if isinstance(spec, m.RelativeFrameTaskSpec):
-        return RelativeFrameTask(spec.name, frame=spec.frame, root=spec.root, **kw)
-    if isinstance(spec, m.JointLimitCenteringTaskSpec):
-        return JointLimitCenteringTask(spec.name, joints=spec.joints, **kw)
-    if isinstance(spec, m.ManipulabilityTaskSpec):
-        return ManipulabilityTask(spec.name, frame=spec.frame, **kw)
-    if isinstance(spec, m.DampingTaskSpec):
-        return DampingTask(spec.name, joints=spec.joints, **kw)
-    raise TypeError(f"not a task spec: {spec!r}")  # unreachable: the schema is a closed union
+def build_task(spec: Any) -> Task:
+    """One task object from its spec: the registered class called with the spec's fields."""
+    return kinds.task_class(spec)(**kinds.params(spec))
 
 
 def build_limit(spec: Any) -> Limit:
-    """One limit object from its spec."""
-    if isinstance(spec, m.JointPositionLimitSpec):
-        return JointPositionLimit(margin=spec.margin, gain=spec.gain)
-    if isinstance(spec, m.JointVelocityLimitSpec):
-        return JointVelocityLimit(spec.v_max)
-    if isinstance(spec, m.JointAccelerationLimitSpec):
-        return JointAccelerationLimit(spec.a_max)
-    if isinstance(spec, m.FrameSpeedLimitSpec):
-        return FrameSpeedLimit(spec.frame, spec.v_max)
-    raise TypeError(f"not a limit spec: {spec!r}")  # unreachable
+    """One limit object from its spec: the registered class called with the spec's fields."""
+    return kinds.limit_class(spec)(**kinds.params(spec))
 
 
-def _frame_pose(robot: Robot, q: Array, frame: str) -> Array:
-    return robot.fk(q, frame)
+def initial_target(spec: Any, task: Task, robot: Robot, q0: Array) -> dict[str, Any] | None:
+    """The ``set_target`` keys of a task's configured initial target (None if it has none).
 
-
-def task_frame_pose(spec: Any, robot: Robot, q: Array) -> Array:
-    """The pose a Cartesian task reads at q: T_wf, or T_rf for a relative_frame task."""
-    T = _frame_pose(robot, q, spec.frame)
-    if isinstance(spec, m.RelativeFrameTaskSpec):
-        return se3.inv(_frame_pose(robot, q, spec.root)) @ T
-    return T
-
-
-def initial_target(spec: Any, robot: Robot, q0: Array) -> dict[str, Any] | None:
-    """The ``set_target`` keys of a task's configured initial target (None if it has none)."""
+    ``task`` is bound to ``robot``; a part of a pose target that is left out is taken from the
+    task's pose at q0 (:meth:`~qpkin.tasks.PoseReferenced.reference_pose`), posture joints
+    left out of a mapping from q0.
+    """
     tgt = getattr(spec, "target", None)
     if tgt is None:
         return None
     out: dict[str, Any] = {}
     if isinstance(tgt, m.PoseTarget):
-        T0 = task_frame_pose(spec, robot, q0)
         if tgt.position is not None or tgt.quaternion is not None or tgt.rpy is not None:
+            if isinstance(task, PoseReferenced):
+                robot.update(q0)
+                T0 = task.reference_pose(robot)
+            elif tgt.position is None or (tgt.quaternion is None and tgt.rpy is None):
+                raise InvalidInput(f"{spec.name}.target", "give both position and a rotation")
+            else:
+                T0 = np.eye(4)
             p = np.asarray(tgt.position) if tgt.position is not None else T0[:3, 3]
             out["pose"] = se3.make_pose(rotation_of(tgt, T0[:3, :3]), p)
         if tgt.twist is not None:
@@ -216,12 +147,16 @@ def initial_target(spec: Any, robot: Robot, q0: Array) -> dict[str, Any] | None:
         if tgt.angular_velocity is not None:
             out["angular_velocity"] = np.asarray(tgt.angular_velocity, dtype=np.float64)
     elif isinstance(tgt, m.PostureTarget):
-        names = task_axes(spec, robot)
+        names = task.axes
         idx = [robot.joint_names.index(j) for j in names]
         if tgt.q is not None:
             out["q"] = joint_vector(tgt.q, names, q0[idx], f"{spec.name}.q")
         if tgt.qdot is not None:
             out["qdot"] = joint_vector(tgt.qdot, names, np.zeros(len(names)), f"{spec.name}.qdot")
+    else:  # the generic "values" wire kind: each key a number or a list of numbers
+        for key, v in tgt.model_dump().items():
+            if v is not None:
+                out[key] = float(v) if isinstance(v, float) else np.asarray(v, dtype=np.float64)
     return out or None
 
 
@@ -231,7 +166,7 @@ def build_controller(cfg: m.QpkinConfig, robot: Robot | None = None) -> Controll
     c = cfg.controller
     ctrl = Controller(
         robot,
-        tasks=[build_task(t, robot) for t in cfg.tasks],
+        tasks=[build_task(t) for t in cfg.tasks],
         limits=[build_limit(lim) for lim in cfg.limits],
         dt=c.dt,
         solver=c.solver,
@@ -241,7 +176,7 @@ def build_controller(cfg: m.QpkinConfig, robot: Robot | None = None) -> Controll
     )
     q0 = initial_q(cfg, robot)
     for spec in cfg.tasks:
-        target = initial_target(spec, robot, q0)
+        target = initial_target(spec, ctrl.task(spec.name), robot, q0)
         if target is not None:
             ctrl.set_target(spec.name, **target)
     return ctrl
@@ -292,13 +227,23 @@ def build_trajectory(spec: Any, start: Array, base_dir: Path) -> Trajectory:
 
 
 def build_reference(cfg: m.QpkinConfig, robot: Robot, q0: Array) -> Reference | None:
-    """The configured trajectory bound to its task, starting from the state q0 (None if none)."""
+    """The configured trajectory bound to its task, starting from the state q0 (None if none).
+
+    A joint trajectory drives a :class:`~qpkin.tasks.JointReferenced` task on the task's
+    joints; a Cartesian one a :class:`~qpkin.tasks.PoseReferenced` task from its pose at q0.
+    """
     spec = cfg.trajectory
     if spec is None:
         return None
-    task = task_spec(cfg, spec.task)
+    tspec = task_spec(cfg, spec.task)
+    task = build_task(tspec)
+    task.bind(robot)
     if isinstance(spec, m.JointSineTrajectorySpec):
-        names = task_axes(task, robot)
+        if not isinstance(task, JointReferenced):
+            raise InvalidInput(
+                "trajectory.kind", f"joint_sine drives a posture task; task {spec.task!r} is {tspec.kind}"
+            )
+        names = task.axes
         idx = [robot.joint_names.index(j) for j in names]
         amp = np.zeros(len(names))
         a = spec.amplitude if isinstance(spec.amplitude, list) else [spec.amplitude] * len(spec.joints)
@@ -310,5 +255,10 @@ def build_reference(cfg: m.QpkinConfig, robot: Robot, q0: Array) -> Reference | 
             amp[list(names).index(j)] = aj
         traj: Trajectory | JointSine = JointSine(q0[idx], amp, spec.period)
     else:
-        traj = build_trajectory(spec, task_frame_pose(task, robot, q0), cfg.base_dir)
-    return Reference(spec.task, task.kind, traj, spec.feedforward)
+        if not isinstance(task, PoseReferenced):
+            raise InvalidInput(
+                "trajectory.kind", f"{spec.kind} drives a Cartesian task; task {spec.task!r} is {tspec.kind}"
+            )
+        robot.update(q0)
+        traj = build_trajectory(spec, task.reference_pose(robot), cfg.base_dir)
+    return Reference(spec.task, tspec.kind, traj, spec.feedforward)

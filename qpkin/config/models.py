@@ -11,6 +11,7 @@ and ``run``; the gRPC service reads ``service``. See docs/yaml.md for a tour.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -27,23 +28,31 @@ from pydantic import (
     model_validator,
 )
 
+from ..controller import Controller
 from ..robot import BUILTINS, DEFAULT_V_MAX
+from ..service.settings import ServiceSettings
 
 if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
 
-    from ..controller import Controller
     from ..robot import Robot
     from .references import Reference
+
+#: The controller's own defaults (the YAML defaults are the constructor's).
+_CTRL = inspect.signature(Controller.__init__).parameters
+_SVC = ServiceSettings()
 
 AXIS_NAMES_POSE = ("x", "y", "z", "rx", "ry", "rz")
 
 
-class _Model(BaseModel):
+class Model(BaseModel):
     """Base of every section: unknown keys are errors, types are strict, no NaN/Inf."""
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, validate_default=False)
+
+
+_Model = Model
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,6 +169,31 @@ JointValues = Annotated[
                 {"type": "object", "additionalProperties": {"type": "number"}, "minProperties": 1},
             ]
         }
+    ),
+]
+
+
+def _values(v: Any) -> float | list[float]:
+    x = _number(v)
+    if x is not None:
+        return x
+    if isinstance(v, list) and v:
+        out = []
+        for i, item in enumerate(v):
+            y = _number(item)
+            if y is None:
+                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
+            out.append(y)
+        return out
+    raise ValueError(f"must be a finite number or a non-empty list of them, got {v!r}")
+
+
+#: A target value of the generic "values" wire kind: a number or a non-empty list of numbers.
+Values = Annotated[
+    float | list[float],
+    PlainValidator(_values),
+    WithJsonSchema(
+        {"anyOf": [{"type": "number"}, {"type": "array", "items": {"type": "number"}, "minItems": 1}]}
     ),
 ]
 
@@ -309,27 +343,29 @@ class RobotSpec(_Model):
 class ControllerSpec(_Model):
     """The control tick."""
 
-    dt: float = Field(default=0.002, gt=0, le=1.0, description="Control period Δt in s (0 < dt ≤ 1).")
+    dt: float = Field(
+        default=_CTRL["dt"].default, gt=0, le=1.0, description="Control period Δt in s (0 < dt ≤ 1)."
+    )
     solver: str = Field(
-        default="daqp",
+        default=_CTRL["solver"].default,
         min_length=1,
         description="QP solver backend: one of `qpkin solvers` (e.g. daqp, proxqp, osqp, "
         "quadprog, qpsolvers:<name>).",
     )
     damping: float = Field(
-        default=1e-6,
+        default=_CTRL["damping"].default,
         ge=0,
         le=1e3,
         description="Regularisation λ (0 to 1e3, dimensionless): every level adds λ‖θ̇‖² "
         "(θ̇ in rad/s) to its cost; 1e-6 keeps redundant levels well posed.",
     )
     integrate_from: Literal["measured", "reference"] = Field(
-        default="measured",
+        default=_CTRL["integrate_from"].default,
         description="measured: q_next = θ_measured + θ̇ Δt (closed loop); reference: "
         "q_next = θ_ref + θ̇ Δt (for robots that take positions only).",
     )
     singular_threshold: float = Field(
-        default=1e-3,
+        default=_CTRL["singular_threshold"].default,
         ge=0,
         description="Smallest singular value (≥ 0; m/rad or 1) of a top-level Cartesian "
         "Jacobian below which the status is near_singular; 0 disables the check.",
@@ -351,7 +387,10 @@ class ControllerSpec(_Model):
 # ---------------------------------------------------------------------------------------------
 
 
-class _TaskSpec(_Model):
+class TaskSpecBase(_Model):
+    """The fields every task kind has; the kind's own come from its class (qpkin.config.kinds)."""
+
+    kind: str = Field(description="The task kind (`qpkin schema` lists them).")
     name: Name = Field(description="Unique task name (used by set_target and in reports).")
     gain: Gain = 1.0
     weight: Weight = 1.0
@@ -369,24 +408,6 @@ class PoseTarget(_Rotation):
     )
 
 
-class FrameTaskSpec(_TaskSpec):
-    """Track the full pose of a frame (6 axes x y z rx ry rz), with feedforward twist."""
-
-    kind: Literal["frame"] = Field(description="frame: a full pose (6 axes).")
-    frame: Name = Field(description="The controlled frame (site or body; `qpkin robots`).")
-    error: Literal["body", "space"] = Field(
-        default="body", description="Where the error lives: body e_b = log(T⁻¹T_d)^∨ or space Ad_T e_b."
-    )
-    twist_frame: Literal["world", "body"] = Field(
-        default="world",
-        description="How a target twist is expressed: world (ṗ_d, ω_d in world coordinates) "
-        "or body (the desired frame's body twist).",
-    )
-    target: PoseTarget | None = Field(
-        default=None, description="Initial target. Default: hold the pose at the first tick."
-    )
-
-
 class PositionTarget(_Model):
     """An initial position target (world coordinates)."""
 
@@ -394,31 +415,11 @@ class PositionTarget(_Model):
     velocity: Vec3 | None = Field(default=None, description="Feedforward velocity in m/s, world.")
 
 
-class PositionTaskSpec(_TaskSpec):
-    """Track the position of a frame's origin (3 axes x y z, world)."""
-
-    kind: Literal["position"] = Field(description="position: the origin of a frame (3 axes).")
-    frame: Name = Field(description="The controlled frame (site or body).")
-    target: PositionTarget | None = Field(
-        default=None, description="Initial target. Default: hold the position at the first tick."
-    )
-
-
 class OrientationTarget(_Rotation):
     """An initial orientation target."""
 
     angular_velocity: Vec3 | None = Field(
         default=None, description="Feedforward angular velocity ω_d in rad/s, world."
-    )
-
-
-class OrientationTaskSpec(_TaskSpec):
-    """Track the orientation of a frame (3 axes rx ry rz, world)."""
-
-    kind: Literal["orientation"] = Field(description="orientation: a frame's rotation (3 axes).")
-    frame: Name = Field(description="The controlled frame (site or body).")
-    target: OrientationTarget | None = Field(
-        default=None, description="Initial target. Default: hold the orientation at the first tick."
     )
 
 
@@ -434,135 +435,6 @@ class PostureTarget(_Model):
         default=None, description="Feedforward joint velocities in rad/s (list or mapping, default 0)."
     )
 
-
-class PostureTaskSpec(_TaskSpec):
-    """Joint-space motion control θ̇ = θ̇_d + K(θ_d − θ) on all joints or a subset."""
-
-    kind: Literal["posture"] = Field(description="posture: joint positions (one axis per joint).")
-    joints: list[Name] | None = Field(
-        default=None, min_length=1, description="The task's joints (default: every controlled joint)."
-    )
-    target: PostureTarget | None = Field(
-        default=None, description="Initial target. Default: hold the posture of the first tick."
-    )
-
-
-class RelativeFrameTaskSpec(_TaskSpec):
-    """Track the pose of ``frame`` expressed in ``root`` (6 axes)."""
-
-    kind: Literal["relative_frame"] = Field(description="relative_frame: pose of frame in root.")
-    frame: Name = Field(description="The controlled frame.")
-    root: Name = Field(description="The frame the pose is expressed in (must differ from frame).")
-    target: PoseTarget | None = Field(
-        default=None,
-        description="Initial target T_rd (twist: relative body twist). Default: hold at the first tick.",
-    )
-
-
-class JointLimitCenteringTaskSpec(_TaskSpec):
-    """Drift joints toward the middle of their ranges (a null-space objective, rad/s = K·e)."""
-
-    kind: Literal["joint_limit_centering"] = Field(
-        description="joint_limit_centering: e = (c − θ)(r̄/r)² per joint."
-    )
-    joints: list[Name] | None = Field(
-        default=None, min_length=1, description="The task's joints (default: every controlled joint)."
-    )
-
-
-class ManipulabilityTaskSpec(_TaskSpec):
-    """Climb Yoshikawa's manipulability √det(J Jᵀ) of a frame (a null-space objective)."""
-
-    kind: Literal["manipulability"] = Field(description="manipulability: e = ∇θ m(θ).")
-    frame: Name = Field(description="The frame whose Jacobian is used.")
-
-
-class DampingTaskSpec(_TaskSpec):
-    """Penalise joint velocity: ½ Σ (w_i θ̇_i)² (no error, the gain is unused)."""
-
-    kind: Literal["damping"] = Field(description="damping: minimise weighted ‖θ̇‖².")
-    joints: list[Name] | None = Field(
-        default=None, min_length=1, description="The damped joints (default: every controlled joint)."
-    )
-
-
-TaskSpec = Annotated[
-    FrameTaskSpec
-    | PositionTaskSpec
-    | OrientationTaskSpec
-    | PostureTaskSpec
-    | RelativeFrameTaskSpec
-    | JointLimitCenteringTaskSpec
-    | ManipulabilityTaskSpec
-    | DampingTaskSpec,
-    Field(discriminator="kind"),
-]
-TASK_KINDS = (
-    "frame",
-    "position",
-    "orientation",
-    "posture",
-    "relative_frame",
-    "joint_limit_centering",
-    "manipulability",
-    "damping",
-)
-#: Task kinds that a Cartesian trajectory can drive.
-CARTESIAN_TASK_KINDS = ("frame", "position", "orientation", "relative_frame")
-
-# ---------------------------------------------------------------------------------------------
-# limits
-# ---------------------------------------------------------------------------------------------
-
-
-class JointPositionLimitSpec(_Model):
-    """Keep θ in its range; slow down inside the margin (velocity damper)."""
-
-    kind: Literal["joint_position"] = Field(description="joint_position: the model's ranges.")
-    margin: float = Field(
-        default=0.0, ge=0, le=3.2, description="Band inside each limit where the damper acts, rad (≥ 0)."
-    )
-    gain: float = Field(
-        default=0.5,
-        gt=0,
-        le=1,
-        description="Velocity-damper gain γ in (0, 1]: θ̇ ≤ γ(θ_max − m − θ)/Δt.",
-    )
-
-
-class JointVelocityLimitSpec(_Model):
-    """|θ̇_i| ≤ θ̇_max,i."""
-
-    kind: Literal["joint_velocity"] = Field(description="joint_velocity: a box on θ̇.")
-    v_max: PerAxisPositive | None = Field(
-        default=None,
-        description="θ̇_max in rad/s (> 0), a scalar or one per joint. Default: the robot's "
-        "limits (robot.velocity_limits, the model, robot.default_v_max).",
-    )
-
-
-class JointAccelerationLimitSpec(_Model):
-    """|θ̇ − θ̇_prev| ≤ θ̈_max Δt."""
-
-    kind: Literal["joint_acceleration"] = Field(description="joint_acceleration: a box on Δθ̇.")
-    a_max: PerAxisPositive = Field(description="θ̈_max in rad/s² (> 0), a scalar or one per joint.")
-
-
-class FrameSpeedLimitSpec(_Model):
-    """‖J_p θ̇‖_∞ ≤ v_max for a frame's origin."""
-
-    kind: Literal["frame_speed"] = Field(description="frame_speed: Cartesian speed of a frame.")
-    frame: Name = Field(description="The limited frame (site or body).")
-    v_max: float = Field(
-        gt=0, le=100, description="Largest |ṗ_x|, |ṗ_y|, |ṗ_z| of the frame origin, m/s (> 0)."
-    )
-
-
-LimitSpec = Annotated[
-    JointPositionLimitSpec | JointVelocityLimitSpec | JointAccelerationLimitSpec | FrameSpeedLimitSpec,
-    Field(discriminator="kind"),
-]
-LIMIT_KINDS = ("joint_position", "joint_velocity", "joint_acceleration", "frame_speed")
 
 # ---------------------------------------------------------------------------------------------
 # trajectory (for qpkin run)
@@ -777,24 +649,32 @@ class ServiceSpec(_Model):
     """Settings of the gRPC service (`qpkin serve`)."""
 
     target_timeout_s: float = Field(
-        default=0.1,
+        default=_SVC.target_timeout_s,
         gt=0,
         le=3600,
         description="A target older than this (s, > 0) makes the tick stale_target.",
     )
     state_timeout_s: float = Field(
-        default=0.1,
+        default=_SVC.state_timeout_s,
         gt=0,
         le=3600,
         description="A measured state older than this (s, > 0) makes the tick stale_state.",
     )
     telemetry_decimation: int = Field(
-        default=10, ge=1, le=100000, description="Publish telemetry every N ticks (N ≥ 1)."
+        default=_SVC.telemetry_decimation,
+        ge=1,
+        le=100000,
+        description="Publish telemetry every N ticks (N ≥ 1).",
     )
 
 
 class QpkinConfig(_Model):
-    """A qpkin task stack: the robot, the controller, its tasks and limits, and a run."""
+    """A qpkin task stack: the robot, the controller, its tasks and limits, and a run.
+
+    ``tasks`` and ``limits`` hold the models of the registered kinds: validate a file with
+    :func:`qpkin.config.kinds.config_model` (what :func:`qpkin.config.load` does), whose
+    ``tasks``/``limits`` are the unions of every registered kind.
+    """
 
     name: str | None = Field(default=None, description="A short name for reports.")
     description: str | None = Field(default=None, description="What this configuration does.")
@@ -802,8 +682,8 @@ class QpkinConfig(_Model):
     controller: ControllerSpec = Field(
         default_factory=ControllerSpec, description="The control tick (dt, solver, ...)."
     )
-    tasks: list[TaskSpec] = Field(min_length=1, description="The task stack (≥ 1 task).")
-    limits: list[LimitSpec] = Field(
+    tasks: list[Any] = Field(min_length=1, description="The task stack (≥ 1 task).")
+    limits: list[Any] = Field(
         default_factory=list, description="Limits on θ̇ (position, velocity, acceleration, ...)."
     )
     trajectory: TrajectorySpec | None = Field(

@@ -1,15 +1,10 @@
 """References that drive one task over time during a run: a trajectory plus the glue to the task.
 
 A :class:`Reference` knows which task it drives and turns ``trajectory.sample(t)`` into that
-task's ``set_target`` keys:
-
-| task kind       | keys sent                                                            |
-|-----------------|----------------------------------------------------------------------|
-| frame           | ``pose``, ``twist`` (world-aligned), ``twist_frame="world"``         |
-| position        | ``position``, ``velocity`` (world)                                   |
-| orientation     | ``rotation``, ``angular_velocity`` (world)                           |
-| relative_frame  | ``pose`` (T_rd), ``twist`` (body twist of the desired relative frame)|
-| posture         | ``q``, ``qdot`` (task joints)                                        |
+task's ``set_target`` keys with the task class's own conversion: a Cartesian sample through
+:meth:`~qpkin.tasks.PoseReferenced.target_from_sample` (e.g. frame: ``pose``, ``twist``,
+``twist_frame="world"``; position: ``position``, ``velocity``), a joint sample through
+:meth:`~qpkin.tasks.JointReferenced.target_from_joints` (posture: ``q``, ``qdot``).
 
 With ``feedforward: false`` the twist/velocity sent is zero, so only the gain K acts.
 
@@ -30,6 +25,8 @@ from numpy.typing import NDArray
 
 from .. import se3
 from ..controller import Controller
+from ..errors import InvalidInput
+from ..tasks import KINDS, JointReferenced, PoseReferenced
 from ..trajectory import MinJerk, Sample, Trajectory
 
 Array = NDArray[np.float64]
@@ -126,7 +123,7 @@ class JointSine:
 
 
 class Reference:
-    """Drives task ``task`` of kind ``task_kind`` with ``trajectory`` (see the module table)."""
+    """Drives task ``task`` of kind ``task_kind`` with ``trajectory`` (see the module docstring)."""
 
     def __init__(
         self,
@@ -139,24 +136,20 @@ class Reference:
         self.task_kind = task_kind
         self.trajectory = trajectory
         self.feedforward = feedforward
+        self._cls = KINDS.get(task_kind)
 
     def targets(self, t: float) -> dict[str, Any]:
         """The ``set_target`` keys for the task at time t (s)."""
         s = self.trajectory.sample(t)
         ff = 1.0 if self.feedforward else 0.0
+        cls = self._cls
         if isinstance(s, JointSample):
-            return {"q": s.q, "qdot": ff * s.qdot}
-        kind = self.task_kind
-        if kind == "frame":
-            return {"pose": s.pose, "twist": ff * s.twist, "twist_frame": "world"}
-        if kind == "position":
-            return {"position": s.pose[:3, 3].copy(), "velocity": ff * s.twist[:3]}
-        if kind == "orientation":
-            return {"rotation": s.pose[:3, :3].copy(), "angular_velocity": ff * s.twist[3:]}
-        # relative_frame: the sample is T_rd with its twist in root coordinates; the task wants
-        # the desired relative frame's body twist (Rᵀ v, Rᵀ ω).
-        R = s.pose[:3, :3]
-        return {"pose": s.pose, "twist": ff * np.concatenate((R.T @ s.twist[:3], R.T @ s.twist[3:]))}
+            if not issubclass(cls, JointReferenced):
+                raise InvalidInput("trajectory.kind", f"a {self.task_kind} task takes no joint trajectory")
+            return cls.target_from_joints(s.q, ff * s.qdot)
+        if not issubclass(cls, PoseReferenced):
+            raise InvalidInput("trajectory.kind", f"a {self.task_kind} task takes no Cartesian trajectory")
+        return cls.target_from_sample(s.pose, ff * s.twist)
 
     def apply(self, controller: Controller, t: float) -> dict[str, Any]:
         """Set the task's target for time t (s); returns the keys sent."""

@@ -5,10 +5,12 @@ Three passes, each collecting every problem it finds before the next one runs:
 1. YAML: syntax (with the parser's line), duplicate keys, a document that is not a mapping;
 2. schema (pydantic): unknown keys (with "did you mean"), types, ranges, missing fields,
    unknown kinds;
-3. semantics, against the robot model: unknown frames and joints (listing those that exist),
-   duplicate task names, axis counts of masks, gains and targets, the trajectory's task and
-   kind, the plant timestep, and finally building the controller and the reference, with any
-   :class:`~qpkin.QpkinError` turned into a message.
+3. semantics, against the robot model: each task and limit is built by its own class and
+   bound to the robot, and what the core rejects (:class:`~qpkin.InvalidInput`,
+   :class:`~qpkin.UnknownFrame`) becomes a problem at the field's path; then what only the
+   whole file can tell: duplicate task names, per-axis list lengths, joint names of posture
+   targets, the trajectory's task and kind, the plant timestep; finally building the controller
+   and the reference, with any :class:`~qpkin.QpkinError` turned into a message.
 
 Nothing here raises anything but :class:`~qpkin.ConfigError` for a bad input.
 """
@@ -17,7 +19,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
-import math
+import re
 import types
 import warnings
 from pathlib import Path
@@ -26,20 +28,27 @@ from typing import Annotated, Any, Union, get_args, get_origin
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError, InvalidInput, ModelWarning, QpkinError, UnknownFrame
+from ..limits import KINDS as LIMIT_KINDS
 from ..robot import Robot
+from ..tasks import KINDS as TASK_KINDS
+from ..tasks import JointReferenced, PoseReferenced, Task
 from . import build as b
+from . import kinds
 from . import models as m
 from .yamlio import Parsed, Path_, YamlSyntaxError, format_path, parse
 
 Problem = tuple[Path_, str]
 
-#: Where a discriminated union sits: pydantic puts the tag into the error location there.
-_UNIONS: dict[tuple[str | int, ...], tuple[str, ...]] = {
-    ("tasks", "*"): m.TASK_KINDS,
-    ("limits", "*"): m.LIMIT_KINDS,
-    ("trajectory",): m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS,
-    ("plant",): ("ideal", "mujoco"),
-}
+
+def _unions() -> dict[tuple[str | int, ...], tuple[str, ...]]:
+    """Where a discriminated union sits (pydantic puts the tag into the error location there),
+    and its kinds."""
+    return {
+        ("tasks", "*"): TASK_KINDS.kinds(),
+        ("limits", "*"): LIMIT_KINDS.kinds(),
+        ("trajectory",): m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS,
+        ("plant",): ("ideal", "mujoco"),
+    }
 
 
 def _pattern(path: Path_) -> tuple[str | int, ...]:
@@ -90,7 +99,7 @@ def _item_of(ann: Any) -> Any:
 
 def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
     """The model class that validates the mapping at ``path`` of ``data`` (None if not a model)."""
-    ann: Any = m.QpkinConfig
+    ann: Any = kinds.config_model()
     cur = data
     for el in path:
         if isinstance(el, int):
@@ -111,9 +120,10 @@ def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
     """Pydantic's location with the union tags removed, as a path into the data."""
     out: list[str | int] = []
     cur = data
+    unions = _unions()
     for el in loc:
         if (
-            _pattern(tuple(out)) in _UNIONS
+            _pattern(tuple(out)) in unions
             and isinstance(cur, dict)
             and isinstance(el, str)
             and el == cur.get("kind")
@@ -146,8 +156,9 @@ def _message(err: Any, path: Path_, data: Any) -> tuple[Path_, str]:
         if msg.startswith(prefix):
             msg = msg[len(prefix) :]
     pat = _pattern(path)
-    if typ in ("union_tag_invalid", "union_tag_not_found") and pat in _UNIONS:
-        kinds = ", ".join(_UNIONS[pat])
+    unions = _unions()
+    if typ in ("union_tag_invalid", "union_tag_not_found") and pat in unions:
+        kinds = ", ".join(unions[pat])
         if typ == "union_tag_invalid":
             return (*path, "kind"), f"unknown kind {err['ctx']['tag']!r}; kinds: {kinds}"
         return (*path, "kind"), f"missing key 'kind'; kinds: {kinds}"
@@ -173,7 +184,7 @@ def _message(err: Any, path: Path_, data: Any) -> tuple[Path_, str]:
 def schema_problems(parsed: Parsed) -> tuple[m.QpkinConfig | None, list[Problem]]:
     """Validate the data against the models; every pydantic error becomes one problem."""
     try:
-        return m.QpkinConfig.model_validate(parsed.data), []
+        return kinds.config_model().model_validate(parsed.data), []
     except ValidationError as exc:
         out: list[Problem] = []
         for err in exc.errors():
@@ -256,47 +267,66 @@ def _load_robot(cfg: m.QpkinConfig) -> tuple[Robot | None, list[Problem]]:
         return None, [(("robot",), str(exc))]
 
 
+def _core_path(at: Path_, field: str) -> Path_:
+    """``at`` + the part of a core field name after its first dot, as path elements:
+    ``("tasks", 0)`` + ``"tcp.mask[1]"`` → ``("tasks", 0, "mask", 1)``."""
+    _, dot, rest = field.partition(".")
+    out: list[str | int] = list(at)
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", rest if dot else ""):
+        out.append(int(part[1:-1]) if part.startswith("[") else part)
+    return tuple(out)
+
+
+def _unknown_name(at: Path_, spec: Any, exc: UnknownFrame) -> Problem:
+    """An UnknownFrame of the core, at the field of ``spec`` that holds the name."""
+    for key in type(spec).model_fields:
+        v = getattr(spec, key)
+        if v == exc.name:
+            return (*at, key), _known(exc.kind, exc.name, exc.known)
+        if isinstance(v, list) and exc.name in v:
+            return (*at, key, v.index(exc.name)), _known(exc.kind, exc.name, exc.known)
+    return at, _known(exc.kind, exc.name, exc.known)
+
+
+_PER_AXIS = {get_args(m.PerAxis)[1], get_args(m.PerAxisPositive)[1]}  # their validators
+
+
+def _per_axis_fields(spec: Any) -> list[str]:
+    """The fields of a spec that take a scalar or one value per axis / joint (m.PerAxis)."""
+    out = []
+    for key, f in type(spec).model_fields.items():
+        inner = [md for a in get_args(f.annotation) for md in getattr(a, "__metadata__", ())]
+        if any(md in _PER_AXIS for md in (*f.metadata, *inner)):
+            out.append(key)
+    return out
+
+
 def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
     out: list[Problem] = []
-    frames = robot.frames
-    joints = robot.joint_names
     first: dict[str, int] = {}
     for i, t in enumerate(cfg.tasks):
         at: Path_ = ("tasks", i)
         if t.name in first:
             out.append(((*at, "name"), f"task name {t.name!r} is already used by tasks[{first[t.name]}]"))
         first.setdefault(t.name, i)
-        for key in ("frame", "root"):
-            f = getattr(t, key, None)
-            if f is not None and f not in frames:
-                out.append(((*at, key), _known("frame", f, frames)))
-        if isinstance(t, m.RelativeFrameTaskSpec) and t.frame == t.root:
-            out.append(((*at, "root"), "must differ from frame"))
         tj = getattr(t, "joints", None)
-        if tj is not None:
-            bad = [(k, j) for k, j in enumerate(tj) if j not in joints]
-            out += [((*at, "joints", k), _known("joint", j, joints)) for k, j in bad]
+        if isinstance(tj, list):
             dup = sorted({j for j in tj if tj.count(j) > 1})
             if dup:
                 out.append(((*at, "joints"), f"joint listed twice: {', '.join(dup)}"))
-            if bad or dup:
                 continue
-        axes = b.task_axes(t, robot)
-        n = len(axes)
-        out += _count(t.gain, n, axes, (*at, "gain"), "one gain per axis")
-        out += _count(t.weight, n, axes, (*at, "weight"), "one weight per axis")
-        if t.mask is not None:
-            if all(isinstance(x, bool) for x in t.mask):
-                if len(t.mask) != n:
-                    out.append(
-                        ((*at, "mask"), f"expected {n} booleans ({', '.join(axes)}), got {len(t.mask)}")
-                    )
-                elif not any(t.mask):
-                    out.append(((*at, "mask"), "masks out every axis"))
-            else:
-                for k, a in enumerate(t.mask):
-                    if a not in axes:
-                        out.append(((*at, "mask", k), _known("axis", str(a), axes)))
+        try:
+            task: Task = b.build_task(t)
+            task.bind(robot)
+        except InvalidInput as exc:
+            out.append((_core_path(at, exc.field), exc.problem))
+            continue
+        except UnknownFrame as exc:
+            out.append(_unknown_name(at, t, exc))
+            continue
+        axes = task.axes
+        for key in _per_axis_fields(t):
+            out += _count(getattr(t, key), len(axes), axes, (*at, key), f"one {key} per axis")
         tgt = getattr(t, "target", None)
         if isinstance(tgt, m.PostureTarget):
             for key in ("q", "qdot"):
@@ -309,21 +339,27 @@ def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
 def _limit_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     out: list[Problem] = []
     n, names = robot.n, robot.joint_names
+    built = []
     for i, lim in enumerate(cfg.limits):
         at: Path_ = ("limits", i)
-        if isinstance(lim, m.FrameSpeedLimitSpec) and lim.frame not in robot.frames:
-            out.append(((*at, "frame"), _known("frame", lim.frame, robot.frames)))
-        if isinstance(lim, m.JointVelocityLimitSpec):
-            out += _count(lim.v_max, n, names, (*at, "v_max"), "one v_max per joint")
-        if isinstance(lim, m.JointAccelerationLimitSpec):
-            out += _count(lim.a_max, n, names, (*at, "a_max"), "one a_max per joint")
-        if isinstance(lim, m.JointPositionLimitSpec):
-            width = robot.q_max - robot.q_min
-            narrow = [names[k] for k in range(n) if math.isfinite(width[k]) and width[k] <= 2 * lim.margin]
-            if narrow:
-                out.append(
-                    ((*at, "margin"), f"margin {lim.margin} rad leaves no range on {', '.join(narrow)}")
-                )
+        try:
+            built.append(b.build_limit(lim))
+        except InvalidInput as exc:
+            out.append((_core_path(at, exc.field), exc.problem))
+            continue
+        for key in _per_axis_fields(lim):
+            out += _count(getattr(lim, key), n, names, (*at, key), f"one {key} per joint")
+    if out:
+        return out
+    siblings = tuple(built)
+    for i, (lim, obj) in enumerate(zip(cfg.limits, built, strict=True)):
+        at = ("limits", i)
+        try:
+            obj.bind(robot, siblings)
+        except InvalidInput as exc:
+            out.append((_core_path(at, exc.field), exc.problem))
+        except UnknownFrame as exc:
+            out.append(_unknown_name(at, lim, exc))
     return out
 
 
@@ -336,15 +372,18 @@ def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
         return [(("trajectory", "task"), _known("task", spec.task, names))]
     task = b.task_spec(cfg, spec.task)
     out: list[Problem] = []
+    cls = kinds.task_class(task)
     if isinstance(spec, m.JointSineTrajectorySpec):
-        if not isinstance(task, m.PostureTaskSpec):
+        if not issubclass(cls, JointReferenced):
             return [
                 (
                     ("trajectory", "kind"),
                     f"joint_sine drives a posture task; task {spec.task!r} is {task.kind}",
                 )
             ]
-        axes = b.task_axes(task, robot)
+        obj = b.build_task(task)
+        obj.bind(robot)
+        axes = obj.axes
         for k, j in enumerate(spec.joints):
             if j not in axes:
                 out.append(
@@ -357,11 +396,12 @@ def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
             ("trajectory", "amplitude"),
             "one amplitude per listed joint",
         )
-    elif task.kind not in m.CARTESIAN_TASK_KINDS:
+    elif not issubclass(cls, PoseReferenced):
+        cartesian = [k for k, c in TASK_KINDS.classes().items() if issubclass(c, PoseReferenced)]
         out.append(
             (
                 ("trajectory", "kind"),
-                f"{spec.kind} drives a Cartesian task ({', '.join(m.CARTESIAN_TASK_KINDS)}); "
+                f"{spec.kind} drives a Cartesian task ({', '.join(cartesian)}); "
                 f"task {spec.task!r} is {task.kind} (use joint_sine for a posture task)",
             )
         )
@@ -415,16 +455,13 @@ def _plant_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
 
 
 def _field_path(cfg: m.QpkinConfig, field: str) -> Path_:
-    """Map a core InvalidInput field (e.g. "tcp.gain", "joint_position.margin") to a path."""
-    head, _, rest = field.partition(".")
+    """Map a core InvalidInput field (e.g. "tcp.gain", "trajectory.amplitude") to a path."""
+    head = field.partition(".")[0]
     for i, t in enumerate(cfg.tasks):
         if t.name == head:
-            return ("tasks", i) + ((rest,) if rest else ())
-    for i, lim in enumerate(cfg.limits):
-        if head.startswith(lim.kind):
-            return ("limits", i) + ((rest,) if rest else ())
+            return _core_path(("tasks", i), field)
     if head in ("trajectory", "robot", "controller", "plant"):
-        return (head,) + ((rest,) if rest else ())
+        return _core_path((head,), field)
     return ()
 
 

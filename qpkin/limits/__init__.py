@@ -1,13 +1,23 @@
 """Limits on θ̇ for one tick: joint position (with damper and braking), velocity, acceleration,
-and Cartesian frame speed; combined deterministically by :func:`combine`."""
+and Cartesian frame speed; combined deterministically by :func:`combine`.
 
-from .base import Box, Inequalities, Limit, TickState
+Every kind is registered in :data:`KINDS` by its class decorator :func:`register`, which a
+limit defined outside qpkin uses the same way (docs/extending.md).
+"""
+
+from .base import KINDS, Box, Inequalities, Limit, TickState, register
 from .combine import Bounds, combine
-from .frame_speed import FrameSpeedLimit
+
+# isort: off
+# The import order is the registration order, the order in which kinds are listed.
 from .position import JointPositionLimit, braking_speed
 from .velocity import JointAccelerationLimit, JointVelocityLimit
+from .frame_speed import FrameSpeedLimit
+
+# isort: on
 
 __all__ = [
+    "KINDS",
     "Bounds",
     "Box",
     "FrameSpeedLimit",
@@ -19,4 +29,5 @@ __all__ = [
     "TickState",
     "braking_speed",
     "combine",
+    "register",
 ]

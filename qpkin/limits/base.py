@@ -1,16 +1,29 @@
-"""What every limit produces: a box on θ̇ or linear inequalities G θ̇ ≤ h, for one tick."""
+"""What every limit produces: a box on θ̇ or linear inequalities G θ̇ ≤ h, for one tick.
+
+Each concrete limit class declares its ``kind`` (its YAML name; its YAML parameters are its
+constructor's) and joins the registry :data:`KINDS` with :func:`register` (:mod:`qpkin.kinds`).
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..kinds import Registry
 from ..robot import Robot
 
 Array = NDArray[np.float64]
+
+#: Resolution ranks of the joint boxes (lower wins when boxes contradict); see
+#: qpkin.limits.combine.
+RANK_VELOCITY = 0
+RANK_POSITION_HARD = 1
+RANK_ACCELERATION = 2
+RANK_POSITION_DAMPER = 3
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,8 @@ class Limit(ABC):
     """A limit on θ̇ for the coming tick. Pure math: no I/O."""
 
     name: str = "limit"
+    #: The kind's name in YAML (declared by each registered class).
+    kind: ClassVar[str] = ""
 
     def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:  # noqa: B027
         """Size per-joint parameters for ``robot``; ``siblings`` are the controller's limits."""
@@ -91,3 +106,9 @@ class BoxLimit(Limit):
         out = np.empty((len(layout), 2, state.robot.n))
         self.write_boxes(state.q_base, state.qdot_prev, state.dt, out)
         return tuple(Box(name, out[j, 0], out[j, 1], rank) for j, (name, rank) in enumerate(layout))
+
+
+#: Every limit kind: YAML name → class (see :mod:`qpkin.kinds`).
+KINDS: Registry[type[Limit]] = Registry("limit", Limit)
+#: Class decorator that adds a limit class to :data:`KINDS` under its ``kind``.
+register = KINDS.register

@@ -6,11 +6,20 @@ import numpy as np
 
 from ..robot import Robot
 from ..validation import positive
-from .base import Box, Inequalities, Limit, TickState
+from .base import Box, Inequalities, Limit, TickState, register
 
 
+@register
 class FrameSpeedLimit(Limit):
-    """−v_max ≤ (J_p θ̇)_k ≤ v_max for k = x, y, z (m/s): six rows G θ̇ ≤ h."""
+    """Cartesian speed of a frame's origin: −v_max ≤ (J_p θ̇)_k ≤ v_max for k = x, y, z, six
+    rows G θ̇ ≤ h.
+
+    Args:
+        frame: The limited frame (site or body).
+        v_max: Largest |ṗ_x|, |ṗ_y|, |ṗ_z| of the frame origin, m/s (> 0).
+    """
+
+    kind = "frame_speed"
 
     def __init__(self, frame: str, v_max: float) -> None:
         self.frame = frame

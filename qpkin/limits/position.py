@@ -24,8 +24,7 @@ import numpy as np
 from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
-from .base import Array, BoxLimit, Limit
-from .velocity import RANK_POSITION_DAMPER, RANK_POSITION_HARD, JointAccelerationLimit
+from .base import RANK_POSITION_DAMPER, RANK_POSITION_HARD, Array, BoxLimit, Limit, register
 
 
 def braking_speed(distance: Array, a_max: Array, dt: float) -> Array:
@@ -41,10 +40,17 @@ def braking_speed(distance: Array, a_max: Array, dt: float) -> Array:
     return out.reshape(d.shape)
 
 
+@register
 class JointPositionLimit(BoxLimit):
-    """Keep θ inside its range, slowing down within ``margin`` (rad) with damper ``gain`` γ."""
+    """Keep θ in the model's range; slow down inside the margin (velocity damper).
+
+    Args:
+        margin: Band inside each limit where the damper acts, rad (≥ 0).
+        gain: Velocity-damper gain γ in (0, 1]: θ̇ ≤ γ(θ_max − m − θ)/Δt.
+    """
 
     name = "joint_position"
+    kind = "joint_position"
 
     def __init__(self, margin: float = 0.0, gain: float = 0.5) -> None:
         if not (np.isfinite(margin) and margin >= 0.0):
@@ -65,6 +71,8 @@ class JointPositionLimit(BoxLimit):
         width = self._q_max - self._q_min
         if np.any(np.isfinite(width) & (width <= 2.0 * self.margin)):
             raise InvalidInput("joint_position.margin", "margin leaves no range on some joint")
+        from .velocity import JointAccelerationLimit  # a sibling kind, imported when bound
+
         acc = [s for s in siblings if isinstance(s, JointAccelerationLimit)]
         for a in acc:  # binding is idempotent; the acceleration bound must be sized first
             a.bind(robot, siblings)

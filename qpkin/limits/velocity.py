@@ -10,19 +10,20 @@ from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import per_axis
-from .base import Array, BoxLimit, Limit
-
-#: Resolution ranks (lower wins when boxes contradict); see qpkin.limits.combine.
-RANK_VELOCITY = 0
-RANK_POSITION_HARD = 1
-RANK_ACCELERATION = 2
-RANK_POSITION_DAMPER = 3
+from .base import RANK_ACCELERATION, RANK_VELOCITY, Array, BoxLimit, Limit, register
 
 
+@register
 class JointVelocityLimit(BoxLimit):
-    """|θ̇_i| ≤ θ̇_max,i (rad/s). ``v_max=None`` takes the robot's own limits."""
+    """|θ̇_i| ≤ θ̇_max,i: a box on θ̇.
+
+    Args:
+        v_max: θ̇_max in rad/s (> 0), a scalar or one per joint. Default: the robot's limits
+            (robot.velocity_limits, the model, robot.default_v_max).
+    """
 
     name = "joint_velocity"
+    kind = "joint_velocity"
 
     def __init__(self, v_max: float | Sequence[float] | None = None) -> None:
         self._spec = v_max
@@ -42,10 +43,16 @@ class JointVelocityLimit(BoxLimit):
         kernels.velocity_box(self.v_max, out)
 
 
+@register
 class JointAccelerationLimit(BoxLimit):
-    """|θ̇ − θ̇_prev| ≤ θ̈_max Δt against the previous command (θ̈_max in rad/s²)."""
+    """|θ̇ − θ̇_prev| ≤ θ̈_max Δt against the previous command: a box on Δθ̇.
+
+    Args:
+        a_max: θ̈_max in rad/s² (> 0), a scalar or one per joint.
+    """
 
     name = "joint_acceleration"
+    kind = "joint_acceleration"
 
     def __init__(self, a_max: float | Sequence[float]) -> None:
         if a_max is None:

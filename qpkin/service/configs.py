@@ -17,28 +17,9 @@ from pathlib import Path
 from .. import config as qconfig
 from ..controller import Controller
 from ..errors import ConfigError
+from .settings import ServiceSettings
 
-#: Watchdog defaults (s) and telemetry decimation (ticks), used when a config has no service
-#: section.
-DEFAULT_TARGET_TIMEOUT_S = 0.1
-DEFAULT_STATE_TIMEOUT_S = 0.1
-DEFAULT_TELEMETRY_DECIMATION = 10
-
-
-@dataclass(frozen=True)
-class ServiceSettings:
-    """The service section of a config.
-
-    ``target_timeout_s``: targets older than this (s) make the command decelerate to zero.
-    ``state_timeout_s``: a gap between states longer than this (s) gives a hold, and a writer
-    silent for longer loses its lease. ``telemetry_decimation``: one telemetry frame every N
-    ticks.
-    """
-
-    target_timeout_s: float = DEFAULT_TARGET_TIMEOUT_S
-    state_timeout_s: float = DEFAULT_STATE_TIMEOUT_S
-    telemetry_decimation: int = DEFAULT_TELEMETRY_DECIMATION
-
+__all__ = ["ServiceSettings", "SessionConfig", "load_session_config", "packaged_names"]
 
 @dataclass(frozen=True)
 class SessionConfig:

@@ -7,6 +7,10 @@ Every task contributes, per controlled axis i,
 and the cost ½ Σ_i (w_i (A_i θ̇ − b_i))² to its priority level. The axis mask selects which
 axes are controlled; the error is always reported on every axis. A subclass only supplies
 ``error_jacobian_feedforward``; the law above is written once, here.
+
+Each concrete task class declares its kind (``kind``, ``target_keys``, ``target_wire``,
+``error_parts``) and joins the registry :data:`KINDS` with :func:`register`; the YAML schema,
+the builder, the service and the client derive everything from that (:mod:`qpkin.kinds`).
 """
 
 from __future__ import annotations
@@ -14,13 +18,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import kernels
 from ..errors import InvalidInput
+from ..kinds import Registry
 from ..robot import Robot
 from ..validation import per_axis
 
@@ -43,11 +48,23 @@ class TaskRows:
     error: Array
 
 
+@dataclass(frozen=True)
+class ErrorPart:
+    """A part of a task's error that runs report: rows ``start:stop`` (``stop=None``: to the end)
+    of the error vector, a quantity name (``"position"``, ``"orientation"``, ``"joint"``, ...)
+    and its SI unit (``"m"`` or ``"rad"``; reports show mm and mrad)."""
+
+    quantity: str
+    unit: str
+    start: int = 0
+    stop: int | None = None
+
+
 class Task(ABC):
     """Base of every task kind.
 
     Args:
-        name: unique name within a controller (used by ``set_target`` and in reports).
+        name: Unique task name (used by set_target and in reports).
         gain: K in 1/s, a scalar or one value per axis (≥ 0).
         weight: w per axis (≥ 0), a scalar or one value per axis; cost ½(w(Aθ̇ − b))².
         priority: level, 0 is the highest. A lower level acts only in the null space of the
@@ -57,6 +74,15 @@ class Task(ABC):
 
     #: Names of the axes, e.g. ("x", "y", "z", "rx", "ry", "rz"); set by subclasses/bind.
     axes: tuple[str, ...] = ()
+    #: The kind's name in YAML and in the service (declared by each registered class).
+    kind: ClassVar[str] = ""
+    #: The keyword arguments ``set_target`` takes.
+    target_keys: ClassVar[tuple[str, ...]] = ()
+    #: How targets travel on the wire: "frame", "position", "orientation", "posture", "values"
+    #: (each key a list of numbers), or "" for a task without a target.
+    target_wire: ClassVar[str] = ""
+    #: The parts of the error that run reports show (empty: an objective, not reported).
+    error_parts: ClassVar[tuple[ErrorPart, ...]] = ()
 
     def __init__(
         self,
@@ -99,8 +125,18 @@ class Task(ABC):
             self.mask = np.ones(d, dtype=bool)
         else:
             m = np.asarray(self._mask_spec)
+            if m.dtype.kind == "U" and m.ndim == 1:  # axis names: the controlled axes
+                for k, a in enumerate(m.tolist()):
+                    if a not in self.axes:
+                        raise InvalidInput(
+                            f"{self.name}.mask[{k}]", f"unknown axis {a!r}; axes: {', '.join(self.axes)}"
+                        )
+                m = np.array([a in set(m.tolist()) for a in self.axes], dtype=bool)
             if m.shape != (d,) or m.dtype != np.bool_:
-                raise InvalidInput(f"{self.name}.mask", f"expected {d} booleans, got {self._mask_spec!r}")
+                raise InvalidInput(
+                    f"{self.name}.mask",
+                    f"expected {d} booleans ({', '.join(self.axes)}), got {len(m) if m.ndim else m!r}",
+                )
             if not m.any():
                 raise InvalidInput(f"{self.name}.mask", "masks out every axis")
             self.mask = m.copy()
@@ -149,7 +185,10 @@ class Task(ABC):
     def init_target(self, robot: Robot, q: Array) -> None:  # noqa: B027 - optional hook
         """Called at the first tick: a task without a target holds the current state."""
 
-    def _unknown_keys(self, target: dict[str, Any], allowed: Sequence[str]) -> None:
+    def _unknown_keys(self, target: dict[str, Any], allowed: Sequence[str] | None = None) -> None:
+        """InvalidInput naming the first key of ``target`` not in ``allowed`` (default:
+        :attr:`target_keys`)."""
+        allowed = self.target_keys if allowed is None else allowed
         extra = [k for k in target if k not in allowed]
         if extra:
             raise InvalidInput(
@@ -162,7 +201,11 @@ class Task(ABC):
 
 
 class JointSpaceTask(Task):
-    """A task on joint coordinates: A is a selection of rows of the identity (n columns)."""
+    """A task on joint coordinates: A is a selection of rows of the identity (n columns).
+
+    Args:
+        joints: The task's joints (default: every controlled joint).
+    """
 
     def __init__(self, name: str, *, joints: Sequence[str] | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
@@ -182,3 +225,36 @@ class JointSpaceTask(Task):
         self.joint_index = np.array(idx, dtype=np.intp)
         self.axes = tuple(names)
         self._selection = np.eye(robot.n)[self.joint_index]
+
+
+#: Every task kind: YAML name → class (see :mod:`qpkin.kinds`).
+KINDS: Registry[type[Task]] = Registry("task", Task)
+#: Class decorator that adds a task class to :data:`KINDS` under its ``kind``.
+register = KINDS.register
+
+
+class PoseReferenced(ABC):
+    """A task a Cartesian trajectory can drive in ``qpkin run``: it reads one pose.
+
+    The trajectory starts at :meth:`reference_pose` and each of its samples, a pose T_d and
+    the twist (ṗ_d, ω_d) in the coordinates of the pose's reference frame, becomes a target
+    through :meth:`target_from_sample`.
+    """
+
+    @abstractmethod
+    def reference_pose(self, robot: Robot) -> Array:
+        """The 4×4 pose the task controls, at the last ``robot.update``."""
+
+    @classmethod
+    @abstractmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        """``set_target`` keys for a sampled pose (4×4) and twist (6, (ṗ_d, ω_d), m/s, rad/s)."""
+
+
+class JointReferenced(ABC):
+    """A task a joint trajectory (``joint_sine``) can drive: targets θ_d, θ̇_d on its axes."""
+
+    @classmethod
+    @abstractmethod
+    def target_from_joints(cls, q: Array, qdot: Array) -> dict[str, Any]:
+        """``set_target`` keys for θ_d (rad) and θ̇_d (rad/s) on the task's joints."""

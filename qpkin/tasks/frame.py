@@ -23,14 +23,14 @@ from .. import kernels, se3
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import pose, rotation, vector
-from .base import Array, Task
+from .base import Array, ErrorPart, PoseReferenced, Task, register
 
 ErrorFrame = Literal["body", "space"]
 TwistFrame = Literal["world", "body"]
 POSE_AXES = ("x", "y", "z", "rx", "ry", "rz")
 _ZERO6 = np.zeros(6)
 _ZERO3 = np.zeros(3)
-_TARGET_KEYS = frozenset(("pose", "twist", "twist_frame"))
+_POSE_PARTS = (ErrorPart("position", "m", 0, 3), ErrorPart("orientation", "rad", 3, 6))
 
 
 def _twist_frame(value: Any, field: str) -> TwistFrame:
@@ -40,7 +40,11 @@ def _twist_frame(value: Any, field: str) -> TwistFrame:
 
 
 class _FrameBound(Task):
-    """A task that reads one robot frame."""
+    """A task that reads one robot frame.
+
+    Args:
+        frame: The controlled frame (site or body; `qpkin robots` lists them).
+    """
 
     def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
         super().__init__(name, **kw)
@@ -53,13 +57,24 @@ class _FrameBound(Task):
         self._fid = robot.frame_id(self.frame)
 
 
-class FrameTask(_FrameBound):
-    """Track a full pose T_d(t) of ``frame``, with feedforward twist.
+@register
+class FrameTask(_FrameBound, PoseReferenced):
+    """Track the full pose of a frame (6 axes x y z rx ry rz), with feedforward twist.
 
     Targets: ``pose`` (4×4 T_wd), ``twist`` (6, (v, ω)), ``twist_frame`` ("world": world-aligned
     (ṗ_d, ω_d); "body": the desired frame's body twist V_d).
+
+    Args:
+        frame: The controlled frame (site or body; `qpkin robots` lists them).
+        error: Where the error lives: body e_b = log(T⁻¹T_d)^∨ or space Ad_T e_b.
+        twist_frame: How a target twist is expressed: world (ṗ_d, ω_d in world coordinates)
+            or body (the desired frame's body twist).
     """
 
+    kind = "frame"
+    target_keys = ("pose", "twist", "twist_frame")
+    target_wire = "frame"
+    error_parts = _POSE_PARTS
     axes = POSE_AXES
 
     def __init__(
@@ -81,12 +96,11 @@ class FrameTask(_FrameBound):
         self.twist_frame: TwistFrame = _twist_frame(twist_frame, f"{name}.twist_frame")
         self.target_pose: Array | None = None
         self.target_twist: Array = _ZERO6.copy()
-        self._spatial_twist: Array | None = None
 
     def set_target(self, **target: Any) -> None:
         """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
-        if not target.keys() <= _TARGET_KEYS:
-            self._unknown_keys(target, ("pose", "twist", "twist_frame"))
+        if not target.keys() <= set(self.target_keys):
+            self._unknown_keys(target)
         T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
         V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None
         tf = (
@@ -100,23 +114,17 @@ class FrameTask(_FrameBound):
             self.target_twist = V
         if tf is not None:
             self.twist_frame = tf
-        self._spatial_twist = None  # V_d^s is recomputed from (T_d, V) inside the tick's kernel
 
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_pose is None:
             self.target_pose = robot.pose(self._fid)
 
-    def desired_spatial_twist(self) -> Array:
-        """V_d^s = Ad_{T_d} V_d (6,), the desired frame's spatial twist [V_s] = Ṫ_d T_d⁻¹.
+    def reference_pose(self, robot: Robot) -> Array:
+        return robot.pose(self._fid)
 
-        From a world-aligned (ṗ_d, ω_d): V_d^s = (ṗ_d − ω_d × p_d, ω_d). Computed once per target.
-        """
-        if self._spatial_twist is None:
-            assert self.target_pose is not None
-            out = np.empty(6)
-            kernels.spatial_twist(self.target_pose, self.target_twist, self.twist_frame == "body", out)
-            self._spatial_twist = out
-        return self._spatial_twist
+    @classmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        return {"pose": pose, "twist": twist, "twist_frame": "world"}
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         """Body: (log(T⁻¹T_d), J_b, Ad_{T⁻¹} V_d^s); space: (Ad_T e_b, J_s, V_d^s).
@@ -147,13 +155,19 @@ class FrameTask(_FrameBound):
         return e
 
 
-class PositionTask(_FrameBound):
-    """Track a point p_d(t) with the origin of ``frame``: e = p_d − p, A = J_p, ẋ_ff = ṗ_d (world).
+@register
+class PositionTask(_FrameBound, PoseReferenced):
+    """Track the position of a frame's origin (3 axes x y z, world).
 
-    Targets: ``position`` (3, m), ``velocity`` (3, m/s).
+    e = p_d − p, A = J_p, ẋ_ff = ṗ_d (world). Targets: ``position`` (3, m), ``velocity``
+    (3, m/s).
     """
 
     axes = ("x", "y", "z")
+    kind = "position"
+    target_keys = ("position", "velocity")
+    target_wire = "position"
+    error_parts = (ErrorPart("position", "m"),)
 
     def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
         super().__init__(name, frame=frame, **kw)
@@ -162,7 +176,7 @@ class PositionTask(_FrameBound):
 
     def set_target(self, **target: Any) -> None:
         """``position=``, ``velocity=``."""
-        self._unknown_keys(target, ("position", "velocity"))
+        self._unknown_keys(target)
         p = vector(target["position"], 3, f"{self.name}.position") if "position" in target else None
         v = vector(target["velocity"], 3, f"{self.name}.velocity") if "velocity" in target else None
         if p is not None:
@@ -174,6 +188,13 @@ class PositionTask(_FrameBound):
         if self.target_position is None:
             self.target_position = robot.pose(self._fid)[:3, 3].copy()
 
+    def reference_pose(self, robot: Robot) -> Array:
+        return robot.pose(self._fid)
+
+    @classmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        return {"position": pose[:3, 3].copy(), "velocity": twist[:3]}
+
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         assert self.target_position is not None
         p = robot.pose(self._fid)[:3, 3]
@@ -181,14 +202,19 @@ class PositionTask(_FrameBound):
         return self.target_position - p, J, self.target_velocity
 
 
-class OrientationTask(_FrameBound):
-    """Track a rotation R_d(t) of ``frame``, in world coordinates.
+@register
+class OrientationTask(_FrameBound, PoseReferenced):
+    """Track the orientation of a frame (3 axes rx ry rz, world).
 
     e = R log(Rᵀ R_d)^∨ (world-aligned rotation error), A = J_ω, ẋ_ff = ω_d (world).
     Targets: ``rotation`` (3×3), ``angular_velocity`` (3, rad/s, world).
     """
 
     axes = ("rx", "ry", "rz")
+    kind = "orientation"
+    target_keys = ("rotation", "angular_velocity")
+    target_wire = "orientation"
+    error_parts = (ErrorPart("orientation", "rad"),)
 
     def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
         super().__init__(name, frame=frame, **kw)
@@ -197,7 +223,7 @@ class OrientationTask(_FrameBound):
 
     def set_target(self, **target: Any) -> None:
         """``rotation=``, ``angular_velocity=``."""
-        self._unknown_keys(target, ("rotation", "angular_velocity"))
+        self._unknown_keys(target)
         R = rotation(target["rotation"], f"{self.name}.rotation") if "rotation" in target else None
         w = (
             vector(target["angular_velocity"], 3, f"{self.name}.angular_velocity")
@@ -212,6 +238,13 @@ class OrientationTask(_FrameBound):
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_rotation is None:
             self.target_rotation = robot.pose(self._fid)[:3, :3].copy()
+
+    def reference_pose(self, robot: Robot) -> Array:
+        return robot.pose(self._fid)
+
+    @classmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        return {"rotation": pose[:3, :3].copy(), "angular_velocity": twist[3:]}
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         assert self.target_rotation is not None

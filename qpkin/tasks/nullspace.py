@@ -22,11 +22,19 @@ from typing import Any
 import numpy as np
 
 from ..robot import Robot
-from .base import Array, JointSpaceTask
+from .base import Array, JointSpaceTask, register
 
 
+@register
 class JointLimitCenteringTask(JointSpaceTask):
-    """Drift every joint toward the middle of its range (joints with infinite range are left free)."""
+    """Drift joints toward the middle of their ranges: e = (c − θ)(r̄/r)² per joint, b = K e in
+    rad/s (a null-space objective; joints with infinite range are left free).
+
+    Args:
+        joints: The task's joints (default: every controlled joint).
+    """
+
+    kind = "joint_limit_centering"
 
     def _bind(self, robot: Robot) -> None:
         super()._bind(robot)
@@ -46,8 +54,16 @@ class JointLimitCenteringTask(JointSpaceTask):
         return self.centering_direction(q), self._selection, np.zeros(self.dim)
 
 
+@register
 class ManipulabilityTask(JointSpaceTask):
-    """Climb the manipulability m(θ) = √det(J Jᵀ) of ``frame`` (all joints)."""
+    """Climb Yoshikawa's manipulability m(θ) = √det(J Jᵀ) of a frame (all joints; e = ∇θ m(θ),
+    a null-space objective).
+
+    Args:
+        frame: The frame whose Jacobian is used.
+    """
+
+    kind = "manipulability"
 
     def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
         super().__init__(name, joints=None, **kw)

@@ -15,14 +15,24 @@ import numpy as np
 from .. import kernels
 from ..robot import Robot
 from ..validation import vector
-from .base import Array, JointSpaceTask
+from .base import Array, ErrorPart, JointReferenced, JointSpaceTask, register
 
 
-class PostureTask(JointSpaceTask):
-    """Track θ_d(t) with feedforward θ̇_d. Targets: ``q`` (rad), ``qdot`` (rad/s).
+@register
+class PostureTask(JointSpaceTask, JointReferenced):
+    """Joint-space motion control θ̇ = θ̇_d + K(θ_d − θ) on all joints or a subset.
 
-    ``q``/``qdot`` have one entry per task joint (``joints=None``: all joints).
+    Targets: ``q`` (rad), ``qdot`` (rad/s), one entry per task joint (``joints=None``: all
+    joints).
+
+    Args:
+        joints: The task's joints (default: every controlled joint).
     """
+
+    kind = "posture"
+    target_keys = ("q", "qdot")
+    target_wire = "posture"
+    error_parts = (ErrorPart("joint", "rad"),)
 
     def __init__(self, name: str, *, joints: list[str] | None = None, **kw: Any) -> None:
         super().__init__(name, joints=joints, **kw)
@@ -31,7 +41,7 @@ class PostureTask(JointSpaceTask):
 
     def set_target(self, **target: Any) -> None:
         """``q=``, ``qdot=`` (length = number of task joints)."""
-        self._unknown_keys(target, ("q", "qdot"))
+        self._unknown_keys(target)
         d = self.dim
         q = vector(target["q"], d, f"{self.name}.q") if "q" in target else None
         qd = vector(target["qdot"], d, f"{self.name}.qdot") if "qdot" in target else None
@@ -45,6 +55,10 @@ class PostureTask(JointSpaceTask):
             self.target_q = q[self.joint_index].copy()
         if self.target_qdot is None:
             self.target_qdot = np.zeros(self.dim)
+
+    @classmethod
+    def target_from_joints(cls, q: Array, qdot: Array) -> dict[str, Any]:
+        return {"q": q, "qdot": qdot}
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         assert self.target_q is not None and self.target_qdot is not None

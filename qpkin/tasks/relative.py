@@ -21,17 +21,26 @@ from .. import se3
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import pose, vector
-from .base import Array, Task
-from .frame import POSE_AXES
+from .base import Array, PoseReferenced, Task, register
+from .frame import _POSE_PARTS, POSE_AXES
 
 
-class RelativeFrameTask(Task):
-    """Track the pose of ``frame`` expressed in ``root`` (both frames of the same robot).
+@register
+class RelativeFrameTask(Task, PoseReferenced):
+    """Track the pose of ``frame`` expressed in ``root`` (6 axes; both frames of one robot).
 
     Targets: ``pose`` (4×4 T_rd), ``twist`` (6, body twist of the desired relative frame).
+
+    Args:
+        frame: The controlled frame.
+        root: The frame the pose is expressed in (must differ from frame).
     """
 
     axes = POSE_AXES
+    kind = "relative_frame"
+    target_keys = ("pose", "twist")
+    target_wire = "frame"
+    error_parts = _POSE_PARTS
 
     def __init__(
         self,
@@ -60,7 +69,7 @@ class RelativeFrameTask(Task):
 
     def set_target(self, **target: Any) -> None:
         """``pose=`` (T_rd), ``twist=`` (relative body twist)."""
-        self._unknown_keys(target, ("pose", "twist"))
+        self._unknown_keys(target)
         T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
         V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None
         if T is not None:
@@ -75,6 +84,16 @@ class RelativeFrameTask(Task):
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_pose is None:
             self.target_pose = self.relative_pose(robot)
+
+    def reference_pose(self, robot: Robot) -> Array:
+        return self.relative_pose(robot)
+
+    @classmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        """The sample's twist is in root coordinates; the task takes the desired relative
+        frame's body twist (Rᵀ v, Rᵀ ω)."""
+        R = pose[:3, :3]
+        return {"pose": pose, "twist": np.concatenate((R.T @ twist[:3], R.T @ twist[3:]))}
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         assert self.target_pose is not None

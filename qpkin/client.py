@@ -6,7 +6,8 @@
 ...     send_to_robot(cmd.qdot)
 
 Targets use the keyword arguments of :meth:`qpkin.Controller.set_target` per task; the client
-packs them by the task kinds the server announced. A commander on the same session:
+packs them by the target (wire) kind and keys the server announced for each task
+(:mod:`qpkin.wire`), so a task kind defined outside qpkin needs nothing here. A commander on the same session:
 
 >>> with Client(addr, session_id=c.session_id, role="commander") as cmdr:  # doctest: +SKIP
 ...     cmdr.set_targets({"tcp": {"pose": T_d}})
@@ -29,13 +30,13 @@ from typing import Any
 import grpc
 import numpy as np
 
+from . import wire
 from .errors import InvalidInput, QpkinError
 from .proto.qpkin.v1 import controller_pb2 as pb
 from .proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
-from .service import convert
 from .status import Status
 
-Array = convert.Array
+Array = wire.Array
 Targets = Mapping[str, Mapping[str, Any]]
 
 _ROLES = {"writer": pb.ROLE_WRITER, "observer": pb.ROLE_OBSERVER, "commander": pb.ROLE_COMMANDER}
@@ -67,10 +68,10 @@ class RemoteCommand:
     @classmethod
     def from_proto(cls, r: pb.ControlReply) -> RemoteCommand:
         return cls(
-            qdot=convert.as_array(r.qdot),
-            q_next=convert.as_array(r.q_next),
-            status=convert.PB_TO_STATUS.get(r.status, Status.INVALID_INPUT),
-            errors=convert.errors_from_proto(r.errors),
+            qdot=wire.as_array(r.qdot),
+            q_next=wire.as_array(r.q_next),
+            status=wire.PB_TO_STATUS.get(r.status, Status.INVALID_INPUT),
+            errors=wire.errors_from_proto(r.errors),
             active_limits=tuple(r.active_limits),
             solve_time_s=r.solve_time_us * 1e-6,
             message=r.message,
@@ -93,6 +94,8 @@ class SessionInfo:
     dt: float
     task_names: tuple[str, ...]
     task_kinds: dict[str, str]
+    target_kinds: dict[str, str]
+    target_keys: dict[str, tuple[str, ...]]
     config_hash: str
     q_min: Array
     q_max: Array
@@ -102,15 +105,6 @@ class SessionInfo:
     state_timeout_s: float
     telemetry_decimation: int
     raw: pb.OpenSessionResponse = field(repr=False, compare=False, default_factory=pb.OpenSessionResponse)
-
-
-_KIND = {
-    "FrameTask": "frame",
-    "RelativeFrameTask": "frame",
-    "PositionTask": "position",
-    "OrientationTask": "orientation",
-    "PostureTask": "posture",
-}
 
 
 class Client:
@@ -189,11 +183,13 @@ class Client:
             dt=r.dt,
             task_names=tuple(r.task_names),
             task_kinds={t.name: t.kind for t in r.tasks},
+            target_kinds={t.name: t.target_kind for t in r.tasks},
+            target_keys={t.name: tuple(t.target_keys) for t in r.tasks},
             config_hash=r.config_hash,
-            q_min=convert.as_array(r.limits.q_min),
-            q_max=convert.as_array(r.limits.q_max),
-            v_max=convert.as_array(r.limits.v_max),
-            a_max=convert.as_array(r.limits.a_max),
+            q_min=wire.as_array(r.limits.q_min),
+            q_max=wire.as_array(r.limits.q_max),
+            v_max=wire.as_array(r.limits.v_max),
+            a_max=wire.as_array(r.limits.a_max),
             target_timeout_s=r.target_timeout_s,
             state_timeout_s=r.state_timeout_s,
             telemetry_decimation=r.telemetry_decimation,
@@ -212,16 +208,17 @@ class Client:
         return {"session_id": self.info.session_id, "client_id": self.info.client_id}
 
     def pack_targets(self, targets: Targets) -> list[pb.TaskTarget]:
-        """``{task: set_target kwargs}`` → TaskTarget messages (kind from the session's tasks)."""
+        """``{task: set_target kwargs}`` → TaskTarget messages (by the target kind and keys the
+        server announced for each task)."""
         out = []
         for task, kw in targets.items():
-            kind = _KIND.get(self.info.task_kinds.get(task, ""), "")
+            kind = self.info.target_kinds.get(task, "")
             if not kind:
                 known = ", ".join(self.info.task_names)
                 raise InvalidInput(
                     f"targets.{task}", f"unknown task or a task without targets; tasks: {known}"
                 )
-            out.append(convert.target_to_proto(task, kind, kw))
+            out.append(wire.target_to_proto(task, kind, kw, self.info.target_keys.get(task)))
         return out
 
     # ------------------------------------------------------------------ the tick

@@ -152,7 +152,14 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         out.joint_names.extend(robot.joint_names)
         out.task_names.extend(ctrl.tasks)
         for t in ctrl.tasks.values():
-            out.tasks.add(name=t.name, kind=type(t).__name__, priority=t.priority, axes=list(t.axes))
+            out.tasks.add(
+                name=t.name,
+                kind=t.kind,
+                priority=t.priority,
+                axes=list(t.axes),
+                target_kind=t.target_wire,
+                target_keys=list(t.target_keys),
+            )
         lim = out.limits
         lim.q_min.extend(robot.q_min.tolist())
         lim.q_max.extend(robot.q_max.tolist())

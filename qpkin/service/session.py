@@ -40,17 +40,20 @@ import dataclasses
 import enum
 import math
 import secrets
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..controller import Controller
 from ..errors import InvalidInput, QpkinError
 from ..limits import JointAccelerationLimit
 from ..status import Status
 from .configs import ServiceSettings, SessionConfig
-from .convert import Array, ControlInput, TargetUpdate
+
+Array = NDArray[np.float64]
 
 #: A non-writer client silent for this long (s) is detached (writers lose the lease long before).
 CLIENT_IDLE_TIMEOUT_S = 60.0
@@ -105,6 +108,27 @@ class TooManySessions(ServiceError):
 
 
 # ---------------------------------------------------------------------- value types
+@dataclass(frozen=True)
+class TargetUpdate:
+    """A validated target: ``Controller.set_target(task, **kwargs)`` accepts it as is."""
+
+    task: str
+    kwargs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """One validated ControlRequest. ``error`` is set when it was malformed (``q`` is then the
+    measured q if that part was valid, else None)."""
+
+    seq: int
+    timestamp_s: float
+    q: Array | None
+    qdot: Array | None
+    targets: tuple[TargetUpdate, ...]
+    error: InvalidInput | None = None
+
+
 @dataclass
 class Client:
     """A client attached to a session."""

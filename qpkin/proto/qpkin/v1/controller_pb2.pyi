@@ -119,19 +119,35 @@ class PostureTarget(_message.Message):
     qdot: _containers.RepeatedScalarFieldContainer[float]
     def __init__(self, q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ...) -> None: ...
 
+class NamedValues(_message.Message):
+    __slots__ = ("key", "values")
+    KEY_FIELD_NUMBER: _ClassVar[int]
+    VALUES_FIELD_NUMBER: _ClassVar[int]
+    key: str
+    values: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, key: _Optional[str] = ..., values: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class ValuesTarget(_message.Message):
+    __slots__ = ("entries",)
+    ENTRIES_FIELD_NUMBER: _ClassVar[int]
+    entries: _containers.RepeatedCompositeFieldContainer[NamedValues]
+    def __init__(self, entries: _Optional[_Iterable[_Union[NamedValues, _Mapping]]] = ...) -> None: ...
+
 class TaskTarget(_message.Message):
-    __slots__ = ("task", "frame", "position", "orientation", "posture")
+    __slots__ = ("task", "frame", "position", "orientation", "posture", "values")
     TASK_FIELD_NUMBER: _ClassVar[int]
     FRAME_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     ORIENTATION_FIELD_NUMBER: _ClassVar[int]
     POSTURE_FIELD_NUMBER: _ClassVar[int]
+    VALUES_FIELD_NUMBER: _ClassVar[int]
     task: str
     frame: FrameTarget
     position: PositionTarget
     orientation: OrientationTarget
     posture: PostureTarget
-    def __init__(self, task: _Optional[str] = ..., frame: _Optional[_Union[FrameTarget, _Mapping]] = ..., position: _Optional[_Union[PositionTarget, _Mapping]] = ..., orientation: _Optional[_Union[OrientationTarget, _Mapping]] = ..., posture: _Optional[_Union[PostureTarget, _Mapping]] = ...) -> None: ...
+    values: ValuesTarget
+    def __init__(self, task: _Optional[str] = ..., frame: _Optional[_Union[FrameTarget, _Mapping]] = ..., position: _Optional[_Union[PositionTarget, _Mapping]] = ..., orientation: _Optional[_Union[OrientationTarget, _Mapping]] = ..., posture: _Optional[_Union[PostureTarget, _Mapping]] = ..., values: _Optional[_Union[ValuesTarget, _Mapping]] = ...) -> None: ...
 
 class OpenSessionRequest(_message.Message):
     __slots__ = ("config_yaml", "config_name", "client_name", "role", "session_id")
@@ -160,16 +176,20 @@ class JointLimits(_message.Message):
     def __init__(self, q_min: _Optional[_Iterable[float]] = ..., q_max: _Optional[_Iterable[float]] = ..., v_max: _Optional[_Iterable[float]] = ..., a_max: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class TaskInfo(_message.Message):
-    __slots__ = ("name", "kind", "priority", "axes")
+    __slots__ = ("name", "kind", "priority", "axes", "target_kind", "target_keys")
     NAME_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     PRIORITY_FIELD_NUMBER: _ClassVar[int]
     AXES_FIELD_NUMBER: _ClassVar[int]
+    TARGET_KIND_FIELD_NUMBER: _ClassVar[int]
+    TARGET_KEYS_FIELD_NUMBER: _ClassVar[int]
     name: str
     kind: str
     priority: int
     axes: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ...) -> None: ...
+    target_kind: str
+    target_keys: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ..., target_kind: _Optional[str] = ..., target_keys: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class OpenSessionResponse(_message.Message):
     __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation")

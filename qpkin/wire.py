@@ -1,0 +1,339 @@
+"""The wire format of the service, shared by the server and the client: protocol buffers ↔ numpy.
+
+Imports neither the controller nor MuJoCo, so :mod:`qpkin.client` stays light. The server side
+(:mod:`qpkin.service.convert`) adds what needs a controller.
+
+**Wire kinds.** Each task class names the ``TaskTarget`` oneof its targets travel as
+(``Task.target_wire``, :mod:`qpkin.kinds`); the server announces it per task
+(``TaskInfo.target_kind``, with ``target_keys``) and the client packs by it:
+
+| wire kind     | ``set_target`` keys                                   | message            |
+|---------------|-------------------------------------------------------|--------------------|
+| frame         | ``pose`` (4×4), ``twist`` (6, (v, ω)), ``twist_frame`` | FrameTarget        |
+| position      | ``position`` (3, m), ``velocity`` (3, m/s)            | PositionTarget     |
+| orientation   | ``rotation`` (3×3), ``angular_velocity`` (3, rad/s)   | OrientationTarget  |
+| posture       | ``q``, ``qdot`` (one per task joint)                  | PostureTarget      |
+| values        | the task's own ``target_keys``, each a list of numbers | ValuesTarget       |
+
+A user-defined task with ``target_wire = "values"`` travels without any change to qpkin: its
+keys arrive as float64 arrays (a number is a 1-element list) and its ``set_target`` checks them.
+
+Every check raises :class:`qpkin.InvalidInput` whose ``field`` is the path of the offending
+proto field, e.g. ``q[3]``, ``targets[0].frame.pose.orientation``. Malformed means: NaN or Inf;
+a wrong length; a quaternion with | ‖q‖ − 1 | > :data:`QUAT_TOL`; a missing part of a pose; an
+unknown enum value or key; or a huge value, |x| > :data:`MAX_ABS` (m, rad, m/s, rad/s).
+
+Conventions: quaternions are (w, x, y, z); a pose is position + quaternion; twists are
+(linear, angular) in m/s and rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from .errors import InvalidInput
+from .proto.qpkin.v1 import controller_pb2 as pb
+from .status import Status
+
+Array = NDArray[np.float64]
+
+#: Largest accepted magnitude of any position (m, rad) or velocity (m/s, rad/s) a client sends.
+MAX_ABS = 1e3
+#: Largest accepted | ‖q‖ − 1 | of a quaternion (it is then normalised).
+QUAT_TOL = 1e-6
+#: Most targets accepted in one message.
+MAX_TARGETS = 64
+#: Most numbers in one entry of a ValuesTarget.
+MAX_VALUES = 1024
+#: The TaskTarget oneofs, and the keys of the fixed ones.
+WIRE_KEYS: dict[str, tuple[str, ...]] = {
+    "frame": ("pose", "twist", "twist_frame"),
+    "position": ("position", "velocity"),
+    "orientation": ("rotation", "angular_velocity"),
+    "posture": ("q", "qdot"),
+    "values": (),
+}
+_EMPTY = np.zeros(0)
+
+STATUS_TO_PB: dict[Status, int] = {
+    Status.OK: pb.STATUS_OK,
+    Status.CONSTRAINED: pb.STATUS_CONSTRAINED,
+    Status.NEAR_SINGULAR: pb.STATUS_NEAR_SINGULAR,
+    Status.FALLBACK: pb.STATUS_FALLBACK,
+    Status.STALE_TARGET: pb.STATUS_STALE_TARGET,
+    Status.STALE_STATE: pb.STATUS_STALE_STATE,
+    Status.INVALID_INPUT: pb.STATUS_INVALID_INPUT,
+}
+PB_TO_STATUS: dict[int, Status] = {v: k for k, v in STATUS_TO_PB.items()}
+
+
+# ---------------------------------------------------------------------- numbers
+def _check_finite_bounded(arr: Array, field: str, bound: float) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidInput(f"{field}[{i}]" if arr.ndim else field, f"is {arr.flat[i]!r} (NaN or Inf)")
+    big = np.abs(arr) > bound
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise InvalidInput(
+            f"{field}[{i}]" if arr.ndim else field,
+            f"|{float(arr.flat[i]):.6g}| exceeds the largest accepted value {bound:g}",
+        )
+
+
+def array(values: Sequence[float], n: int, field: str, bound: float = MAX_ABS) -> Array:
+    """A repeated double field as a finite length-``n`` vector with |x| ≤ ``bound``."""
+    vals = list(values)
+    if len(vals) != n:
+        raise InvalidInput(field, f"expected {n} values, got {len(vals)}")
+    arr = np.array(vals, dtype=np.float64)
+    if not all(-bound <= v <= bound for v in vals):  # fast path; NaN fails every comparison
+        _check_finite_bounded(arr, field, bound)
+    return arr
+
+
+def scalar(value: float, field: str, *, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """A finite double in [lo, hi]."""
+    if not math.isfinite(value):
+        raise InvalidInput(field, f"is {value!r} (NaN or Inf)")
+    if not lo <= value <= hi:
+        raise InvalidInput(field, f"{value!r} is outside [{lo:g}, {hi:g}]")
+    return float(value)
+
+
+def vector3(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> Array:
+    """A Vector3 as a finite (3,) array with |x| ≤ bound."""
+    xyz = (msg.x, msg.y, msg.z)
+    if not all(-bound <= c <= bound for c in xyz):
+        for axis, c in zip("xyz", xyz, strict=True):
+            if not math.isfinite(c):
+                raise InvalidInput(f"{field}.{axis}", f"is {c!r} (NaN or Inf)")
+            if abs(c) > bound:
+                raise InvalidInput(
+                    f"{field}.{axis}", f"|{c:.6g}| exceeds the largest accepted value {bound:g}"
+                )
+    return np.array(xyz, dtype=np.float64)
+
+
+def quaternion(msg: pb.Quaternion, field: str) -> Array:
+    """A unit quaternion (w, x, y, z), checked to :data:`QUAT_TOL` and then normalised."""
+    w, x, y, z = msg.w, msg.x, msg.y, msg.z
+    norm = math.sqrt(w * w + x * x + y * y + z * z)  # NaN/Inf-propagating
+    if not math.isfinite(norm):
+        for name, c in zip("wxyz", (w, x, y, z), strict=True):
+            if not math.isfinite(c):
+                raise InvalidInput(f"{field}.{name}", f"is {c!r} (NaN or Inf)")
+        raise InvalidInput(field, f"not a unit quaternion: norm overflows (must be 1 within {QUAT_TOL:g})")
+    if not abs(norm - 1.0) <= QUAT_TOL:
+        raise InvalidInput(
+            field, f"not a unit quaternion: norm {norm:.9g} (must be 1 within {QUAT_TOL:g})"
+        )
+    return np.array((w / norm, x / norm, y / norm, z / norm))
+
+
+def quat_to_matrix(qv: Array) -> Array:
+    """3×3 rotation of a unit quaternion q = (w, x, y, z):
+
+        R = I + 2 w [v]× + 2 [v]×²,   v = (x, y, z)
+
+    i.e. R = [[1 − 2(y² + z²), 2(xy − wz), 2(xz + wy)], [2(xy + wz), 1 − 2(x² + z²),
+    2(yz − wx)], [2(xz − wy), 2(yz + wx), 1 − 2(x² + y²)]] (the server's per-target path: no
+    library call).
+    """
+    w, x, y, z = (float(c) for c in qv)
+    return np.array(
+        (
+            (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
+            (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
+            (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)),
+        )
+    )
+
+
+def matrix_to_quat(R: Any) -> Array:
+    """Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (SciPy's ``Rotation``)."""
+    qv = np.asarray(
+        Rotation.from_matrix(np.asarray(R, dtype=np.float64).reshape(3, 3)).as_quat(scalar_first=True),
+        dtype=np.float64,
+    )
+    if qv[0] < 0.0:
+        np.negative(qv, out=qv)
+    return qv
+
+
+def pose_matrix(msg: pb.Pose, field: str) -> Array:
+    """A Pose (both parts required) as a 4×4 homogeneous transform."""
+    if not msg.HasField("position"):
+        raise InvalidInput(f"{field}.position", "missing (a pose needs a position and an orientation)")
+    if not msg.HasField("orientation"):
+        raise InvalidInput(f"{field}.orientation", "missing (a pose needs a position and an orientation)")
+    p = vector3(msg.position, f"{field}.position")
+    R = quat_to_matrix(quaternion(msg.orientation, f"{field}.orientation"))
+    T = np.zeros((4, 4))
+    T[:3, :3] = R
+    T[:3, 3] = p
+    T[3, 3] = 1.0
+    return T
+
+
+def as_array(values: Sequence[float]) -> Array:
+    """A repeated double field as a float64 array."""
+    return np.array(list(values), dtype=np.float64) if len(values) else _EMPTY.copy()
+
+
+def errors_from_proto(msgs: Iterable[pb.TaskError]) -> dict[str, Array]:
+    """Per-task error vectors of a reply."""
+    return {m.task: np.array(list(m.error), dtype=np.float64) for m in msgs}
+
+
+# ---------------------------------------------------------------------- targets: wire → kwargs
+def _twist(msg: pb.Twist, field: str, allow_frame: bool) -> tuple[Array, str | None]:
+    lin = vector3(msg.linear, f"{field}.linear") if msg.HasField("linear") else np.zeros(3)
+    ang = vector3(msg.angular, f"{field}.angular") if msg.HasField("angular") else np.zeros(3)
+    frame: str | None = None
+    if msg.frame == pb.TWIST_FRAME_WORLD:
+        frame = "world"
+    elif msg.frame == pb.TWIST_FRAME_BODY:
+        frame = "body"
+    elif msg.frame != pb.TWIST_FRAME_UNSPECIFIED:
+        raise InvalidInput(f"{field}.frame", f"unknown TwistFrame value {msg.frame}")
+    if frame is not None and not allow_frame:
+        raise InvalidInput(f"{field}.frame", "this task takes no twist frame")
+    return np.concatenate((lin, ang)), frame
+
+
+def target_kwargs(msg: pb.TaskTarget, keys: Sequence[str], dim: int, field: str) -> dict[str, Any]:
+    """The ``set_target`` keyword arguments of the oneof set in ``msg``, checked.
+
+    ``keys`` are the task's target keys (a frame twist frame is accepted only when they include
+    ``twist_frame``; a values entry only when its key is one of them), ``dim`` its number of
+    axes (the length of posture vectors). ``field`` is the path of ``msg``.
+    """
+    kind = msg.WhichOneof("target")
+    kw: dict[str, Any] = {}
+    f = f"{field}.{kind}"
+    if kind == "frame":
+        fr = msg.frame
+        if fr.HasField("pose"):
+            kw["pose"] = pose_matrix(fr.pose, f"{f}.pose")
+        if fr.HasField("twist"):
+            V, tf = _twist(fr.twist, f"{f}.twist", allow_frame="twist_frame" in keys)
+            kw["twist"] = V
+            if tf is not None:
+                kw["twist_frame"] = tf
+    elif kind == "position":
+        pm = msg.position
+        if pm.HasField("position"):
+            kw["position"] = vector3(pm.position, f"{f}.position")
+        if pm.HasField("velocity"):
+            kw["velocity"] = vector3(pm.velocity, f"{f}.velocity")
+    elif kind == "orientation":
+        om = msg.orientation
+        if om.HasField("rotation"):
+            kw["rotation"] = quat_to_matrix(quaternion(om.rotation, f"{f}.rotation"))
+        if om.HasField("angular_velocity"):
+            kw["angular_velocity"] = vector3(om.angular_velocity, f"{f}.angular_velocity")
+    elif kind == "posture":
+        ps = msg.posture
+        if len(ps.q):
+            kw["q"] = array(ps.q, dim, f"{f}.q")
+        if len(ps.qdot):
+            kw["qdot"] = array(ps.qdot, dim, f"{f}.qdot")
+    elif kind == "values":
+        for i, entry in enumerate(msg.values.entries):
+            at = f"{f}.entries[{i}]"
+            if entry.key not in keys:
+                raise InvalidInput(f"{at}.key", f"unknown key {entry.key!r}; keys: {', '.join(keys)}")
+            if entry.key in kw:
+                raise InvalidInput(f"{at}.key", f"key {entry.key!r} given twice")
+            n = len(entry.values)
+            if not 1 <= n <= MAX_VALUES:
+                raise InvalidInput(f"{at}.values", f"expected 1 to {MAX_VALUES} values, got {n}")
+            kw[entry.key] = array(entry.values, n, f"{at}.values")
+    return kw
+
+
+# ---------------------------------------------------------------------- targets: kwargs → wire
+def _vec3_msg(v: Any) -> pb.Vector3:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (3,):
+        raise InvalidInput("vector", f"expected 3 values, got {a.shape[0]}")
+    x, y, z = a.tolist()
+    return pb.Vector3(x=x, y=y, z=z)
+
+
+def _quat_msg(R: Any) -> pb.Quaternion:
+    w, x, y, z = matrix_to_quat(R).tolist()
+    return pb.Quaternion(w=w, x=x, y=y, z=z)
+
+
+_TWIST_FRAMES = {"world": pb.TWIST_FRAME_WORLD, "body": pb.TWIST_FRAME_BODY}
+
+
+def target_to_proto(
+    task: str, kind: str, target: Mapping[str, Any], keys: Sequence[str] | None = None
+) -> pb.TaskTarget:
+    """Pack ``Controller.set_target`` keyword arguments into a TaskTarget of wire kind ``kind``.
+
+    ``keys``: the task's target keys (as the server announced them); default: the wire kind's
+    (every key is accepted for ``values`` then). Values are not validated here (the server
+    does that); unknown keys raise InvalidInput.
+    """
+    if kind not in WIRE_KEYS:
+        raise InvalidInput(f"{task}", f"task kind {kind!r} takes no target")
+    allowed = tuple(keys) if keys is not None else WIRE_KEYS[kind]
+    extra = [k for k in target if k not in allowed] if (allowed or kind != "values") else []
+    if extra:
+        raise InvalidInput(f"{task}.{extra[0]}", f"unknown target field; takes {', '.join(allowed)}")
+    if kind == "frame":
+        pose: pb.Pose | None = None
+        twist: pb.Twist | None = None
+        if "pose" in target:
+            T = np.asarray(target["pose"], dtype=np.float64)
+            pose = pb.Pose(position=_vec3_msg(T[:3, 3]), orientation=_quat_msg(T[:3, :3]))
+        if "twist" in target or "twist_frame" in target:
+            twist = pb.Twist()
+            if "twist" in target:
+                V = np.asarray(target["twist"], dtype=np.float64).reshape(-1)
+                twist = pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:]))
+            tf = target.get("twist_frame")
+            if tf is not None:
+                if tf not in _TWIST_FRAMES:
+                    raise InvalidInput(f"{task}.twist_frame", f"must be 'world' or 'body', got {tf!r}")
+                twist.frame = _TWIST_FRAMES[tf]
+        return pb.TaskTarget(task=task, frame=pb.FrameTarget(pose=pose, twist=twist))
+    out = pb.TaskTarget(task=task)
+    if kind == "position":
+        out.position.SetInParent()
+        if "position" in target:
+            out.position.position.CopyFrom(_vec3_msg(target["position"]))
+        if "velocity" in target:
+            out.position.velocity.CopyFrom(_vec3_msg(target["velocity"]))
+    elif kind == "orientation":
+        out.orientation.SetInParent()
+        if "rotation" in target:
+            out.orientation.rotation.CopyFrom(_quat_msg(target["rotation"]))
+        if "angular_velocity" in target:
+            out.orientation.angular_velocity.CopyFrom(_vec3_msg(target["angular_velocity"]))
+    elif kind == "posture":
+        out.posture.SetInParent()
+        if "q" in target:
+            out.posture.q.extend(np.asarray(target["q"], dtype=np.float64).reshape(-1).tolist())
+        if "qdot" in target:
+            out.posture.qdot.extend(np.asarray(target["qdot"], dtype=np.float64).reshape(-1).tolist())
+    else:
+        out.values.SetInParent()
+        for key, v in target.items():
+            try:
+                vals = np.asarray(v, dtype=np.float64).reshape(-1).tolist()
+            except (TypeError, ValueError):
+                raise InvalidInput(f"{task}.{key}", f"not numeric: {v!r}") from None
+            out.values.entries.add(key=key, values=vals)
+    return out

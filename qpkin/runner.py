@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .config import QpkinConfig
 from .config import build as b
 from .config import models as m
-from .config.models import QpkinConfig
 from .controller import Controller
 from .errors import QpkinError
 from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit

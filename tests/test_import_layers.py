@@ -135,3 +135,20 @@ def test_the_client_imports_neither_mujoco_nor_the_controller() -> None:
         names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
         names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
         assert not any(x == "mujoco" or x.startswith("mujoco.") for x in names), m
+
+
+def test_importing_the_client_loads_neither_mujoco_nor_the_controller() -> None:
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, qpkin.client\n"
+        "bad = [m for m in ('mujoco', 'qpkin.controller', 'qpkin.robot', 'qpkin.kernels', 'numba')"
+        " if m in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == ""

@@ -12,14 +12,13 @@ printed by ``qpkin schema`` (:func:`json_schema`).
 
 from __future__ import annotations
 
-import hashlib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from .kinds import config_model
-from .models import QpkinConfig
+from .models import config_hash
+from .schema import QpkinConfig, config_model
 from .validate import validate_text
 
 __all__ = [
@@ -53,11 +52,6 @@ def packaged(name: str) -> Path:
             [f"config: no packaged configuration {name!r}; packaged: {', '.join(PACKAGED)}"], name
         )
     return _configs_dir() / f"{stem}.yaml"
-
-
-def config_hash(text: str) -> str:
-    """sha256 hex digest of the configuration text (UTF-8)."""
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> QpkinConfig:

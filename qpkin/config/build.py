@@ -1,4 +1,4 @@
-"""From a validated :class:`~qpkin.config.models.QpkinConfig` to qpkin objects.
+"""From a validated :class:`~qpkin.config.QpkinConfig` to qpkin objects.
 
 Everything here is a plain function of the configuration; the same objects can be built by hand
 with the Python API (``tests/test_config.py`` checks that both give the same command to 1e-12).
@@ -28,7 +28,7 @@ from .references import JointSine, MinJerkSequence, Reference
 Array = NDArray[np.float64]
 
 
-def model_path(cfg: m.QpkinConfig) -> Path:
+def model_path(cfg: m.ConfigBase) -> Path:
     """The robot model file: the builtin's packaged MJCF, or robot.model relative to the YAML."""
     spec = cfg.robot
     if spec.builtin is not None:
@@ -38,18 +38,18 @@ def model_path(cfg: m.QpkinConfig) -> Path:
     return p if p.is_absolute() else cfg.base_dir / p
 
 
-def package_dirs(cfg: m.QpkinConfig) -> tuple[str, ...]:
+def package_dirs(cfg: m.ConfigBase) -> tuple[str, ...]:
     """robot.package_dirs, each relative to the YAML file's folder."""
     return tuple(str(p if (p := Path(d)).is_absolute() else cfg.base_dir / p) for d in cfg.robot.package_dirs)
 
 
-def home_margin(cfg: m.QpkinConfig) -> float:
+def home_margin(cfg: m.ConfigBase) -> float:
     """How far (rad, m) the default home sits off each limit: the joint_position margin, ≥ 0.05."""
     margins = [lim.margin for lim in cfg.limits if issubclass(kinds.limit_class(lim), JointPositionLimit)]
     return max([HOME_MARGIN, *margins])
 
 
-def build_robot(cfg: m.QpkinConfig) -> Robot:
+def build_robot(cfg: m.ConfigBase) -> Robot:
     """A new :class:`~qpkin.Robot` for the configuration (its own MjData each call)."""
     spec = cfg.robot
     home = spec.home
@@ -83,7 +83,7 @@ def joint_vector(
     return np.array(values, dtype=np.float64)
 
 
-def initial_q(cfg: m.QpkinConfig, robot: Robot) -> Array:
+def initial_q(cfg: m.ConfigBase, robot: Robot) -> Array:
     """robot.q0 (rad) or the model's home keyframe."""
     if cfg.robot.q0 is None:
         return robot.q_home.copy()
@@ -160,7 +160,7 @@ def initial_target(spec: Any, task: Task, robot: Robot, q0: Array) -> dict[str, 
     return out or None
 
 
-def build_controller(cfg: m.QpkinConfig, robot: Robot | None = None) -> Controller:
+def build_controller(cfg: m.ConfigBase, robot: Robot | None = None) -> Controller:
     """The controller of the configuration, with the configured initial targets set."""
     robot = build_robot(cfg) if robot is None else robot
     c = cfg.controller
@@ -182,7 +182,7 @@ def build_controller(cfg: m.QpkinConfig, robot: Robot | None = None) -> Controll
     return ctrl
 
 
-def task_spec(cfg: m.QpkinConfig, name: str) -> Any:
+def task_spec(cfg: m.ConfigBase, name: str) -> Any:
     """The spec of the task called ``name`` (KeyError if none)."""
     for t in cfg.tasks:
         if t.name == name:
@@ -226,7 +226,7 @@ def build_trajectory(spec: Any, start: Array, base_dir: Path) -> Trajectory:
     raise TypeError(f"not a Cartesian trajectory spec: {spec!r}")
 
 
-def build_reference(cfg: m.QpkinConfig, robot: Robot, q0: Array) -> Reference | None:
+def build_reference(cfg: m.ConfigBase, robot: Robot, q0: Array) -> Reference | None:
     """The configured trajectory bound to its task, starting from the state q0 (None if none).
 
     A joint trajectory drives a :class:`~qpkin.tasks.JointReferenced` task on the task's

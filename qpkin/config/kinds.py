@@ -220,44 +220,6 @@ def limit_model(cls: type[Limit]) -> type[BaseModel]:
     return _LIMIT_MODELS[cls]
 
 
-def _union(models: list[type[BaseModel]]) -> Any:
-    if len(models) == 1:
-        return Annotated[models[0], Field(discriminator="kind")]
-    u: Any = models[0]
-    for mod in models[1:]:
-        u = u | mod
-    return Annotated[u, Field(discriminator="kind")]
-
-
-_CONFIG: tuple[tuple[int, int], type[m.QpkinConfig]] | None = None
-
-
-def config_model() -> type[m.QpkinConfig]:
-    """The model of a whole file for the kinds registered now (rebuilt when a kind joins)."""
-    global _CONFIG
-    task_classes = TASK_KINDS.classes()
-    limit_classes = LIMIT_KINDS.classes()
-    key = (TASK_KINDS.version, LIMIT_KINDS.version)
-    if _CONFIG is None or _CONFIG[0] != key:
-        tasks = _union([task_model(c) for c in task_classes.values()])
-        limits = _union([limit_model(c) for c in limit_classes.values()])
-        model = create_model(
-            "QpkinConfig",
-            __base__=m.QpkinConfig,
-            __doc__=m.QpkinConfig.__doc__,
-            tasks=(list[tasks], Field(min_length=1, description="The task stack (≥ 1 task).")),  # type: ignore[valid-type]
-            limits=(
-                list[limits],  # type: ignore[valid-type]
-                Field(
-                    default_factory=list,
-                    description="Limits on θ̇ (position, velocity, acceleration, ...).",
-                ),
-            ),
-        )
-        _CONFIG = (key, model)
-    return _CONFIG[1]
-
-
 def task_class(spec: Any) -> type[Task]:
     """The registered class of a task spec."""
     return TASK_KINDS.get(spec.kind)

@@ -11,11 +11,12 @@ and ``run``; the gRPC service reads ``service``. See docs/yaml.md for a tour.
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -31,13 +32,6 @@ from pydantic import (
 from ..controller import Controller
 from ..robot import BUILTINS, DEFAULT_V_MAX
 from ..service.settings import ServiceSettings
-
-if TYPE_CHECKING:
-    import numpy as np
-    from numpy.typing import NDArray
-
-    from ..robot import Robot
-    from .references import Reference
 
 #: The controller's own defaults (the YAML defaults are the constructor's).
 _CTRL = inspect.signature(Controller.__init__).parameters
@@ -668,12 +662,18 @@ class ServiceSpec(_Model):
     )
 
 
-class QpkinConfig(_Model):
-    """A qpkin task stack: the robot, the controller, its tasks and limits, and a run.
+def config_hash(text: str) -> str:
+    """sha256 hex digest of the configuration text (UTF-8)."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
-    ``tasks`` and ``limits`` hold the models of the registered kinds: validate a file with
-    :func:`qpkin.config.kinds.config_model` (what :func:`qpkin.config.load` does), whose
-    ``tasks``/``limits`` are the unions of every registered kind.
+
+class ConfigBase(_Model):
+    """The sections of a qpkin task stack: the robot, the controller, its tasks and limits, and
+    a run.
+
+    ``tasks`` and ``limits`` hold the models of the registered kinds in
+    :class:`qpkin.config.QpkinConfig` (:func:`qpkin.config.schema.config_model`), which adds the
+    builders.
     """
 
     name: str | None = Field(default=None, description="A short name for reports.")
@@ -720,33 +720,4 @@ class QpkinConfig(_Model):
     @property
     def hash(self) -> str | None:
         """sha256 hex of :attr:`text` (None when built without text)."""
-        if self._text is None:
-            return None
-        from . import config_hash
-
-        return config_hash(self._text)
-
-    # the builders live in qpkin.config.build; these methods are the public entry points
-    def build_robot(self) -> Robot:
-        """A new :class:`~qpkin.Robot` (its own MuJoCo data) for this configuration."""
-        from .build import build_robot
-
-        return build_robot(self)
-
-    def build_controller(self, robot: Robot | None = None) -> Controller:
-        """The :class:`~qpkin.Controller` of this configuration, initial targets set."""
-        from .build import build_controller
-
-        return build_controller(self, robot)
-
-    def initial_q(self, robot: Robot) -> NDArray[np.float64]:
-        """robot.q0 in rad (default: the model's home keyframe)."""
-        from .build import initial_q
-
-        return initial_q(self, robot)
-
-    def build_reference(self, robot: Robot, q0: NDArray[np.float64]) -> Reference | None:
-        """The trajectory bound to its task, starting at q0 (None without a trajectory)."""
-        from .build import build_reference
-
-        return build_reference(self, robot, q0)
+        return None if self._text is None else config_hash(self._text)

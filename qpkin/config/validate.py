@@ -33,7 +33,7 @@ from ..robot import Robot
 from ..tasks import KINDS as TASK_KINDS
 from ..tasks import JointReferenced, PoseReferenced, Task
 from . import build as b
-from . import kinds
+from . import kinds, schema
 from . import models as m
 from .yamlio import Parsed, Path_, YamlSyntaxError, format_path, parse
 
@@ -99,7 +99,7 @@ def _item_of(ann: Any) -> Any:
 
 def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
     """The model class that validates the mapping at ``path`` of ``data`` (None if not a model)."""
-    ann: Any = kinds.config_model()
+    ann: Any = schema.config_model()
     cur = data
     for el in path:
         if isinstance(el, int):
@@ -181,10 +181,10 @@ def _message(err: Any, path: Path_, data: Any) -> tuple[Path_, str]:
     return path, msg[0].lower() + msg[1:] if msg[:1].isupper() and not msg[1:2].isupper() else msg
 
 
-def schema_problems(parsed: Parsed) -> tuple[m.QpkinConfig | None, list[Problem]]:
+def schema_problems(parsed: Parsed) -> tuple[schema.QpkinConfig | None, list[Problem]]:
     """Validate the data against the models; every pydantic error becomes one problem."""
     try:
-        return kinds.config_model().model_validate(parsed.data), []
+        return schema.config_model().model_validate(parsed.data), []
     except ValidationError as exc:
         out: list[Problem] = []
         for err in exc.errors():
@@ -219,7 +219,7 @@ def _joint_values(value: Any, names: tuple[str, ...], path: Path_) -> list[Probl
     return []
 
 
-def _load_robot(cfg: m.QpkinConfig) -> tuple[Robot | None, list[Problem]]:
+def _load_robot(cfg: m.ConfigBase) -> tuple[Robot | None, list[Problem]]:
     """The configured robot, checking the model file, the joint subset and velocity limits."""
     spec = cfg.robot
     where: Path_ = ("robot", "builtin") if spec.builtin is not None else ("robot", "model")
@@ -301,7 +301,7 @@ def _per_axis_fields(spec: Any) -> list[str]:
     return out
 
 
-def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
+def _task_problems(cfg: m.ConfigBase, robot: Robot, q0: Any) -> list[Problem]:
     out: list[Problem] = []
     first: dict[str, int] = {}
     for i, t in enumerate(cfg.tasks):
@@ -336,7 +336,7 @@ def _task_problems(cfg: m.QpkinConfig, robot: Robot, q0: Any) -> list[Problem]:
     return out
 
 
-def _limit_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+def _limit_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     out: list[Problem] = []
     n, names = robot.n, robot.joint_names
     built = []
@@ -363,7 +363,7 @@ def _limit_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     return out
 
 
-def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+def _trajectory_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     spec = cfg.trajectory
     if spec is None:
         return []
@@ -423,7 +423,7 @@ def _trajectory_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     return out
 
 
-def _plant_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+def _plant_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     p = cfg.plant
     out: list[Problem] = []
     if isinstance(p, m.MujocoPlantSpec):
@@ -454,7 +454,7 @@ def _plant_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     return out
 
 
-def _field_path(cfg: m.QpkinConfig, field: str) -> Path_:
+def _field_path(cfg: m.ConfigBase, field: str) -> Path_:
     """Map a core InvalidInput field (e.g. "tcp.gain", "trajectory.amplitude") to a path."""
     head = field.partition(".")[0]
     for i, t in enumerate(cfg.tasks):
@@ -465,7 +465,7 @@ def _field_path(cfg: m.QpkinConfig, field: str) -> Path_:
     return ()
 
 
-def _build_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
+def _build_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     """Build the controller and the reference; turn what the core rejects into problems."""
     try:
         b.build_controller(cfg, robot)
@@ -480,7 +480,7 @@ def _build_problems(cfg: m.QpkinConfig, robot: Robot) -> list[Problem]:
     return []
 
 
-def semantic_problems(cfg: m.QpkinConfig) -> list[Problem]:
+def semantic_problems(cfg: m.ConfigBase) -> list[Problem]:
     """Every problem of a schema-valid configuration against its robot (pass 3)."""
     robot, problems = _load_robot(cfg)
     if robot is None:
@@ -524,7 +524,7 @@ def _render(problems: list[tuple[Path_, int | None, str]]) -> list[str]:
     return out
 
 
-def validate_text(text: str, source: str = "<string>", base_dir: Path | None = None) -> m.QpkinConfig:
+def validate_text(text: str, source: str = "<string>", base_dir: Path | None = None) -> schema.QpkinConfig:
     """Parse, validate and check a YAML text; raises ConfigError with every problem found."""
     try:
         parsed = parse(text)

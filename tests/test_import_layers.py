@@ -129,7 +129,8 @@ def test_the_client_imports_neither_mujoco_nor_the_controller() -> None:
         if m not in seen:
             seen.add(m)
             todo += sorted(graph[m])
-    assert not any(_in(m, ("qpkin.controller", "qpkin.robot", "qpkin.sim", "qpkin.kernels")) for m in seen), seen
+    heavy = ("qpkin.controller", "qpkin.robot", "qpkin.sim", "qpkin.kernels")
+    assert not any(_in(m, heavy) for m in seen), seen
     for m in seen:
         tree = ast.parse(_modules()[m].read_text(encoding="utf-8"))
         names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]

@@ -8,7 +8,7 @@ Every trajectory returns a :class:`Sample`: the desired pose ``T_wd(t)`` (4×4, 
 The twist is the analytic derivative of the pose (never a finite difference), so it can feed a
 frame task's feedforward with ``twist_frame="world"`` directly. Time t is in s.
 
-Kinds (see :func:`from_spec` for the YAML-facing factory):
+Kinds (the YAML ``trajectory`` section builds them: :mod:`qpkin.config.build`):
 
 - :class:`Hold`: a constant pose, zero twist.
 - :class:`MinJerk`: minimum-jerk point-to-point motion, straight line for position and the
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -47,7 +46,6 @@ Axis = Literal["x", "y", "z"]
 
 __all__ = [
     "CSV_COLUMNS",
-    "KINDS",
     "QUATERNION_TOL",
     "Circle",
     "FigureEight",
@@ -56,7 +54,6 @@ __all__ = [
     "Sample",
     "Trajectory",
     "Waypoints",
-    "from_spec",
     "min_jerk_profile",
     "plane_basis",
 ]
@@ -65,8 +62,6 @@ __all__ = [
 CSV_COLUMNS = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
 #: Accepted deviation of a waypoint quaternion's norm from 1 (it is then normalised).
 QUATERNION_TOL = 1e-3
-#: Names accepted by :func:`from_spec`.
-KINDS = ("hold", "min_jerk", "circle", "figure_eight", "waypoints")
 
 _BASIS: dict[str, tuple[int, int, int]] = {"z": (0, 1, 2), "x": (1, 2, 0), "y": (2, 0, 1)}
 
@@ -502,112 +497,3 @@ class Waypoints:
 
     def __repr__(self) -> str:
         return f"Waypoints(n={self.times.shape[0]}, t=[{self.times[0]}, {self.times[-1]}])"
-
-
-# --------------------------------------------------------------------------------------------
-# factory
-# --------------------------------------------------------------------------------------------
-
-
-def _take(params: dict[str, Any], allowed: Sequence[str], kind: str) -> None:
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise InvalidInput(
-            f"trajectory.{unknown[0]}",
-            f"unknown parameter for kind {kind!r}; valid: {', '.join(allowed)}",
-        )
-
-
-def _need(params: Mapping[str, Any], name: str, kind: str) -> Any:
-    if name not in params:
-        raise InvalidInput(f"trajectory.{name}", f"required for kind {kind!r}")
-    return params[name]
-
-
-def _rotation_of(quaternion: Any, fallback: Array) -> Array:
-    if quaternion is None:
-        return fallback
-    q = finite_array(quaternion, (4,), "trajectory.quaternion")
-    nq = float(np.linalg.norm(q))
-    if abs(nq - 1.0) > QUATERNION_TOL:
-        raise InvalidInput("trajectory.quaternion", f"(qw, qx, qy, qz) has norm {nq:.6g}, not 1")
-    return np.asarray(Rotation.from_quat(q / nq, scalar_first=True).as_matrix(), dtype=np.float64)
-
-
-def _axis(params: Mapping[str, Any]) -> Axis:
-    a = params.get("axis", "z")
-    if a not in ("x", "y", "z"):
-        raise InvalidInput("trajectory.axis", f"unknown axis {a!r}; use x, y or z")
-    ax: Axis = a
-    return ax
-
-
-def from_spec(kind: str, start_pose: Any, **params: Any) -> Trajectory:
-    """Build a trajectory by name; ``start_pose`` (4×4) is the frame's pose when the run starts.
-
-    Kinds and parameters (units in brackets):
-
-    - ``hold``: ``pose`` (4×4, optional: default ``start_pose``).
-    - ``min_jerk``: ``duration`` [s], ``t0`` [s, default 0], and the goal as exactly one of
-      ``goal`` (4×4 pose), ``position`` (3, world [m]) or ``offset`` (3, world displacement
-      from the start [m]); with ``position``/``offset``, ``quaternion`` (qw, qx, qy, qz)
-      sets the goal rotation (default: the start rotation).
-    - ``circle``: ``radius`` [m], ``period`` [s], ``axis`` (x|y|z, default z), ``center``
-      (3, world [m], optional). Without ``center`` the circle passes through the start pose at
-      t = 0 (:meth:`Circle.through`); with it, orientation is the start rotation.
-    - ``figure_eight``: ``amplitude`` [m], ``period`` [s], ``axis``, ``center`` (optional, as
-      for circle; default: crossing point at the start pose).
-    - ``waypoints``: ``path`` (CSV, :meth:`Waypoints.from_csv`) or ``times`` [s],
-      ``positions`` [m], ``quaternions`` (qw, qx, qy, qz).
-
-    Unknown kinds or parameters raise :class:`~qpkin.errors.InvalidInput` listing the valid ones.
-    """
-    start = check_pose(start_pose, "trajectory.start_pose")
-    R0 = start[:3, :3]
-    if kind == "hold":
-        _take(params, ("pose",), kind)
-        return Hold(params.get("pose", start))
-    if kind == "min_jerk":
-        _take(params, ("duration", "t0", "goal", "position", "offset", "quaternion"), kind)
-        given = [k for k in ("goal", "position", "offset") if k in params]
-        if len(given) != 1:
-            raise InvalidInput(
-                "trajectory.goal",
-                "give exactly one of goal (4×4), position (3) or offset (3)"
-                + (f"; got {', '.join(given)}" if given else ""),
-            )
-        if given[0] == "goal":
-            if "quaternion" in params:
-                raise InvalidInput("trajectory.quaternion", "not allowed together with goal")
-            goal = check_pose(params["goal"], "trajectory.goal")
-        else:
-            p = finite_array(params[given[0]], (3,), f"trajectory.{given[0]}")
-            if given[0] == "offset":
-                p = start[:3, 3] + p
-            goal = se3.make_pose(_rotation_of(params.get("quaternion"), R0), p)
-        return MinJerk(start, goal, _need(params, "duration", kind), params.get("t0", 0.0))
-    if kind in ("circle", "figure_eight"):
-        size = "radius" if kind == "circle" else "amplitude"
-        _take(params, (size, "period", "axis", "center"), kind)
-        size_v = _need(params, size, kind)
-        period = _need(params, "period", kind)
-        axis = _axis(params)
-        cls: type[Circle] | type[FigureEight] = Circle if kind == "circle" else FigureEight
-        if "center" in params:
-            c = finite_array(params["center"], (3,), "trajectory.center")
-            return cls(se3.make_pose(R0, c), size_v, period, axis)
-        return cls.through(start, size_v, period, axis)
-    if kind == "waypoints":
-        _take(params, ("path", "times", "positions", "quaternions"), kind)
-        if "path" in params:
-            if len(params) > 1:
-                raise InvalidInput(
-                    "trajectory.path", "give either path or times/positions/quaternions, not both"
-                )
-            return Waypoints.from_csv(params["path"])
-        return Waypoints(
-            _need(params, "times", kind),
-            _need(params, "positions", kind),
-            _need(params, "quaternions", kind),
-        )
-    raise InvalidInput("trajectory.kind", f"unknown kind {kind!r}; kinds: {', '.join(KINDS)}")

@@ -1,5 +1,5 @@
 """Trajectories: the analytic twist against central differences of the pose, end conditions,
-geometry (radius, period, extent), the CSV loader's errors and the ``from_spec`` factory.
+geometry (radius, period, extent) and the CSV loader's errors.
 
 Finite differences: linear ``(p(t+h) − p(t−h))/2h``; angular, in world coordinates,
 ``vee(log(R(t+h) R(t−h)ᵀ))/2h``. With h = 1e-5 s the truncation error is h²/6·|x'''|
@@ -62,18 +62,16 @@ def fd_twist(traj: tr.Trajectory, t: float, h: float = H) -> Array:
 
 
 CASES: dict[str, Callable[[], tr.Trajectory]] = {
-    "hold": lambda: tr.from_spec("hold", START),
-    "min_jerk": lambda: tr.from_spec("min_jerk", START, goal=GOAL, duration=1.7, t0=0.4),
-    "circle": lambda: tr.from_spec("circle", START, radius=0.1, period=2.1, axis="y"),
-    "figure_eight": lambda: tr.from_spec("figure_eight", START, amplitude=0.15, period=2.5),
-    "waypoints": lambda: tr.from_spec(
-        "waypoints", START, times=WP_TIMES, positions=WP_POS, quaternions=WP_QUAT
-    ),
+    "hold": lambda: tr.Hold(START),
+    "min_jerk": lambda: tr.MinJerk(START, GOAL, 1.7, 0.4),
+    "circle": lambda: tr.Circle.through(START, 0.1, 2.1, "y"),
+    "figure_eight": lambda: tr.FigureEight.through(START, 0.15, 2.5),
+    "waypoints": lambda: tr.Waypoints(WP_TIMES, WP_POS, WP_QUAT),
 }
 
 
 def test_cases_cover_every_kind() -> None:
-    assert set(CASES) == set(tr.KINDS) == set(FD_TOL)
+    assert set(CASES) == set(FD_TOL)
 
 
 @pytest.mark.parametrize("kind", sorted(CASES))
@@ -256,8 +254,6 @@ def test_figure_eight_geometry(axis: tr.Axis) -> None:
 def test_plane_basis_rejects_unknown_axis() -> None:
     with pytest.raises(InvalidInput, match="x, y or z"):
         tr.plane_basis("w")
-    with pytest.raises(InvalidInput, match=r"trajectory\.axis"):
-        tr.from_spec("circle", START, radius=0.1, period=1.0, axis="q")
 
 
 # ------------------------------------------------------------------------------ waypoints
@@ -323,7 +319,7 @@ def test_waypoints_from_csv_matches_constructor(tmp_path: Path) -> None:
     )
     c = tr.Waypoints.from_csv(write_csv(tmp_path, text))
     np.testing.assert_allclose(c.sample(1.2).pose, b.sample(1.2).pose, atol=1e-15)
-    assert isinstance(tr.from_spec("waypoints", START, path=str(p)), tr.Waypoints)
+    assert isinstance(tr.Waypoints.from_csv(str(p)), tr.Waypoints)
 
 
 CSV_ERRORS: list[tuple[str, str]] = [
@@ -373,41 +369,6 @@ def test_waypoints_constructor_errors() -> None:
         tr.Waypoints([0.0, 1.0], np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (2, 1)))
     with pytest.raises(InvalidInput, match="at least 2 waypoints"):
         tr.Waypoints([0.0], np.zeros((1, 3)), [[1.0, 0, 0, 0]])
-
-
-# ------------------------------------------------------------------------------ factory
-
-
-def test_from_spec_unknown_kind_lists_the_kinds() -> None:
-    with pytest.raises(InvalidInput, match="hold, min_jerk, circle, figure_eight, waypoints"):
-        tr.from_spec("spiral", START)
-
-
-def test_from_spec_parameters() -> None:
-    with pytest.raises(
-        InvalidInput, match=r"trajectory.radios: unknown parameter .* valid: radius"
-    ):
-        tr.from_spec("circle", START, radios=0.1, period=1.0)
-    with pytest.raises(InvalidInput, match=r"trajectory\.period: required"):
-        tr.from_spec("circle", START, radius=0.1)
-    with pytest.raises(InvalidInput, match="exactly one of goal"):
-        tr.from_spec("min_jerk", START, duration=1.0)
-    with pytest.raises(InvalidInput, match="got goal, offset"):
-        tr.from_spec("min_jerk", START, duration=1.0, goal=GOAL, offset=[0, 0, 0.1])
-    mj = tr.from_spec("min_jerk", START, duration=1.0, offset=[0.0, 0.0, 0.1])
-    np.testing.assert_allclose(mj.sample(1.0).position, START[:3, 3] + [0, 0, 0.1], atol=1e-15)
-    np.testing.assert_allclose(mj.sample(1.0).rotation, START[:3, :3], atol=1e-15)
-    mj2 = tr.from_spec("min_jerk", START, duration=1.0, position=[0.1, 0.2, 0.3],
-                       quaternion=[0.0, 1.0, 0.0, 0.0])  # fmt: skip
-    np.testing.assert_allclose(mj2.sample(2.0).rotation, np.diag([1.0, -1.0, -1.0]), atol=1e-15)
-    c = tr.from_spec("circle", START, radius=0.1, period=1.0, center=[0.0, 0.0, 0.4])
-    assert isinstance(c, tr.Circle)
-    np.testing.assert_allclose(c.sample(0.0).position, [0.1, 0.0, 0.4], atol=1e-15)
-    np.testing.assert_array_equal(c.sample(0.0).rotation, START[:3, :3])
-    with pytest.raises(InvalidInput, match=r"trajectory\.start_pose"):
-        tr.from_spec("hold", np.zeros((4, 4)))
-    with pytest.raises(InvalidInput, match="not both"):
-        tr.from_spec("waypoints", START, path="x.csv", times=[0, 1])
 
 
 def test_sample_is_frozen() -> None:

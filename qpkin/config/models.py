@@ -37,7 +37,6 @@ from ..service.settings import ServiceSettings
 _CTRL = inspect.signature(Controller.__init__).parameters
 _SVC = ServiceSettings()
 
-AXIS_NAMES_POSE = ("x", "y", "z", "rx", "ry", "rz")
 
 
 class Model(BaseModel):

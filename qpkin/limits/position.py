@@ -63,10 +63,8 @@ class JointPositionLimit(BoxLimit):
         self._brake: Array = np.zeros(0)
         self._q_min: Array = np.zeros(0)
         self._q_max: Array = np.zeros(0)
-        self._n = 0
 
     def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
-        self._n = robot.n
         self._q_min, self._q_max = robot.q_min, robot.q_max
         width = self._q_max - self._q_min
         if np.any(np.isfinite(width) & (width <= 2.0 * self.margin)):

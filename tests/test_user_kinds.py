@@ -1,5 +1,5 @@
-"""A task kind and a limit kind defined here, outside qpkin, used from Python, YAML and a real
-``qpkin serve`` process through the Python client, with no change to qpkin.
+"""A task kind, a limit kind and a solver backend defined here, outside qpkin, used from Python,
+YAML and a real ``qpkin serve`` process through the Python client, with no change to qpkin.
 
 - ``frame_height`` (:class:`HeightTask`): keep a frame's height z = p_z at z_d(t), with
   feedforward ż_d: e = z_d − p_z, A = (J_p)_z (the z row of the world-aligned Jacobian),
@@ -7,6 +7,8 @@
 - ``half_space`` (:class:`HalfSpaceLimit`): keep a frame's origin in the half-space nᵀp ≤ d
   with a velocity damper, one inequality row nᵀ J_p θ̇ ≤ γ (d − nᵀp)/Δt (γ ∈ (0, 1]). It goes
   through the generic limit path (``constraints``).
+- ``checked`` (:class:`CheckedSolver`): a backend that delegates to daqp and records every
+  solve, registered with :func:`qpkin.solvers.register`; checked against daqp itself.
 
 The server process learns the kinds the documented way for processes: an entry point in the
 ``qpkin.kinds`` group (a ``.dist-info`` written into a temporary directory on its PYTHONPATH)
@@ -30,7 +32,8 @@ from numpy.typing import NDArray
 
 import qpkin
 import qpkin.config as qc
-from qpkin import limits, tasks
+from qpkin import limits, solvers, tasks
+from qpkin.qp import QP, Solution
 from qpkin.robot import Robot
 from qpkin.validation import vector
 
@@ -125,6 +128,32 @@ class HalfSpaceLimit(limits.Limit):
         return (limits.Inequalities(self.name, G, h, (self.name,)),)
 
 
+class CheckedSolver:
+    """A backend that delegates to another one (daqp by default) and keeps a record of every
+    solve: how many, and the largest primal residual max(0, lb − x, x − ub, Gx − h, |Cx − d|)
+    of the points it returned (a monitor for a deployment)."""
+
+    name = "checked"
+
+    def __init__(self, inner: str = "daqp") -> None:
+        self.inner = solvers.make(inner)
+        self.solves = 0
+        self.worst_residual = 0.0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def solve(self, qp: QP) -> Solution:
+        sol = self.inner.solve(qp)
+        self.solves += 1
+        if sol.ok:
+            self.worst_residual = max(self.worst_residual, qp.primal_residual(sol.x))
+        return sol
+
+
+solvers.register("checked", CheckedSolver)
+
+
 # ----------------------------------------------------------------------------- helpers
 DT = 0.002
 K = 10.0
@@ -216,6 +245,36 @@ def test_the_half_space_holds_and_reports_itself() -> None:
     assert cmd.status is qpkin.Status.CONSTRAINED
 
 
+def test_the_new_solver_is_reachable_by_name_and_sees_every_backend_call() -> None:
+    """300 ticks of the half-space run with solver="checked" and with daqp (backend on every
+    level, no shortcut): identical commands (the same solver underneath), one solve per level
+    per tick, every returned point feasible to 1e-9."""
+    assert "checked" in solvers.available()
+    z0 = _home_height()
+    robot = Robot.builtin("panda")
+
+    def make(solver: str) -> qpkin.Controller:
+        ctrl = qpkin.Controller(
+            robot,
+            tasks=[HeightTask("height", frame="tcp", gain=K), tasks.PostureTask("posture", priority=1)],
+            limits=[HalfSpaceLimit("tcp", [0.0, 0.0, 1.0], z0 + 0.02), limits.JointVelocityLimit()],
+            dt=DT, solver=solver, shortcut=False,
+        )  # fmt: skip
+        ctrl.set_target("height", height=z0 + 0.05)
+        return ctrl
+
+    mine, ref = make("checked"), make("daqp")
+    q = robot.q_home.copy()
+    for _ in range(300):
+        a, b = mine.step(q), ref.step(q)
+        np.testing.assert_array_equal(a.qdot, b.qdot)
+        q = b.q_next
+    assert "half_space[tcp]" in b.active_limits
+    used = [s for s in mine._solvers if isinstance(s, CheckedSolver)]
+    assert len(used) == 2 and [s.solves for s in used] == [300, 300]
+    assert max(s.worst_residual for s in used) <= 1e-9
+
+
 # ----------------------------------------------------------------------------- YAML
 def test_yaml_builds_the_same_controller_as_python(tmp_path: Path) -> None:
     z0 = _home_height()
@@ -248,6 +307,7 @@ def test_the_schema_and_the_validation_know_the_new_kinds() -> None:
     with pytest.raises(qpkin.ConfigError) as info:
         qc.loads(text.replace("gain: 0.5}", "gain: 2.0}"))
     assert info.value.problems == ("limits[0].gain (line 7): must be in (0, 1], got 2.0",)
+    assert qc.loads(text.replace(f"dt: {DT}", f"dt: {DT}, solver: checked")).controller.solver == "checked"
 
 
 def test_a_run_reports_the_new_task_error(tmp_path: Path) -> None:

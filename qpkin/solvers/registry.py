@@ -1,6 +1,7 @@
 """The explicit solver registry: backend name → (factory, import check).
 
-There is no discovery: a backend exists because it has a line in :data:`DIRECT`. Importing this
+There is no discovery: a backend exists because it has a line in :data:`DIRECT`, or because
+:func:`register` added it (a backend that lives outside qpkin; docs/extending.md). Importing this
 module imports no solver library; each backend imports its library when it is constructed, and its
 ``is_installed`` check tries that import, so a missing library shows up as
 :class:`~qpkin.errors.SolverUnavailable` from :func:`make`, never as an ImportError from
@@ -16,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from qpkin.errors import SolverUnavailable
+from qpkin.errors import InvalidInput, SolverUnavailable
 from qpkin.solvers import daqp_backend, osqp_backend, proxqp, qpsolvers_backend, quadprog_backend
 from qpkin.solvers.base import Solver
 
@@ -40,6 +41,24 @@ DIRECT: dict[str, Backend] = {
 #: The name of the backend that qpkin uses unless told otherwise: the fastest one on
 #: ``benchmarks/solvers.py`` (n = 7 controller problems, warm-started sequences).
 DEFAULT = "daqp"
+
+
+def register(
+    name: str, factory: Callable[..., Solver], is_installed: Callable[[], bool] = lambda: True
+) -> None:
+    """Add a backend under ``name``: :func:`make` then builds it with ``factory(**options)``, and
+    YAML ``controller.solver`` accepts the name while ``is_installed()`` is true.
+
+    Raises :class:`~qpkin.errors.InvalidInput` when the name is empty, starts with the
+    qpsolvers prefix, or is taken by another factory (registering the same factory again is a
+    no-op).
+    """
+    if not name or name.startswith(qpsolvers_backend.PREFIX):
+        raise InvalidInput("solver.name", f"not a backend name: {name!r}")
+    old = DIRECT.get(name)
+    if old is not None and old.factory is not factory:
+        raise InvalidInput("solver.name", f"backend {name!r} is already registered")
+    DIRECT[name] = Backend(factory, is_installed)
 
 
 def available() -> list[str]:

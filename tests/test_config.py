@@ -414,3 +414,19 @@ def test_docs_yaml_mentions_every_key_of_every_model() -> None:
         if isinstance(obj, type) and issubclass(obj, BaseModel) and obj.__module__ == models.__name__:
             missing += [f"{obj.__name__}.{k}" for k in obj.model_fields if f"`{k}`" not in text]
     assert missing == []
+
+
+def test_docs_yaml_mentions_every_key_of_every_registered_kind() -> None:
+    from qpkin.config.kinds import limit_model, task_model
+
+    text = (ROOT / "docs" / "yaml.md").read_text()
+    missing = []
+    for kind, cls in tasks.KINDS.classes().items():
+        if cls.__module__.startswith("qpkin."):
+            missing += [f"{kind}.{k}" for k in task_model(cls).model_fields if f"`{k}`" not in text]
+            missing += [kind] if f"kind: {kind}`" not in text else []
+    for kind, cls in limits.KINDS.classes().items():
+        if cls.__module__.startswith("qpkin."):
+            missing += [f"{kind}.{k}" for k in limit_model(cls).model_fields if f"`{k}`" not in text]
+            missing += [kind] if f"kind: {kind}`" not in text else []
+    assert missing == []

@@ -131,15 +131,20 @@ Twist = Annotated[
 ]
 
 
+def _finite_list(v: list[Any]) -> list[float]:
+    """The entries of a list as finite floats, or ValueError naming the first bad entry."""
+    out = []
+    for i, item in enumerate(v):
+        y = _number(item)
+        if y is None:
+            raise ValueError(f"entry {i} must be a finite number, got {item!r}")
+        out.append(y)
+    return out
+
+
 def _joint_values(v: Any) -> list[float] | dict[str, float]:
     if isinstance(v, list) and v:
-        out = []
-        for i, item in enumerate(v):
-            y = _number(item)
-            if y is None:
-                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
-            out.append(y)
-        return out
+        return _finite_list(v)
     if isinstance(v, dict) and v:
         d: dict[str, float] = {}
         for k, item in v.items():
@@ -171,13 +176,7 @@ def _values(v: Any) -> float | list[float]:
     if x is not None:
         return x
     if isinstance(v, list) and v:
-        out = []
-        for i, item in enumerate(v):
-            y = _number(item)
-            if y is None:
-                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
-            out.append(y)
-        return out
+        return _finite_list(v)
     raise ValueError(f"must be a finite number or a non-empty list of them, got {v!r}")
 
 

@@ -32,11 +32,13 @@ from pydantic import (
 from ..controller import Controller
 from ..robot import BUILTINS, DEFAULT_V_MAX
 from ..service.settings import ServiceSettings
+from ..sim import MujocoPlant
 
 #: The controller's own defaults (the YAML defaults are the constructor's).
 _CTRL = inspect.signature(Controller.__init__).parameters
 _SVC = ServiceSettings()
-
+#: The simulated plant's own defaults.
+_PLANT = inspect.signature(MujocoPlant.__init__).parameters
 
 
 class Model(BaseModel):
@@ -603,29 +605,35 @@ class MujocoPlantSpec(_Model):
         "2 ζ bandwidth × inertia (position servo), bandwidth × inertia (velocity servo).",
     )
     bandwidth: float = Field(
-        default=200.0,
+        default=_PLANT["bandwidth"].default,
         gt=0,
         le=1e5,
         description="Servo natural frequency ω_n in rad/s (> 0) used for the default gains.",
     )
     damping_ratio: float = Field(
-        default=1.0, gt=0, le=100, description="Servo damping ratio ζ (> 0) used for the default kv."
+        default=_PLANT["damping_ratio"].default,
+        gt=0,
+        le=100,
+        description="Servo damping ratio ζ (> 0) used for the default kv.",
     )
     velocity_feedforward: bool = Field(
-        default=False,
+        default=_PLANT["velocity_feedforward"].default,
         description="Position servo: also track q̇_cmd (τ = kp(q_cmd − q) + kv(q̇_cmd − q̇)).",
     )
     timestep: float = Field(
-        default=0.0005,
+        default=_PLANT["timestep"].default,
         gt=0,
         le=0.1,
         description="Physics timestep in s (> 0, ≤ controller.dt; round(dt/timestep) physics "
         "steps per tick).",
     )
     gravity_compensation: bool = Field(
-        default=True, description="Cancel gravity with a passive force (as the robot's own servo does)."
+        default=_PLANT["gravity_compensation"].default,
+        description="Cancel gravity with a passive force (as the robot's own servo does).",
     )
-    contacts: bool = Field(default=False, description="Simulate contacts (the controller ignores them).")
+    contacts: bool = Field(
+        default=_PLANT["contacts"].default, description="Simulate contacts (the controller ignores them)."
+    )
 
 
 PlantSpec = Annotated[IdealPlantSpec | MujocoPlantSpec, Field(discriminator="kind")]

@@ -151,7 +151,14 @@ class CheckedSolver:
         return sol
 
 
-solvers.register("checked", CheckedSolver)
+@pytest.fixture
+def checked_solver(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``solvers.register("checked", CheckedSolver)`` for one test: a user registers at import
+    time; here the registry is restored afterwards so other tests see only qpkin's backends."""
+    from qpkin.solvers import registry
+
+    monkeypatch.setattr(registry, "DIRECT", dict(registry.DIRECT))
+    solvers.register("checked", CheckedSolver)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -245,7 +252,7 @@ def test_the_half_space_holds_and_reports_itself() -> None:
     assert cmd.status is qpkin.Status.CONSTRAINED
 
 
-def test_the_new_solver_is_reachable_by_name_and_sees_every_backend_call() -> None:
+def test_the_new_solver_is_reachable_by_name_and_sees_every_backend_call(checked_solver: None) -> None:
     """300 ticks of the half-space run with solver="checked" and with daqp (backend on every
     level, no shortcut): identical commands (the same solver underneath), one solve per level
     per tick, every returned point feasible to 1e-9."""
@@ -291,7 +298,7 @@ def test_yaml_builds_the_same_controller_as_python(tmp_path: Path) -> None:
         q = a.q_next
 
 
-def test_the_schema_and_the_validation_know_the_new_kinds() -> None:
+def test_the_schema_and_the_validation_know_the_new_kinds(checked_solver: None) -> None:
     defs = qc.json_schema()["$defs"]
     assert "HeightTaskSpec" in defs and "HalfSpaceLimitSpec" in defs
     assert set(defs["HalfSpaceLimitSpec"]["properties"]) == {"kind", "frame", "normal", "offset", "gain"}

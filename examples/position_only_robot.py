@@ -7,7 +7,7 @@ Sending θ_measured + θ̇ Δt instead (``"measured"``) asks a position servo fo
 one tick ahead of where it already is: with the servo's damping the arm moves at a fraction of
 the commanded speed, and the tcp falls far behind.
 
-This simulates the Panda in MuJoCo with PD position servos (qpkin.sim.MujocoPlant) tracking
+This simulates the Panda in MuJoCo with PD position servos (qpkin.run.sim.MujocoPlant) tracking
 the tcp on a circle at 0.3 m/s, once each way.
 
 Run:  python examples/position_only_robot.py
@@ -20,7 +20,8 @@ from typing import Literal
 import numpy as np
 
 import qpkin
-from qpkin import limits, sim, tasks
+from qpkin import limits, tasks
+from qpkin.run import sim
 from qpkin.trajectory import Circle
 
 DT = 0.002  # s

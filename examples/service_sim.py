@@ -32,8 +32,8 @@ import numpy as np
 
 import qpkin
 from qpkin.client import Client
+from qpkin.run.sim import MujocoPlant
 from qpkin.service.process import ServerProcess
-from qpkin.sim import MujocoPlant
 
 RADIUS, SPEED = 0.1, 0.3  # m, m/s
 

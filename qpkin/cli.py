@@ -196,7 +196,8 @@ def run_cmd(
     )
 
     from . import config as cfgmod
-    from .runner import plant_spec, resolved_servo, run, write_outputs
+    from .run.report import write_outputs
+    from .run.runner import plant_spec, resolved_servo, run
 
     console = _console()
     if not _installed("matplotlib"):  # report.png needs the `report` extra

@@ -15,8 +15,9 @@ import pytest
 from typer.testing import CliRunner
 
 import qpkin.config as qc
-from qpkin import cli, runner
+from qpkin import cli
 from qpkin.errors import QpkinError
+from qpkin.run import runner
 
 ROOT = Path(__file__).resolve().parents[1]
 BROKEN = Path(__file__).parent / "broken_configs"

@@ -7,7 +7,7 @@ of the design. An import of a package counts as an edge to its ``__init__``; imp
 submodule does not add an edge to its parent package.
 
 The layers (docs/extending.md): robot, se3 → tasks, limits → qp, hierarchy → solvers →
-controller → adapters (config, run: sim, runner, report; service, wire, client, cli, ...). The
+controller → adapters (config, qpkin.run: sim, runner, report; service, wire, client, cli, ...). The
 core may import only the core and the shared bottom modules (errors, status, validation, kinds).
 """
 
@@ -129,7 +129,7 @@ def test_the_client_imports_neither_mujoco_nor_the_controller() -> None:
         if m not in seen:
             seen.add(m)
             todo += sorted(graph[m])
-    heavy = ("qpkin.controller", "qpkin.robot", "qpkin.sim", "qpkin.kernels")
+    heavy = ("qpkin.controller", "qpkin.robot", "qpkin.run", "qpkin.kernels")
     assert not any(_in(m, heavy) for m in seen), seen
     for m in seen:
         tree = ast.parse(_modules()[m].read_text(encoding="utf-8"))

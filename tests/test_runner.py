@@ -13,9 +13,9 @@ import pytest
 
 import qpkin
 import qpkin.config as qc
-from qpkin import runner
 from qpkin.config.references import JointSine, MinJerkSequence, Reference
 from qpkin.errors import QpkinError
+from qpkin.run import report, runner
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +194,7 @@ def test_invalid_duration_is_rejected() -> None:
 
 
 def test_write_outputs(circle_result: runner.RunResult, tmp_path: Path) -> None:
-    paths = runner.write_outputs(circle_result, tmp_path / "out")
+    paths = report.write_outputs(circle_result, tmp_path / "out")
     assert set(paths) == {"metrics", "trajectory", "report"}
     assert json.loads(paths["metrics"].read_text()) == json.loads(json.dumps(circle_result.metrics))
     with paths["trajectory"].open() as fh:

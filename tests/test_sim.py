@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from qpkin import sim
 from qpkin.errors import InvalidInput
 from qpkin.robot import Robot, builtin_model_path
+from qpkin.run import sim
 
 Array = NDArray[np.float64]
 DT = 0.002  # s, control period

@@ -318,7 +318,7 @@ def test_the_schema_and_the_validation_know_the_new_kinds(checked_solver: None) 
 
 
 def test_a_run_reports_the_new_task_error(tmp_path: Path) -> None:
-    from qpkin import runner
+    from qpkin.run import runner
 
     z0 = _home_height()
     cfg = qc.loads(_yaml(z0 + 0.02, z0 + 0.05))

@@ -31,8 +31,8 @@ from pydantic import (
 
 from ..controller import Controller
 from ..robot import BUILTINS, DEFAULT_V_MAX
+from ..run.sim import MujocoPlant
 from ..service.settings import ServiceSettings
-from ..sim import MujocoPlant
 
 #: The controller's own defaults (the YAML defaults are the constructor's).
 _CTRL = inspect.signature(Controller.__init__).parameters
@@ -585,7 +585,7 @@ class IdealPlantSpec(_Model):
 
 
 class MujocoPlantSpec(_Model):
-    """The arm simulated by MuJoCo physics, with joint servos tracking the command (qpkin.sim)."""
+    """The arm simulated by MuJoCo physics, with joint servos tracking the command (qpkin.run.sim)."""
 
     kind: Literal["mujoco"] = Field(description="mujoco: rigid-body dynamics with joint servos.")
     servo: Literal["auto", "position", "velocity"] = Field(

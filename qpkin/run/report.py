@@ -1,4 +1,5 @@
-"""report.png of a run (matplotlib, Agg backend: no display needed).
+"""The files of a run: report.png (matplotlib, Agg backend: no display needed), metrics.json and
+trajectory.csv (:func:`write_outputs`).
 
 Layout, top to bottom:
 
@@ -12,14 +13,14 @@ Layout, top to bottom:
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .runner import RunResult
+from .runner import RunResult, channel_values, write_csv
 
 #: Errors below this are drawn at this value on the log axis (mm or mrad).
 ERROR_FLOOR = 1e-6
@@ -43,8 +44,6 @@ def _figure(n_joints: int) -> tuple[Any, Any, Any, list[Any], list[Any]]:
 
 def write_report(result: RunResult, path: Path) -> None:
     """Draw the report of ``result`` into ``path`` (PNG)."""
-    from .runner import channel_values
-
     log = result.log
     names = log.joint_names
     n = len(names)
@@ -147,3 +146,17 @@ def write_report(result: RunResult, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def write_outputs(result: RunResult, out: Path) -> dict[str, Path]:
+    """Write report.png, metrics.json and trajectory.csv into ``out`` (created if needed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "metrics": out / "metrics.json",
+        "trajectory": out / "trajectory.csv",
+        "report": out / "report.png",
+    }
+    paths["metrics"].write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
+    write_csv(result, paths["trajectory"])
+    write_report(result, paths["report"])
+    return paths

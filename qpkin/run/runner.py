@@ -33,14 +33,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import QpkinConfig
-from .config import build as b
-from .config import models as m
-from .controller import Controller
-from .errors import QpkinError
-from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from ..config import QpkinConfig
+from ..config import build as b
+from ..config import models as m
+from ..controller import Controller
+from ..errors import QpkinError
+from ..limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from ..status import Status
 from .sim import IdealPlant, MujocoPlant, make_plant
-from .status import Status
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -412,21 +412,3 @@ def write_csv(result: RunResult, path: Path) -> None:
             row += [log.status[k], f"{log.solve_time_s[k] * 1e6:.2f}"]
             row += [f"{e[k]:.6g}" for e in errs]
             w.writerow(row)
-
-
-def write_outputs(result: RunResult, out: Path) -> dict[str, Path]:
-    """Write report.png, metrics.json and trajectory.csv into ``out`` (created if needed)."""
-    import json
-
-    from .report import write_report
-
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "metrics": out / "metrics.json",
-        "trajectory": out / "trajectory.csv",
-        "report": out / "report.png",
-    }
-    paths["metrics"].write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
-    write_csv(result, paths["trajectory"])
-    write_report(result, paths["report"])
-    return paths

@@ -23,9 +23,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidInput, QpkinError
-from .robot import Robot, model_spec
-from .validation import per_axis, positive, vector
+from ..errors import InvalidInput, QpkinError
+from ..robot import Robot, model_spec
+from ..validation import per_axis, positive, vector
 
 Array = NDArray[np.float64]
 Servo = Literal["position", "velocity"]

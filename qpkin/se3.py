@@ -42,6 +42,8 @@ __all__ = [
     "is_rotation",
     "log",
     "make_pose",
+    "quaternion_to_rotation",
+    "rotation_to_quaternion",
     "so3_exp",
     "so3_left_jacobian",
     "so3_left_jacobian_inv",
@@ -372,3 +374,28 @@ def make_pose(R: Array, p: Array) -> Array:
     T[:3, 3] = pa
     T[3] = (0.0, 0.0, 0.0, 1.0)
     return T
+
+
+def rotation_to_quaternion(R: Array) -> Array:
+    """Unit quaternion (w, x, y, z) of a rotation matrix, with w ≥ 0 (Shepperd's method on the
+    largest of 1 + tr R, 1 + 2 R_ii − tr R, then normalised)."""
+    r = np.asarray(R, dtype=_F64).reshape(9).tolist()
+    qw, qx, qy, qz = _quat(*r)
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return np.array((qw / n, qx / n, qy / n, qz / n))
+
+
+def quaternion_to_rotation(q: Array) -> Array:
+    """3×3 rotation of a unit quaternion q = (w, x, y, z): R = I + 2 w [v]× + 2 [v]×², v = (x, y, z).
+
+    Entry-wise: [[1 − 2(y² + z²), 2(xy − wz), 2(xz + wy)], [2(xy + wz), 1 − 2(x² + z²),
+    2(yz − wx)], [2(xz − wy), 2(yz + wx), 1 − 2(x² + y²)]]. q is not renormalised.
+    """
+    w, x, y, z = np.asarray(q, dtype=_F64).reshape(4).tolist()
+    return np.array(
+        (
+            1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+        )
+    ).reshape(3, 3)  # fmt: skip

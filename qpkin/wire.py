@@ -1,6 +1,7 @@
 """The wire format of the service, shared by the server and the client: protocol buffers ↔ numpy.
 
-Imports neither the controller nor MuJoCo, so :mod:`qpkin.client` stays light. The server side
+Imports neither the controller nor MuJoCo (rotations ↔ quaternions are :mod:`qpkin.se3`'s), so
+:mod:`qpkin.client` stays light. The server side
 (:mod:`qpkin.service.convert`) adds what needs a controller.
 
 **Wire kinds.** Each task class names the ``TaskTarget`` oneof its targets travel as
@@ -35,10 +36,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from .errors import InvalidInput
 from .proto.qpkin.v1 import controller_pb2 as pb
+from .se3 import quaternion_to_rotation, rotation_to_quaternion
 from .status import Status
 
 Array = NDArray[np.float64]
@@ -139,33 +140,14 @@ def quaternion(msg: pb.Quaternion, field: str) -> Array:
 
 
 def quat_to_matrix(qv: Array) -> Array:
-    """3×3 rotation of a unit quaternion q = (w, x, y, z):
-
-        R = I + 2 w [v]× + 2 [v]×²,   v = (x, y, z)
-
-    i.e. R = [[1 − 2(y² + z²), 2(xy − wz), 2(xz + wy)], [2(xy + wz), 1 − 2(x² + z²),
-    2(yz − wx)], [2(xz − wy), 2(yz + wx), 1 − 2(x² + y²)]] (the server's per-target path: no
-    library call).
-    """
-    w, x, y, z = (float(c) for c in qv)
-    return np.array(
-        (
-            (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
-            (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
-            (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)),
-        )
-    )
+    """3×3 rotation of a unit quaternion (w, x, y, z) (:func:`qpkin.se3.quaternion_to_rotation`)."""
+    return quaternion_to_rotation(qv)
 
 
 def matrix_to_quat(R: Any) -> Array:
-    """Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (SciPy's ``Rotation``)."""
-    qv = np.asarray(
-        Rotation.from_matrix(np.asarray(R, dtype=np.float64).reshape(3, 3)).as_quat(scalar_first=True),
-        dtype=np.float64,
-    )
-    if qv[0] < 0.0:
-        np.negative(qv, out=qv)
-    return qv
+    """Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix
+    (:func:`qpkin.se3.rotation_to_quaternion`)."""
+    return rotation_to_quaternion(R)
 
 
 def pose_matrix(msg: pb.Pose, field: str) -> Array:

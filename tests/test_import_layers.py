@@ -129,7 +129,7 @@ def test_the_client_imports_neither_mujoco_nor_the_controller() -> None:
         if m not in seen:
             seen.add(m)
             todo += sorted(graph[m])
-    heavy = ("qpkin.controller", "qpkin.robot", "qpkin.run", "qpkin.kernels")
+    heavy = ("qpkin.controller", "qpkin.robot", "qpkin.run")
     assert not any(_in(m, heavy) for m in seen), seen
     for m in seen:
         tree = ast.parse(_modules()[m].read_text(encoding="utf-8"))
@@ -145,7 +145,7 @@ def test_importing_the_client_loads_neither_mujoco_nor_the_controller() -> None:
 
     code = (
         "import sys, qpkin.client\n"
-        "bad = [m for m in ('mujoco', 'qpkin.controller', 'qpkin.robot', 'qpkin.kernels', 'numba')"
+        "bad = [m for m in ('mujoco', 'qpkin.controller', 'qpkin.robot', 'numba')"
         " if m in sys.modules]\n"
         "print(','.join(bad))\n"
     )

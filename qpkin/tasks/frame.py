@@ -75,6 +75,7 @@ class FrameTask(_FrameBound, PoseReferenced):
     target_keys = ("pose", "twist", "twist_frame")
     target_wire = "frame"
     error_parts = _POSE_PARTS
+    _KEYS = frozenset(target_keys)  # the per-tick subset check
     axes = POSE_AXES
 
     def __init__(
@@ -99,7 +100,7 @@ class FrameTask(_FrameBound, PoseReferenced):
 
     def set_target(self, **target: Any) -> None:
         """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
-        if not target.keys() <= set(self.target_keys):
+        if not target.keys() <= self._KEYS:
             self._unknown_keys(target)
         T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
         V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None

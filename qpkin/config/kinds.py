@@ -81,6 +81,11 @@ def first_sentence(cls: type) -> str:
     return para.split(". ", 1)[0].rstrip(".") if para else cls.__name__
 
 
+def description(cls: type) -> str:
+    """The class docstring without its ``Args:`` section (those become the fields' descriptions)."""
+    return (inspect.getdoc(cls) or cls.__name__).split("\nArgs:", 1)[0].strip()
+
+
 def _is_union(ann: Any) -> bool:
     return get_origin(ann) in (Union, types.UnionType)
 
@@ -200,7 +205,7 @@ def task_model(cls: type[Task]) -> type[BaseModel]:
         _TASK_MODELS[cls] = create_model(
             f"{cls.__name__}Spec",
             __base__=m.TaskSpecBase,
-            __doc__=inspect.getdoc(cls),
+            __doc__=description(cls),
             kind=_kind_field(cls),
             **fields,
         )
@@ -213,7 +218,7 @@ def limit_model(cls: type[Limit]) -> type[BaseModel]:
         _LIMIT_MODELS[cls] = create_model(
             f"{cls.__name__}Spec",
             __base__=m.Model,
-            __doc__=inspect.getdoc(cls),
+            __doc__=description(cls),
             kind=_kind_field(cls),
             **_fields(cls, ()),
         )

@@ -12,8 +12,8 @@ path finder that refuses modules, installed before qpkin is imported).
   SERVING only after the ``tick_path_warm`` event, and the first session is still clean.
 - A read-only seed of that cache, copied into an empty writable cache directory at start (as
   the Docker image does under ``--read-only``), gives a warm-up that compiles nothing.
-- The server never imports the plotting stack (matplotlib, pillow, fontTools, qpkin.report,
-  qpkin.runner) and serves without OpenGL and GLFW.
+- The server never imports the plotting stack (matplotlib, pillow, fontTools, qpkin.run.report,
+  qpkin.run.runner) and serves without OpenGL and GLFW.
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def test_seed_copies_only_missing_files_and_keeps_times(tmp_path: Path) -> None:
 
 # ---------------------------------------------------------------------- what the service imports
 #: Imported by nothing the service runs: refused, and every attempt is reported.
-NEVER = ("matplotlib", "PIL", "fontTools", "qpkin.report", "qpkin.runner")
+NEVER = ("matplotlib", "PIL", "fontTools", "qpkin.run.report", "qpkin.run.runner")
 #: Not installed in the image: refused as if absent (an importer may try and cope).
 ABSENT = ("OpenGL", "glfw")
 

@@ -45,7 +45,8 @@ def package_dirs(cfg: m.ConfigBase) -> tuple[str, ...]:
 
 def home_margin(cfg: m.ConfigBase) -> float:
     """How far (rad, m) the default home sits off each limit: the joint_position margin, ≥ 0.05."""
-    margins = [lim.margin for lim in cfg.limits if issubclass(kinds.limit_class(lim), JointPositionLimit)]
+    position = [lim for lim in cfg.limits if issubclass(kinds.limit_class(lim), JointPositionLimit)]
+    margins = [float(lim.margin) for lim in position]
     return max([HOME_MARGIN, *margins])
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -48,6 +49,7 @@ __all__ = [
     "CSV_COLUMNS",
     "QUATERNION_TOL",
     "Circle",
+    "CsvTable",
     "FigureEight",
     "Hold",
     "MinJerk",
@@ -56,6 +58,7 @@ __all__ = [
     "Waypoints",
     "min_jerk_profile",
     "plane_basis",
+    "read_csv_table",
 ]
 
 #: Columns a waypoint CSV must have (any order): time (s), position (m), unit quaternion (w first).
@@ -210,9 +213,7 @@ class MinJerk:
         """Pose and world-aligned twist at t (s)."""
         x = _time(t)
         # compare times, not τ: (t0 + T − t0)/T may round below 1
-        tau = (
-            0.0 if x <= self.t0 else 1.0 if x >= self.duration else (x - self.t0) / self.motion_time
-        )
+        tau = 0.0 if x <= self.t0 else 1.0 if x >= self.duration else (x - self.t0) / self.motion_time
         s, ds = min_jerk_profile(tau)
         sdot = ds / self.motion_time
         R = self._R0 @ se3.so3_exp(s * self._w01)
@@ -302,9 +303,7 @@ class FigureEight:
         self._rate = 2.0 * math.pi / self.period
 
     @classmethod
-    def through(
-        cls, start_pose: Any, amplitude: float, period: float, axis: Axis = "z"
-    ) -> FigureEight:
+    def through(cls, start_pose: Any, amplitude: float, period: float, axis: Axis = "z") -> FigureEight:
         """The figure eight that is at ``start_pose`` at t = 0 (its crossing point)."""
         return cls(start_pose, amplitude, period, axis)
 
@@ -312,11 +311,7 @@ class FigureEight:
         """Pose and world-aligned twist at t (s)."""
         phi = self._rate * _time(t)
         A = self.amplitude
-        p = (
-            self.center[:3, 3]
-            + A * math.sin(phi) * self._e1
-            + 0.5 * A * math.sin(2.0 * phi) * self._e2
-        )
+        p = self.center[:3, 3] + A * math.sin(phi) * self._e1 + 0.5 * A * math.sin(2.0 * phi) * self._e2
         v = (A * self._rate) * (math.cos(phi) * self._e1 + math.cos(2.0 * phi) * self._e2)
         return _sample(self.center[:3, :3], p, v, _ZERO3)
 
@@ -360,6 +355,78 @@ def _check_rows(rows: _Rows, fld: str) -> Array:
                 f"(tolerance {QUATERNION_TOL:g})",
             )
     return np.asarray(rows.quaternions / norms[:, None], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class CsvTable:
+    """A numeric CSV file: its header, one row of finite floats per data line, the line numbers."""
+
+    header: tuple[str, ...]
+    values: Array
+    lines: tuple[int, ...]
+
+    def column_array(self, names: Sequence[str]) -> Array:
+        """The columns ``names`` (in that order) as an (n_rows, len(names)) array."""
+        idx = [self.header.index(c) for c in names]
+        return np.asarray(self.values[:, idx], dtype=np.float64)
+
+
+def read_csv_table(path: Path, fld: str, check_header: Any, expected: str) -> CsvTable:
+    """Read a numeric CSV file: a header line, then ≥ 2 rows of finite numbers.
+
+    Blank lines and lines starting with ``#`` are skipped. ``check_header(header)`` returns
+    a list of problems with the header (empty if it is fine); a repeated column is always one.
+    ``expected`` describes a valid header for the messages (e.g. ``"the columns t,x,y"``).
+    Every error is :class:`~qpkin.errors.InvalidInput` on ``fld`` naming the file and the line:
+    unreadable or empty file, bad header, wrong number of values, non-numeric or non-finite
+    value, fewer than 2 data rows.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InvalidInput(fld, f"cannot read {p}: {reason}") from None
+    header: list[str] | None = None
+    header_line = 0
+    values: list[list[float]] = []
+    lines: list[int] = []
+    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [c.strip() for c in row]
+        if not cells or all(c == "" for c in cells) or cells[0].startswith("#"):
+            continue
+        if header is None:
+            header, header_line = cells, lineno
+            dup = sorted({c for c in header if header.count(c) > 1})
+            problems = list(check_header(header)) + ([f"repeated column(s) {', '.join(dup)}"] if dup else [])
+            if problems:
+                raise InvalidInput(
+                    fld, f"{p}: line {lineno} (header): {'; '.join(problems)}; expected {expected}"
+                )
+            continue
+        if len(cells) != len(header):
+            raise InvalidInput(fld, f"{p}: line {lineno}: {len(cells)} values, expected {len(header)}")
+        rec: list[float] = []
+        for name, cell in zip(header, cells, strict=True):
+            try:
+                x = float(cell)
+            except ValueError:
+                raise InvalidInput(
+                    fld, f"{p}: line {lineno}: column {name}: not a number: {cell!r}"
+                ) from None
+            if not math.isfinite(x):
+                raise InvalidInput(fld, f"{p}: line {lineno}: column {name}: {cell!r} is not finite")
+            rec.append(x)
+        values.append(rec)
+        lines.append(lineno)
+    if header is None:
+        raise InvalidInput(fld, f"{p}: empty file; expected the header: {expected}")
+    if len(values) < 2:
+        raise InvalidInput(
+            fld,
+            f"{p}: needs at least 2 data rows after the header (line {header_line}), got {len(values)}",
+        )
+    return CsvTable(tuple(header), np.array(values, dtype=np.float64), tuple(lines))
 
 
 class Waypoints:
@@ -409,66 +476,20 @@ class Waypoints:
         """
         fld = "trajectory.csv"
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise InvalidInput(fld, f"cannot read {p}: {exc.strerror or exc}") from None
-        header: list[str] | None = None
-        header_line = 0
-        values: list[list[float]] = []
-        lines: list[int] = []
-        for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
-            cells = [c.strip() for c in row]
-            if not cells or all(c == "" for c in cells) or cells[0].startswith("#"):
-                continue
-            if header is None:
-                header, header_line = cells, lineno
-                missing = [c for c in CSV_COLUMNS if c not in header]
-                unknown = [c for c in header if c not in CSV_COLUMNS]
-                dup = sorted({c for c in header if header.count(c) > 1})
-                problems = []
-                if missing:
-                    problems.append(f"missing column(s) {', '.join(missing)}")
-                if unknown:
-                    problems.append(f"unknown column(s) {', '.join(repr(c) for c in unknown)}")
-                if dup:
-                    problems.append(f"repeated column(s) {', '.join(dup)}")
-                if problems:
-                    raise InvalidInput(
-                        fld,
-                        f"{p}: line {lineno} (header): {'; '.join(problems)}; "
-                        f"expected the columns {','.join(CSV_COLUMNS)}",
-                    )
-                continue
-            if len(cells) != len(header):
-                raise InvalidInput(
-                    fld, f"{p}: line {lineno}: {len(cells)} values, expected {len(header)}"
-                )
-            rec: dict[str, float] = {}
-            for name, cell in zip(header, cells, strict=True):
-                try:
-                    x = float(cell)
-                except ValueError:
-                    raise InvalidInput(
-                        fld, f"{p}: line {lineno}: column {name}: not a number: {cell!r}"
-                    ) from None
-                if not math.isfinite(x):
-                    raise InvalidInput(
-                        fld, f"{p}: line {lineno}: column {name}: {cell!r} is not finite"
-                    )
-                rec[name] = x
-            values.append([rec[c] for c in CSV_COLUMNS])
-            lines.append(lineno)
-        if header is None:
-            raise InvalidInput(fld, f"{p}: empty file; expected the header {','.join(CSV_COLUMNS)}")
-        if len(values) < 2:
-            raise InvalidInput(
-                fld,
-                f"{p}: needs at least 2 data rows after the header (line {header_line}), "
-                f"got {len(values)}",
-            )
-        a = np.array(values, dtype=np.float64)
-        rows = _Rows(a[:, 0].copy(), a[:, 1:4].copy(), a[:, 4:8].copy(), tuple(lines))
+
+        def check_header(header: list[str]) -> list[str]:
+            missing = [c for c in CSV_COLUMNS if c not in header]
+            unknown = [c for c in header if c not in CSV_COLUMNS]
+            problems = []
+            if missing:
+                problems.append(f"missing column(s) {', '.join(missing)}")
+            if unknown:
+                problems.append(f"unknown column(s) {', '.join(repr(c) for c in unknown)}")
+            return problems
+
+        table = read_csv_table(p, fld, check_header, f"the columns {','.join(CSV_COLUMNS)}")
+        a = table.column_array(CSV_COLUMNS)
+        rows = _Rows(a[:, 0].copy(), a[:, 1:4].copy(), a[:, 4:8].copy(), table.lines)
         out = cls.__new__(cls)
         try:
             out._init(rows, fld)

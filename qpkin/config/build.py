@@ -23,6 +23,7 @@ from ..tasks import JointReferenced, PoseReferenced, Task
 from ..trajectory import Circle, FigureEight, Hold, MinJerk, Trajectory, Waypoints
 from . import kinds
 from . import models as m
+from .multitask import References, read_multi_task
 from .references import JointSine, MinJerkSequence, Reference
 
 Array = NDArray[np.float64]
@@ -227,15 +228,19 @@ def build_trajectory(spec: Any, start: Array, base_dir: Path) -> Trajectory:
     raise TypeError(f"not a Cartesian trajectory spec: {spec!r}")
 
 
-def build_reference(cfg: m.ConfigBase, robot: Robot, q0: Array) -> Reference | None:
-    """The configured trajectory bound to its task, starting from the state q0 (None if none).
+def build_reference(cfg: m.ConfigBase, robot: Robot, q0: Array) -> Reference | References | None:
+    """The configured trajectory bound to its task(s), starting from the state q0 (None if none).
 
     A joint trajectory drives a :class:`~qpkin.tasks.JointReferenced` task on the task's
-    joints; a Cartesian one a :class:`~qpkin.tasks.PoseReferenced` task from its pose at q0.
+    joints; a Cartesian one a :class:`~qpkin.tasks.PoseReferenced` task from its pose at q0;
+    a multi_task CSV drives each task it has a column group for (:mod:`.multitask`).
     """
     spec = cfg.trajectory
     if spec is None:
         return None
+    if isinstance(spec, m.MultiTaskTrajectorySpec):
+        p = Path(spec.path)
+        return read_multi_task(p if p.is_absolute() else cfg.base_dir / p, cfg, robot, spec.feedforward)
     tspec = task_spec(cfg, spec.task)
     task = build_task(tspec)
     task.bind(robot)

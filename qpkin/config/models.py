@@ -552,6 +552,22 @@ class JointSineTrajectorySpec(_TrajectorySpec):
     period: float = Field(gt=0, le=3600, description="Period in s (> 0).")
 
 
+class MultiTaskTrajectorySpec(_Model):
+    """Several tasks driven at once from one CSV file: a time column and one column group per task."""
+
+    kind: Literal["multi_task"] = Field(
+        description="multi_task: header t,<task>.<key>,...; frame: x y z qw qx qy qz, position: "
+        "x y z, orientation: qw qx qy qz, posture: one column per joint (docs/batch.md)."
+    )
+    path: str = Field(
+        min_length=1, description="CSV file (s, m, unit quaternion, rad), relative to this YAML."
+    )
+    feedforward: bool = Field(
+        default=True,
+        description="Send the splines' analytic derivatives as feedforward; false sends only the targets.",
+    )
+
+
 TrajectorySpec = Annotated[
     HoldTrajectorySpec
     | MinJerkTrajectorySpec
@@ -559,7 +575,8 @@ TrajectorySpec = Annotated[
     | FigureEightTrajectorySpec
     | WaypointsTrajectorySpec
     | MinJerkSequenceTrajectorySpec
-    | JointSineTrajectorySpec,
+    | JointSineTrajectorySpec
+    | MultiTaskTrajectorySpec,
     Field(discriminator="kind"),
 ]
 #: Trajectory kinds for Cartesian tasks, and for posture tasks.
@@ -572,6 +589,8 @@ CARTESIAN_TRAJECTORY_KINDS = (
     "min_jerk_sequence",
 )
 JOINT_TRAJECTORY_KINDS = ("joint_sine",)
+#: Trajectory kinds that drive several tasks.
+MULTI_TASK_TRAJECTORY_KINDS = ("multi_task",)
 
 # ---------------------------------------------------------------------------------------------
 # plant, run, service
@@ -693,7 +712,8 @@ class ConfigBase(_Model):
         default_factory=list, description="Limits on θ̇ (position, velocity, acceleration, ...)."
     )
     trajectory: TrajectorySpec | None = Field(
-        default=None, description="For `qpkin run`: a reference that drives one task over time."
+        default=None,
+        description="For `qpkin run`: a reference that drives one task (or, multi_task, several) over time.",
     )
     plant: PlantSpec = Field(
         default_factory=lambda: IdealPlantSpec(kind="ideal"),

@@ -21,6 +21,7 @@ from ..tasks import KINDS as TASK_KINDS
 from . import build
 from .kinds import limit_model, task_model
 from .models import ConfigBase
+from .multitask import References
 from .references import Reference
 
 
@@ -39,8 +40,8 @@ class QpkinConfig(ConfigBase):
         """robot.q0 in rad (default: the model's home keyframe)."""
         return build.initial_q(self, robot)
 
-    def build_reference(self, robot: Robot, q0: NDArray[np.float64]) -> Reference | None:
-        """The trajectory bound to its task, starting at q0 (None without a trajectory)."""
+    def build_reference(self, robot: Robot, q0: NDArray[np.float64]) -> Reference | References | None:
+        """The trajectory bound to its task(s), starting at q0 (None without a trajectory)."""
         return build.build_reference(self, robot, q0)
 
 

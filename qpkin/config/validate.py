@@ -46,7 +46,9 @@ def _unions() -> dict[tuple[str | int, ...], tuple[str, ...]]:
     return {
         ("tasks", "*"): TASK_KINDS.kinds(),
         ("limits", "*"): LIMIT_KINDS.kinds(),
-        ("trajectory",): m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS,
+        ("trajectory",): (
+            m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS + m.MULTI_TASK_TRAJECTORY_KINDS
+        ),
         ("plant",): ("ideal", "mujoco"),
     }
 
@@ -367,6 +369,10 @@ def _trajectory_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     spec = cfg.trajectory
     if spec is None:
         return []
+    if isinstance(spec, m.MultiTaskTrajectorySpec):
+        p = Path(spec.path)
+        p = p if p.is_absolute() else cfg.base_dir / p
+        return [] if p.is_file() else [(("trajectory", "path"), f"no such file: {p}")]
     names = tuple(t.name for t in cfg.tasks)
     if spec.task not in names:
         return [(("trajectory", "task"), _known("task", spec.task, names))]

@@ -1,4 +1,4 @@
-"""The ``qpkin`` command line: run | validate | schema | solvers | robots | serve | health.
+"""The ``qpkin`` command line: run | validate | schema | solvers | robots | serve | health | batch | reach.
 
 Exit codes (docs/cli.md):
 
@@ -530,6 +530,121 @@ def health_cmd(
     timeout: Annotated[float, typer.Option("--timeout", min=0.0, help="Seconds to wait.")] = 2.0,
 ) -> None:
     code = _service_commands().health(host, port, timeout)
+    raise typer.Exit(int(code))
+
+
+def _batch_commands() -> Any:
+    try:
+        from .batch import commands
+    except ImportError as exc:
+        _console(stderr=True).print(
+            f"qpkin batch needs the batch extra (pip install 'qpkin[batch]'): {exc}", highlight=False
+        )
+        raise typer.Exit(EXIT_FAILED) from None
+    return commands
+
+
+_BATCH_HELP = """Run a configuration over many trajectory files on Ray; resumable, with a summary.
+
+INPUTS are files or globs: waypoints CSVs (t,x,y,z,qw,qx,qy,qz, driving trajectory.task) or
+multi-task CSVs (t,<task>.<key>,...). Each file runs exactly as `qpkin run` would; outputs go
+to OUT/runs/<point>/<file>/ (trajectory.parquet, metrics.json, config.yaml), with
+OUT/summary.parquet, summary.md and report.png for the batch. See docs/batch.md.
+
+\b
+Examples:
+  qpkin batch configs/panda_circle.yaml 'data/*.csv' --out out --workers 2
+  qpkin batch cfg.yaml data/*.csv --out sweep --set tasks.tcp.gain=10,25,50 --set controller.solver=daqp,proxqp
+  qpkin batch cfg.yaml 'data/**/*.csv' --out out --address auto     # an existing Ray cluster
+
+Exit codes: 0 all ok, 1 some file failed (the rest completed), 2 invalid config/usage, 130 interrupted.
+"""
+
+
+@app.command("batch", help=_BATCH_HELP)
+def batch_cmd(
+    config: Annotated[Path, typer.Argument(help="YAML file or packaged name.", show_default=False)],
+    inputs: Annotated[list[str], typer.Argument(help="Trajectory files or globs.", show_default=False)],
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("qpkin-batch"),
+    workers: Annotated[
+        int | None, typer.Option("--workers", min=1, help="Local Ray workers (default: all CPUs).")
+    ] = None,
+    address: Annotated[
+        str | None, typer.Option("--address", help="An existing Ray cluster: auto or ray://HOST:PORT.")
+    ] = None,
+    sets: Annotated[
+        list[str] | None, typer.Option("--set", help="Sweep PATH=V1,V2,... (repeatable; the grid).")
+    ] = None,
+    task: Annotated[str | None, typer.Option("--task", help="Task a waypoints CSV drives.")] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", min=1e-6, help="Run length in s (default: each file's).")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo files already done.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or header.")] = False,
+) -> None:
+    commands = _batch_commands()
+    code = commands.batch(
+        _resolve_config(config),
+        inputs,
+        out,
+        workers,
+        address,
+        sets or [],
+        task,
+        duration,
+        force,
+        quiet,
+        _console(),
+    )
+    raise typer.Exit(int(code))
+
+
+_REACH_HELP = """Reachability and manipulability map of a frame over a grid of positions, on Ray.
+
+Newton-Raphson IK (qpkin.laws.newton_raphson_ik) from several seeds per cell; a cell is
+reachable when a solution converges inside the joint limits. Writes OUT/reach.parquet and
+OUT/reach.png. See docs/batch.md.
+
+\b
+Examples:
+  qpkin reach configs/panda_circle.yaml --frame tcp --grid x=0.2:0.8:25 --grid y=-0.5:0.5:41 --grid z=0.4
+  qpkin reach planar3r --frame tcp --grid x=-0.9:0.9:61 --grid y=-0.9:0.9:61 --grid z=0 --orientation free
+"""
+
+
+@app.command("reach", help=_REACH_HELP)
+def reach_cmd(
+    config: Annotated[Path, typer.Argument(help="YAML file or packaged name.", show_default=False)],
+    frame: Annotated[str, typer.Option("--frame", help="The frame whose position is mapped.")] = "tcp",
+    grid_spec: Annotated[
+        list[str] | None,
+        typer.Option("--grid", help="AXIS=START:STOP:N or AXIS=VALUE, for x, y and z (m, world)."),
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("qpkin-reach"),
+    orientation: Annotated[
+        str,
+        typer.Option(
+            "--orientation", help="fixed: the frame's orientation at robot.q0; free: position only."
+        ),
+    ] = "fixed",
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="IK seeds per cell.")] = 8,
+    workers: Annotated[int | None, typer.Option("--workers", min=1, help="Local Ray workers.")] = None,
+    address: Annotated[str | None, typer.Option("--address", help="An existing Ray cluster.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    commands = _batch_commands()
+    code = commands.reach(
+        _resolve_config(config),
+        frame,
+        grid_spec or [],
+        out,
+        orientation,
+        seeds,
+        workers,
+        address,
+        quiet,
+        _console(),
+    )
     raise typer.Exit(int(code))
 
 

@@ -67,7 +67,11 @@ class ErrorChannel:
 
 @dataclass
 class RunLog:
-    """Everything one run recorded, one row per tick (only the first ``ticks`` rows are valid)."""
+    """Everything one run recorded, one row per tick (only the first ``ticks`` rows are valid).
+
+    ``active_limits[k]`` is the number of bounds that held with equality at tick k
+    (``len(cmd.active_limits)``).
+    """
 
     joint_names: tuple[str, ...]
     dt: float
@@ -79,6 +83,7 @@ class RunLog:
     tick_time_s: Array
     status: list[str]
     errors: dict[str, Array]
+    active_limits: NDArray[np.int64]
     ticks: int = 0
 
     @classmethod
@@ -95,6 +100,7 @@ class RunLog:
             tick_time_s=np.zeros(n_ticks),
             status=[],
             errors={name: np.zeros((n_ticks, t.dim)) for name, t in ctrl.tasks.items()},
+            active_limits=np.zeros(n_ticks, dtype=np.int64),
         )
 
     def trimmed(self) -> RunLog:
@@ -111,6 +117,7 @@ class RunLog:
             self.tick_time_s[:k].copy(),
             list(self.status[:k]),
             {name: e[:k].copy() for name, e in self.errors.items()},
+            self.active_limits[:k].copy(),
             k,
         )
 
@@ -252,6 +259,7 @@ def run(
             log.solve_time_s[k] = cmd.solve_time_s
             log.tick_time_s[k] = t1 - t0
             log.status.append(cmd.status.value)
+            log.active_limits[k] = len(cmd.active_limits)
             for name, e in cmd.errors.items():
                 log.errors[name][k] = e
             log.ticks = k + 1

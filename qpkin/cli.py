@@ -554,7 +554,7 @@ OUT/summary.parquet, summary.md and report.png for the batch. See docs/batch.md.
 \b
 Examples:
   qpkin batch configs/panda_circle.yaml 'data/*.csv' --out out --workers 2
-  qpkin batch cfg.yaml data/*.csv --out sweep --set tasks.tcp.gain=10,25,50 --set controller.solver=daqp,proxqp
+  qpkin batch cfg.yaml d/*.csv --out sweep --set tasks.tcp.gain=10,25,50 --set controller.solver=daqp,proxqp
   qpkin batch cfg.yaml 'data/**/*.csv' --out out --address auto     # an existing Ray cluster
 
 Exit codes: 0 all ok, 1 some file failed (the rest completed), 2 invalid config/usage, 130 interrupted.

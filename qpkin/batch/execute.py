@@ -153,7 +153,7 @@ def run_job(job: Job) -> JobOutcome:
         cfg = cfgmod.loads(text, f"{job.input} ({job.point.label})", Path(job.base_dir))
         result = run(cfg)
     except ConfigError as exc:
-        return _fail(job, out, "invalid configuration for this input: " + "; ".join(exc.problems), t0)
+        return _fail(job, out, "input rejected: " + "; ".join(exc.problems), t0)
     except QpkinError as exc:
         return _fail(job, out, f"{type(exc).__name__}: {exc}", t0)
     except Exception as exc:  # a bug must not stop the batch: record it with its traceback

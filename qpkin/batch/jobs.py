@@ -54,8 +54,6 @@ __all__ = [
     "parse_override",
 ]
 
-#: The header of the single-task waypoints CSV.
-WAYPOINT_COLUMNS = frozenset(("t", "x", "y", "z", "qw", "qx", "qy", "qz"))
 _CARTESIAN = ("frame", "position", "orientation", "relative_frame")
 
 
@@ -234,7 +232,7 @@ def expand_inputs(patterns: Sequence[str | Path]) -> list[Path]:
 
 
 def detect_form(path: Path) -> Form:
-    """``waypoints`` when the header is exactly the waypoint columns, else ``multi_task``.
+    """``multi_task`` when a header column is ``<task>.<key>`` (has a dot), else ``waypoints``.
 
     Reads up to the first line that is neither blank nor a ``#`` comment; errors name the file.
     """
@@ -244,8 +242,8 @@ def detect_form(path: Path) -> Form:
                 s = line.strip()
                 if not s or s.startswith("#"):
                     continue
-                cols = {c.strip() for c in s.split(",")}
-                return "waypoints" if cols == WAYPOINT_COLUMNS else "multi_task"
+                cols = [c.strip() for c in s.split(",")]
+                return "multi_task" if any("." in c for c in cols) else "waypoints"
     except (OSError, UnicodeDecodeError) as exc:
         raise InvalidInput("trajectory.csv", f"cannot read {path}: {exc}") from None
     raise InvalidInput("trajectory.csv", f"{path}: empty file; expected a CSV header")

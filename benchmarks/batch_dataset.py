@@ -35,6 +35,7 @@ def generate(
     angle: float = 0.2,
     frame: str = "tcp",
     multi_task: str | None = None,
+    prefix: str = "traj",
 ) -> list[Path]:
     """Write ``files`` CSVs into ``out``; returns their paths (module docstring)."""
     import qpkin.config
@@ -56,7 +57,7 @@ def generate(
         rotvecs[0] = rotvecs[-1] = 0.0
         quats = (Rotation.from_rotvec(rotvecs) * R0).as_quat(scalar_first=True)
         pos = T0[:3, 3] + offsets
-        path = out / f"traj_{k:05d}.csv"
+        path = out / f"{prefix}_{k:05d}.csv"
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
             if multi_task is None:

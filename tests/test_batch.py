@@ -56,7 +56,15 @@ def ray_session() -> Any:
 
 def dataset(tmp: Path, n: int, seed: int, length: float = 0.3, multi: bool = False) -> list[Path]:
     return generate(
-        tmp, n, seed, CONFIG, length=length, points=3, radius=0.03, multi_task="posture" if multi else None
+        tmp,
+        n,
+        seed,
+        CONFIG,
+        length=length,
+        points=3,
+        radius=0.03,
+        multi_task="posture" if multi else None,
+        prefix="multi" if multi else "traj",
     )
 
 

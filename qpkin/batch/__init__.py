@@ -9,6 +9,7 @@ See docs/batch.md. The core of qpkin never imports this package.
 
 from __future__ import annotations
 
+from .reachability import GridSpec, ReachResult, reach
 from .retarget import BatchResult, run
 
-__all__ = ["BatchResult", "run"]
+__all__ = ["BatchResult", "GridSpec", "ReachResult", "reach", "run"]

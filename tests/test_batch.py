@@ -351,3 +351,33 @@ def test_multi_task_csv_reader_raises_only_invalid_input(text: str) -> None:
             assert exc.field == "trajectory.csv"
         else:
             assert refs.references
+
+
+def test_cli_rejects_bad_sweeps_grids_and_patterns_with_exit_2(tmp_path: Path) -> None:
+    files = dataset(tmp_path / "ds", 1, seed=8)
+    q = [sys.executable, "-m", "qpkin.cli"]
+    cases = [
+        (
+            [
+                *q,
+                "batch",
+                str(CONFIG),
+                str(files[0]),
+                "--out",
+                str(tmp_path / "o"),
+                "--set",
+                "tasks.tcp.gian=1",
+            ],
+            "gian",
+        ),
+        (
+            [*q, "batch", str(CONFIG), str(tmp_path / "none*.csv"), "--out", str(tmp_path / "o")],
+            "matched nothing",
+        ),
+        ([*q, "reach", str(CONFIG), "--grid", "w=1", "--out", str(tmp_path / "r")], "AXIS=START:STOP:N"),
+    ]
+    for cmd, fragment in cases:
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=120)
+        assert p.returncode == 2, p.stdout + p.stderr
+        assert fragment in p.stderr, p.stderr
+        assert "Traceback" not in p.stderr

@@ -7,9 +7,9 @@ resumes).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from rich.console import Console
 from rich.markup import escape
@@ -21,12 +21,35 @@ EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 __all__ = ["batch", "reach"]
 
+T = TypeVar("T")
+
 
 def _problems(exc: ConfigError) -> str:
     head = f" {exc.source}:" if exc.source else ""
     return "\n".join(
         [f"invalid configuration{head} {len(exc.problems)} problem(s)", *(f"  {p}" for p in exc.problems)]
     )
+
+
+def _guarded(call: Callable[[], T], bars: dict[str, Any], interrupted: str) -> T | int:
+    """``call()``, closing the progress bar in ``bars`` after it; a ConfigError, InvalidInput or
+    Ctrl-C becomes its message on stderr and the exit code (2, 2, 130)."""
+    err = Console(stderr=True)
+    try:
+        try:
+            return call()
+        finally:
+            if "bar" in bars:
+                bars["bar"].__exit__(None, None, None)
+    except ConfigError as exc:
+        err.print(_problems(exc), highlight=False, markup=False)
+        return EXIT_INVALID
+    except InvalidInput as exc:
+        err.print(f"invalid input: {exc}", highlight=False, markup=False)
+        return EXIT_INVALID
+    except KeyboardInterrupt:
+        err.print(interrupted, highlight=False, markup=False)
+        return EXIT_INTERRUPTED
 
 
 def _pivot_table(header: Sequence[str], body: Sequence[Sequence[str]], title: str) -> Table:
@@ -56,7 +79,6 @@ def batch(
     from .progress import BatchProgress
     from .summary import pivot
 
-    err = Console(stderr=True)
     state: dict[str, Any] = {}
 
     def on_start(total: int, todo: int) -> None:
@@ -73,33 +95,25 @@ def batch(
         sim = float(o.metrics["run"]["simulated_s"]) if o.ok and o.metrics else 0.0
         state["bar"].advance(o.ok, sim, o.skipped)
 
-    try:
-        try:
-            res = retarget.run(
-                config,
-                list(inputs),
-                out,
-                workers=workers,
-                address=address,
-                sets=list(sets),
-                task=task,
-                duration=duration,
-                force=force,
-                on_progress=on_progress,
-                on_start=on_start,
-            )
-        finally:
-            if "bar" in state:
-                state["bar"].__exit__(None, None, None)
-    except ConfigError as exc:
-        err.print(_problems(exc), highlight=False, markup=False)
-        return EXIT_INVALID
-    except InvalidInput as exc:
-        err.print(f"invalid input: {exc}", highlight=False, markup=False)
-        return EXIT_INVALID
-    except KeyboardInterrupt:
-        err.print("interrupted; finished files are kept, run the same command again to resume")
-        return EXIT_INTERRUPTED
+    res = _guarded(
+        lambda: retarget.run(
+            config,
+            list(inputs),
+            out,
+            workers=workers,
+            address=address,
+            sets=list(sets),
+            task=task,
+            duration=duration,
+            force=force,
+            on_progress=on_progress,
+            on_start=on_start,
+        ),
+        state,
+        "interrupted; finished files are kept, run the same command again to resume",
+    )
+    if isinstance(res, int):
+        return res
     from .summary import rows
 
     header, body = pivot(rows(res.outcomes), res.points)
@@ -150,32 +164,24 @@ def reach(
     def on_chunk(n_ok: int) -> None:
         state["bar"].advance(True)
 
-    try:
-        try:
-            res = reachability.reach(
-                config,
-                frame,
-                spec,
-                out,
-                orientation=orientation,
-                seeds=seeds,
-                workers=workers,
-                address=address,
-                on_start=on_start,
-                on_chunk=on_chunk,
-            )
-        finally:
-            if "bar" in state:
-                state["bar"].__exit__(None, None, None)
-    except ConfigError as exc:
-        err.print(_problems(exc), highlight=False, markup=False)
-        return EXIT_INVALID
-    except InvalidInput as exc:
-        err.print(f"invalid input: {exc}", highlight=False, markup=False)
-        return EXIT_INVALID
-    except KeyboardInterrupt:
-        err.print("interrupted")
-        return EXIT_INTERRUPTED
+    res = _guarded(
+        lambda: reachability.reach(
+            config,
+            frame,
+            spec,
+            out,
+            orientation=orientation,
+            seeds=seeds,
+            workers=workers,
+            address=address,
+            on_start=on_start,
+            on_chunk=on_chunk,
+        ),
+        state,
+        "interrupted",
+    )
+    if isinstance(res, int):
+        return res
     console.print(
         f"{res.cells} cell(s), {res.reachable} reachable ({100 * res.reachable / max(1, res.cells):.1f} %), "
         f"{res.wall_time_s:.1f} s wall; wrote {res.paths['map']} and {res.paths['figure']}",

@@ -627,7 +627,7 @@ def reach_cmd(
             "--orientation", help="fixed: the frame's orientation at robot.q0; free: position only."
         ),
     ] = "fixed",
-    seeds: Annotated[int, typer.Option("--seeds", min=1, help="IK seeds per cell.")] = 8,
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="IK seeds per cell.")] = 16,
     workers: Annotated[int | None, typer.Option("--workers", min=1, help="Local Ray workers.")] = None,
     address: Annotated[str | None, typer.Option("--address", help="An existing Ray cluster.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,

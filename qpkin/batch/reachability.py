@@ -271,7 +271,7 @@ def reach(
     out: str | Path,
     *,
     orientation: Orientation | str = "fixed",
-    seeds: int = 8,
+    seeds: int = 16,
     workers: int | None = None,
     address: str | None = None,
     seed: int = 0,

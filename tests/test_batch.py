@@ -162,7 +162,8 @@ def _poison(tmp: Path) -> dict[str, Path]:
 def test_poisoned_inputs_are_reported_and_the_others_complete(tmp_path: Path, ray_session: Any) -> None:
     good = dataset(tmp_path / "ok", 2, seed=3)
     bad = _poison(tmp_path)
-    res = qpkin.batch.run(CONFIG, [*map(str, good), str(tmp_path / "bad_*.csv")], tmp_path / "out", workers=2)
+    # a poisoned file first: the batch must neither stop nor refuse to start
+    res = qpkin.batch.run(CONFIG, [str(tmp_path / "bad_*.csv"), *map(str, good)], tmp_path / "out", workers=2)
     by_input = {Path(o.input).name: o for o in res.outcomes}
     assert all(by_input[g.name].ok for g in good)
     for g in good:

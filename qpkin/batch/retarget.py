@@ -26,11 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from .. import config as cfgmod
 from ..errors import ConfigError, InvalidInput
 from .engine import RayPool
 from .execute import JobOutcome, is_done, read_outcome
-from .jobs import Job, expand_inputs, grid, job_config_text, make_jobs, parse_override
+from .jobs import Job, expand_inputs, grid, load_document, make_jobs, parse_override
 from .summary import rows, write_figure, write_tables
 
 __all__ = ["BatchResult", "run"]
@@ -64,13 +66,16 @@ class BatchResult:
 
 
 def _validate_points(jobs: Sequence[Job], points: Sequence[Any]) -> None:
-    """Validate each grid point's configuration with its first input (ConfigError on a bad one)."""
+    """Validate each grid point's configuration without its inputs (ConfigError on a bad one).
+
+    The trajectory section is left out: it is replaced by each input, and an input that does
+    not fit is that file's failure, not the batch's.
+    """
     for point in points:
         job = next(j for j in jobs if j.point == point)
-        try:
-            text = job_config_text(job)
-        except InvalidInput as exc:
-            raise ConfigError([f"{exc.field}: {exc.problem}"], job.point.label) from None
+        doc = load_document(job.config_text, job.input)
+        doc.pop("trajectory", None)
+        text = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True)
         try:
             cfgmod.loads(text, f"{point.label}", Path(job.base_dir))
         except ConfigError as exc:

@@ -11,6 +11,10 @@ Measured, per worker count w (a fresh local Ray with ``num_cpus = w`` each time)
 - **worker start-up**: Ray connect time, and the time from creating the actors to all of them
   answering (process spawn, imports, the warm-up run that loads numba's compiled kernels and
   the model), with each actor's own warm-up time;
+- **CPU**: the job's CPU time (``time.process_time`` in the worker), trajectory seconds per CPU
+  second, and the share of the workers' wall time they got a CPU for (Σ job CPU / (w · run
+  wall)): on a machine shared with other work this is what separates Ray's overhead from a
+  worker waiting for a core;
 - **per-file overhead**: the job's wall time minus the runner's control-loop time
   (configuration parse and validation, controller/plant/reference construction, Parquet and
   JSON writing), median over files; and the driver-side overhead per file,
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -51,6 +56,7 @@ def one(config: Path, files: list[Path], out: Path, workers: int) -> dict[str, A
     ok = [o for o in res.outcomes if o.metrics]
     loop = [float(o.metrics["run"]["wall_time_s"]) for o in ok if o.metrics]
     job = [o.wall_time_s for o in ok]
+    cpu = [float(o.metrics["batch"]["cpu_time_s"]) for o in ok if o.metrics]
     sim = sum(float(o.metrics["run"]["simulated_s"]) for o in ok if o.metrics)
     run_wall = float(info["run_wall_s"])
     return {
@@ -64,6 +70,10 @@ def one(config: Path, files: list[Path], out: Path, workers: int) -> dict[str, A
         "pool_ready_s": info["ray"]["pool_ready_s"],
         "worker_warmup_s": info["ray"]["worker_startup_s"],
         "job_wall_median_s": statistics.median(job),
+        "job_cpu_median_s": statistics.median(cpu),
+        "cpu_throughput_traj_s_per_cpu_s": sim / sum(cpu),
+        "cpu_share_of_wall": sum(cpu) / (workers * run_wall),
+        "loadavg_after": list(os.getloadavg()),
         "loop_wall_median_s": statistics.median(loop),
         "per_file_overhead_median_s": statistics.median(j - lp for j, lp in zip(job, loop, strict=True)),
         "driver_overhead_per_file_s": (workers * run_wall - sum(job)) / len(files),
@@ -121,7 +131,8 @@ def main() -> None:
                 f"workers {w}: {r['throughput_traj_s_per_s']:.2f} traj-s/s, {r['files_per_s']:.2f} files/s, "
                 f"pool ready {r['pool_ready_s']:.1f} s (Ray connect {r['ray_connect_s']:.1f} s), "
                 f"per-file overhead {r['per_file_overhead_median_s'] * 1e3:.1f} ms, "
-                f"driver {r['driver_overhead_per_file_s'] * 1e3:.1f} ms/file",
+                f"driver {r['driver_overhead_per_file_s'] * 1e3:.1f} ms/file, "
+                f"CPU share {r['cpu_share_of_wall'] * 100:.0f} %",
                 flush=True,
             )
     base = next((r for r in rows if r["workers"] == 1), None)
@@ -134,7 +145,7 @@ def main() -> None:
         "command": "python benchmarks/batch.py " + " ".join(sys.argv[1:]),
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": meta,
-        "loadavg_at_end": list(__import__("os").getloadavg()),
+        "loadavg_at_end": list(os.getloadavg()),
         "config": str(a.config.relative_to(ROOT)) if a.config.is_relative_to(ROOT) else str(a.config),
         "dataset": {
             "files": a.files,

@@ -15,7 +15,8 @@ last, so its presence with the job's key means the job is complete):
   job key in the schema metadata;
 - ``config.yaml``: the configuration that ran;
 - ``metrics.json``: ``qpkin run``'s metrics plus a ``batch`` section (key, input, grid point,
-  limit-active share, worker pid and host).
+  limit-active share, the job's wall and CPU time in s (load and run, before the files are
+  written), worker pid and host).
 
 A failure (a malformed, unreadable or non-finite input, a configuration the input breaks, a
 simulation that goes unstable) is returned as a :class:`JobOutcome` with ``error`` set and
@@ -147,6 +148,7 @@ def run_job(job: Job) -> JobOutcome:
     from ..runner import run
 
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     out = Path(job.out_dir)
     try:
         text = job_config_text(job)
@@ -167,6 +169,7 @@ def run_job(job: Job) -> JobOutcome:
     metrics = dict(result.metrics)
     share = float(np.mean(log.active_limits > 0)) if log.ticks else math.nan
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     metrics["batch"] = {
         "key": job.key,
         "input": job.input,
@@ -174,6 +177,7 @@ def run_job(job: Job) -> JobOutcome:
         "settings": {k: v for k, v in job.point.settings},
         "limit_active_share": share if math.isfinite(share) else None,
         "wall_time_s": wall,
+        "cpu_time_s": cpu,
         "worker": _worker_info(),
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -197,6 +197,8 @@ def write_figure(records: Sequence[dict[str, Any]], points: Sequence[str], path:
             pi - 0.2, float(fb.sum()), width=0.4, color="C3", label="fallback ticks" if pi == 0 else None
         )
         ax_f.bar(pi + 0.2, failed, width=0.4, color="k", label="failed files" if pi == 0 else None)
+    ax_s.set_ylim(-3.0, 103.0)
+    ax_f.set_ylim(bottom=0.0, top=max(1.0, ax_f.get_ylim()[1]))
     ax_s.set_title("Ticks with at least one active limit, per file")
     ax_s.set_ylabel("share of ticks [%]")
     ax_f.set_title("Fallback ticks (all files) and failed files, per grid point")

@@ -16,9 +16,10 @@ Measured, per worker count w (a fresh local Ray with ``num_cpus = w`` each time)
   wall)): on a machine shared with other work this is what separates Ray's overhead from a
   worker waiting for a core;
 - **per-file overhead**: the job's wall time minus the runner's control-loop time
-  (configuration parse and validation, controller/plant/reference construction, Parquet and
-  JSON writing), median over files; and the driver-side overhead per file,
-  (w · run wall − Σ job wall) / files (scheduling, serialisation, waiting for results).
+  (the job's configuration rendered, parsed and validated, the controller, plant and reference
+  built, the metrics computed), median over files; and the worker time per file outside the measured job,
+  (w · run wall − Σ job wall) / files: writing the Parquet and JSON files, Ray's call overhead
+  (serialising the job and the outcome) and any idle time between files.
 
 A sequential in-process loop over the first ``--inline`` files (``qpkin.batch.execute.run_job``
 without Ray) gives the per-file cost without any Ray machinery. The dataset comes from
@@ -76,7 +77,7 @@ def one(config: Path, files: list[Path], out: Path, workers: int) -> dict[str, A
         "loadavg_after": list(os.getloadavg()),
         "loop_wall_median_s": statistics.median(loop),
         "per_file_overhead_median_s": statistics.median(j - lp for j, lp in zip(job, loop, strict=True)),
-        "driver_overhead_per_file_s": (workers * run_wall - sum(job)) / len(files),
+        "outside_job_per_file_s": (workers * run_wall - sum(job)) / len(files),
         "total_wall_s": res.wall_time_s,
     }
 
@@ -131,7 +132,7 @@ def main() -> None:
                 f"workers {w}: {r['throughput_traj_s_per_s']:.2f} traj-s/s, {r['files_per_s']:.2f} files/s, "
                 f"pool ready {r['pool_ready_s']:.1f} s (Ray connect {r['ray_connect_s']:.1f} s), "
                 f"per-file overhead {r['per_file_overhead_median_s'] * 1e3:.1f} ms, "
-                f"driver {r['driver_overhead_per_file_s'] * 1e3:.1f} ms/file, "
+                f"outside the job {r['outside_job_per_file_s'] * 1e3:.1f} ms/file, "
                 f"CPU share {r['cpu_share_of_wall'] * 100:.0f} %",
                 flush=True,
             )

@@ -1,7 +1,7 @@
 """qpkin batch on Ray: identity with ``qpkin run``, faults, resume, sweeps, progress.
 
 The reference for every trajectory is ``qpkin run`` (the CLI, in a subprocess) or
-:func:`qpkin.runner.run` (the function behind it) on a configuration written here by hand,
+:func:`qpkin.run.runner.run` (the function behind it) on a configuration written here by hand,
 independently of :mod:`qpkin.batch.jobs`. Equality is exact (``np.array_equal``) where both
 sides are float64, and string-exact at trajectory.csv's 9 significant digits for the CLI.
 
@@ -35,7 +35,7 @@ import qpkin.batch
 from qpkin import config as cfgmod
 from qpkin.batch import jobs as jobmod
 from qpkin.errors import ConfigError, InvalidInput
-from qpkin.runner import run as runner_run
+from qpkin.run.runner import run as runner_run
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:

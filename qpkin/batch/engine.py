@@ -66,7 +66,7 @@ def _warm(job: Job) -> str | None:
     """A few ticks of the job's configuration; the error text if that fails (the job reports it)."""
     from .. import config as cfgmod
     from ..errors import QpkinError
-    from ..runner import run
+    from ..run.runner import run
 
     try:
         cfg = cfgmod.loads(job_config_text(job), job.input, Path(job.base_dir))

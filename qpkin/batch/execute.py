@@ -1,7 +1,7 @@
 """One job, start to finish, in whatever process runs it: config text → ``runner.run`` → files.
 
 This is the only place a batch runs a trajectory, and it runs it through
-:func:`qpkin.runner.run`, the function behind ``qpkin run``: same controller, same plant, same
+:func:`qpkin.run.runner.run`, the function behind ``qpkin run``: same controller, same plant, same
 loop, so the joint trajectory is bit for bit the one ``qpkin run OUT/runs/<point>/<name>/config.yaml``
 produces.
 
@@ -69,10 +69,10 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def trajectory_table(result: Any, key: str) -> Any:
-    """The joint trajectory of a :class:`~qpkin.runner.RunResult` as a pyarrow Table (module doc)."""
+    """The joint trajectory of a :class:`~qpkin.run.runner.RunResult` as a pyarrow Table (module doc)."""
     import pyarrow as pa
 
-    from ..runner import channel_values
+    from ..run.runner import channel_values
 
     log = result.log
     cols: dict[str, Any] = {"t_s": pa.array(log.t, pa.float64())}
@@ -142,10 +142,10 @@ def _fail(job: Job, out: Path, error: str, t0: float) -> JobOutcome:
 
 
 def run_job(job: Job) -> JobOutcome:
-    """Run one job through :func:`qpkin.runner.run` and write its files (module docstring)."""
+    """Run one job through :func:`qpkin.run.runner.run` and write its files (module docstring)."""
     from .. import config as cfgmod
     from ..errors import ConfigError, QpkinError
-    from ..runner import run
+    from ..run.runner import run
 
     t0 = time.perf_counter()
     cpu0 = time.process_time()

@@ -1,7 +1,7 @@
 """What a batch is made of: inputs, sweep grid points, and one job per (input, grid point).
 
 Pure functions, no Ray and no controller: the driver builds the jobs here, a worker turns one
-job into the configuration text that :func:`qpkin.runner.run` receives.
+job into the configuration text that :func:`qpkin.run.runner.run` receives.
 
 Inputs are trajectory files (globs are expanded, duplicates dropped, order kept):
 

@@ -130,6 +130,8 @@ class Controller:
         self.q_ref: Array | None = None
         self.ticks = 0
         self._last_result: HierarchyResult | None = None
+        #: The Command of the last tick (None before the first tick).
+        self.last_command: Command | None = None
         self._last_bounds: Bounds | None = None
         self._lazy_result = False  # last_result / last_bounds still to be built from the buffers
         self._lazy_bounds = False
@@ -358,6 +360,7 @@ class Controller:
         fields["solve_time_s"] = t3 - t2
         fields["message"] = message
         fields["relaxed_limits"] = relaxed
+        self.last_command = cmd
         return cmd
 
     def _solve_top_with_backend(self, lb: Array, ub: Array, G: Array, h: Array) -> HierarchyResult:

@@ -167,7 +167,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import qpkin
     import qpkin.controller
 
-    kernels = getattr(qpkin.controller, "kernels", None)
+    try:
+        from qpkin import jit as kernels
+    except ImportError:  # a qpkin from before qpkin.jit
+        kernels = getattr(qpkin.controller, "kernels", None)
     if kernels is None:  # a qpkin from before the kernels
         mode = "none (numpy tick)"
     else:

@@ -139,7 +139,10 @@ def _served_case(n_ticks: int) -> Case:
         ctrl.set_target(task, **targets[k])
         state["q"] = ctrl.step(state["q"]).q_next
 
-    return Case("panda_circle_served", n_ticks, tick, lambda: bool(ctrl.last_command is not None and ctrl.last_command.active_limits),
+    def active() -> bool:
+        return ctrl.last_command is not None and bool(ctrl.last_command.active_limits)
+
+    return Case("panda_circle_served", n_ticks, tick, active,
                 describe={"config": "panda_circle", "tasks": [repr(t) for t in ctrl.tasks.values()],
                           "limits": [type(lim).__name__ for lim in ctrl.limits]})
 
@@ -243,7 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for kind in ("cold", "warm"):
             s = st[f"{kind}_median"]
             print(f"first command, {kind} cache: {s['process_s']:.2f} s in a fresh process "
-                  f"(import {s['import_s']:.2f}, build {s['build_s']:.2f}, first step {s['first_step_s']:.2f})")
+                  f"(import {s['import_s']:.2f}, build {s['build_s']:.2f}, "
+                  f"first step {s['first_step_s']:.2f})")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, indent=1) + "\n")
     print(f"wrote {args.out}")

@@ -21,9 +21,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
-from . import kernels
+from . import linalg
 from .limits import Bounds
 from .qp import QP, Array, Solution, SolveStatus
 from .solvers import Solver
@@ -64,39 +63,13 @@ def add_to_diagonal(M: Array, value: float) -> None:
     M.ravel()[:: M.shape[0] + 1] += value
 
 
-def top_level_qp(level: Level, bounds: Bounds, damping: float) -> QP:
-    """The level-0 QP in θ̇: H = AwᵀAw + λI, g = −Awᵀbw (:func:`qpkin.kernels.normal_equations`),
-    with the box and G θ̇ ≤ h."""
-    n = level.Aw.shape[1]
-    H, g = np.empty((n, n)), np.empty(n)
-    kernels.normal_equations(level.Aw, level.bw, float(damping), H, g)
-    return QP(H=H, g=g, lb=bounds.lb, ub=bounds.ub, G=bounds.G, h=bounds.h)
-
-
-def null_space_qp(level: Level, bounds: Bounds, damping: float, x_star: Array, Z: Array) -> QP:
-    """The QP in z for a lower level, θ̇ = θ̇* + Z z (module docstring;
-    :func:`qpkin.kernels.null_space_terms`)."""
-    n, k = Z.shape
-    G = bounds.G if bounds.h.shape[0] else np.zeros((0, n))
-    H, g = np.empty((k, k)), np.empty(k)
-    Gz, hz = np.empty((2 * n + G.shape[0], k)), np.empty(2 * n + G.shape[0])
-    rows = kernels.null_space_terms(
-        level.Aw, level.bw, Z, x_star, bounds.lb, bounds.ub, G, bounds.h, float(damping), H, g, Gz, hz
-    )
-    inf = np.full(k, np.inf)
-    return QP(H=H, g=g, lb=-inf, ub=inf, G=Gz[:rows], h=hz[:rows])
-
-
 def null_space_basis(A: Array, rtol: float = NULL_SPACE_RTOL) -> Array:
-    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I (full SVD, LAPACK dgesdd)."""
+    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I (full SVD,
+    :func:`qpkin.linalg.null_space_basis`)."""
     n = A.shape[1]
-    if A.shape[0] == 0:
-        return np.eye(n)
-    _, s, Vt, info = lapack.dgesdd(A, compute_uv=1, full_matrices=1)
-    if info != 0:  # dgesdd did not converge: the slower, more robust driver
-        _, s, Vt = np.linalg.svd(A, full_matrices=True)
-    rank = int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
-    return np.ascontiguousarray(Vt[rank:].T)
+    Z = np.empty((n, n))
+    k = linalg.null_space_basis(np.ascontiguousarray(A, dtype=np.float64), float(rtol), Z)
+    return np.ascontiguousarray(Z[:, :k])
 
 
 @dataclass(frozen=True)
@@ -113,20 +86,164 @@ class HierarchyResult:
         return self.failed_level is None
 
 
-def unconstrained_if_feasible(qp: QP) -> Solution | None:
-    """The QP's solution when its unconstrained minimiser x = −H⁻¹g is feasible, else None.
+_UNCONSTRAINED = "unconstrained"
 
-    A convex QP whose unconstrained minimiser satisfies every constraint has that point as its
-    optimum (KKT with all multipliers zero): the empty working set of an active-set method. It
-    is exact, so most ticks, where no limit is active, need no iterative solve.
-    Cholesky solve and feasibility test in one kernel (:func:`qpkin.kernels.unconstrained`).
+
+class TickProblem:
+    """The rows of every level and the QPs solved from them, in buffers sized once.
+
+    ``A``, ``b``, ``Aw``, ``bw`` hold every level's stacked rows (level k = rows
+    ``spans[k]``, in priority order; the higher levels' weighted rows are then ``Aw[:start_k]``,
+    the rows a lower level's null space is taken of). :meth:`solve` writes level 0's QP (H, g)
+    and, for each lower level, its null-space basis Z and its QP in z (module docstring) into
+    per-level buffers, with the compiled kernels of :mod:`qpkin.linalg`; a backend is called
+    only for a level whose shortcut fails, with the QP already in place. :meth:`result` builds
+    the value types (copies) from the buffers.
     """
-    n = qp.n
-    x = np.empty(n)
-    G = qp.G if qp.n_ineq else np.zeros((0, n))
-    if not kernels.unconstrained(qp.H, qp.g, qp.lb, qp.ub, G, qp.h, np.empty((n, n)), x):
+
+    def __init__(self, n: int, sizes: Sequence[int], priorities: Sequence[int], damping: float) -> None:
+        self.n = n
+        self.damping = float(damping)
+        self.priorities = tuple(int(p) for p in priorities)
+        m = int(sum(sizes))
+        self.A, self.b = np.zeros((m, n)), np.zeros(m)
+        self.Aw, self.bw = np.zeros((m, n)), np.zeros(m)
+        self.spans: list[tuple[int, int]] = []
+        r = 0
+        for size in sizes:
+            self.spans.append((r, r + int(size)))
+            r += int(size)
+        self.x = np.zeros(n)
+        self.H, self.g, self.L = np.zeros((n, n)), np.zeros(n), np.zeros((n, n))
+        self._levels = len(self.spans)
+        self._rows_cap = 0
+        self._lower: list[dict[str, Array]] = []
+        self._size_lower(0)
+        self._inf = np.full(n, np.inf)
+        self._reset_record()
+
+    def _size_lower(self, n_ineq: int) -> None:
+        """Buffers of the lower levels for up to 2n + n_ineq inequality rows in z."""
+        n = self.n
+        cap = 2 * n + n_ineq
+        if cap <= self._rows_cap and self._lower:
+            return
+        self._rows_cap = cap
+        self._lower = [
+            {"Z": np.zeros(n * n), "H": np.zeros(n * n), "g": np.zeros(n), "G": np.zeros(cap * n),
+             "h": np.zeros(cap), "L": np.zeros(n * n), "z": np.zeros(n)}
+            for _ in range(max(self._levels - 1, 0))
+        ]
+
+    def _reset_record(self) -> None:
+        self.solutions: list[Solution | str] = []
+        self.shapes: list[tuple[int, int]] = []  # per lower level: (k, rows)
+        self.failed_level: int | None = None
+        self._bounds: tuple[Array, Array, Array, Array] | None = None
+
+    # ------------------------------------------------------------------ views
+    def level(self, k: int) -> Level:
+        """Level k's stacked rows (views of the buffers)."""
+        r0, r1 = self.spans[k]
+        return Level(self.priorities[k], self.Aw[r0:r1], self.bw[r0:r1], self.A[r0:r1])
+
+    # ------------------------------------------------------------------ the solve
+    def solve(
+        self, lb: Array, ub: Array, G: Array, h: Array, solvers: Sequence[Solver],
+        shortcut: bool = True, residual_tol: float = 1e-6,
+    ) -> int | None:  # fmt: skip
+        """Solve the levels in order into ``x``; the first level that fails, or None.
+
+        A level's shortcut (``shortcut``) is its unconstrained minimiser when that is feasible
+        (exact: the optimum); otherwise its backend (one persistent solver per level) solves the
+        QP in the buffers. A level fails when its backend fails or answers with a constraint
+        violation above ``residual_tol``; ``x`` is then the answer of the levels above it
+        (NaN if level 0 failed). ``lb``, ``ub``, ``G``, ``h``: the tick's limits (read only).
+        """
+        self._reset_record()
+        self._bounds = (lb, ub, G, h)
+        x, n = self.x, self.n
+        r0, r1 = self.spans[0]
+        Aw0, bw0 = self.Aw[r0:r1], self.bw[r0:r1]
+        if shortcut:
+            ok = linalg.solve_top(Aw0, bw0, self.damping, lb, ub, G, h, self.H, self.g, self.L, x)
+        else:
+            linalg.normal_equations(Aw0, bw0, self.damping, self.H, self.g)
+            ok = False
+        if ok:
+            self.solutions.append(_UNCONSTRAINED)
+            np.minimum(np.maximum(x, lb), ub, out=x)
+        else:
+            qp = QP(H=self.H.copy(), g=self.g.copy(), lb=lb.copy(), ub=ub.copy(), G=G.copy(), h=h.copy())
+            sol = solvers[0].solve(qp)
+            self.solutions.append(sol)
+            if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
+                x.fill(np.nan)
+                self.failed_level = 0
+                return 0
+            np.minimum(np.maximum(sol.x, lb), ub, out=x)
+        if self._levels > 1:
+            self._size_lower(int(h.shape[0]))
+        for lv in range(1, self._levels):
+            buf = self._lower[lv - 1]
+            s0, s1 = self.spans[lv]
+            k, rows, solved = linalg.lower_level(
+                self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1], self.damping, x, lb, ub, G, h,
+                NULL_SPACE_RTOL, shortcut, buf["Z"], buf["H"], buf["g"], buf["G"], buf["h"],
+                buf["L"], buf["z"],
+            )  # fmt: skip
+            if k == 0:
+                break  # no freedom left: the levels below have nothing to act on
+            self.shapes.append((k, rows))
+            if solved:
+                self.solutions.append(_UNCONSTRAINED)
+                continue
+            qp = self._lower_qp(lv)
+            sol = solvers[lv].solve(qp)
+            self.solutions.append(sol)
+            if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
+                self.failed_level = lv
+                return lv
+            linalg.add_null_space_step(buf["Z"][: n * k].reshape(n, k), sol.x, lb, ub, x)
         return None
-    return Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver="unconstrained")
+
+    def _lower_qp(self, lv: int) -> QP:
+        """Level lv's QP in z, from its buffers (copies)."""
+        k, rows = self.shapes[lv - 1]
+        buf = self._lower[lv - 1]
+        G = buf["G"][: self._rows_cap * k].reshape(self._rows_cap, k)[:rows]
+        inf = self._inf[:k]
+        return QP(H=buf["H"][: k * k].reshape(k, k).copy(), g=buf["g"][:k].copy(), lb=-inf, ub=inf.copy(),
+                  G=G.copy(), h=buf["h"][:rows].copy())
+
+    # ------------------------------------------------------------------ reading the buffers
+    def result(self) -> HierarchyResult:
+        """The levels' QPs and solutions of the last :meth:`solve` (value types, copies)."""
+        assert self._bounds is not None, "solve() first"
+        lb, ub, G, h = self._bounds
+        qps: list[QP] = [QP(H=self.H.copy(), g=self.g.copy(), lb=lb.copy(), ub=ub.copy(), G=G.copy(),
+                            h=h.copy())]
+        sols: list[Solution] = []
+        for lv, sol in enumerate(self.solutions):
+            if lv > 0:
+                qps.append(self._lower_qp(lv))
+            if isinstance(sol, Solution):
+                sols.append(sol)
+                continue
+            if lv == 0:
+                x = self._top_x()
+            else:
+                k, _ = self.shapes[lv - 1]
+                x = self._lower[lv - 1]["z"][:k].copy()
+            sols.append(Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver=_UNCONSTRAINED))
+        return HierarchyResult(self.x.copy(), tuple(qps[: len(sols)]), tuple(sols), self.failed_level)
+
+    def _top_x(self) -> Array:
+        """Level 0's unconstrained minimiser −H⁻¹g, re-solved from its Cholesky factor."""
+        x = np.empty(self.n)
+        x[:] = -self.g
+        linalg.cholesky_solve(self.L, x, x)
+        return x
 
 
 def solve_levels(
@@ -139,31 +256,14 @@ def solve_levels(
 ) -> HierarchyResult:
     """Solve the levels in order (one persistent solver per level, warm-started).
 
-    With ``shortcut``, a level whose unconstrained minimiser is feasible takes it directly
-    (:func:`unconstrained_if_feasible`); otherwise its backend solves it. Stops at the first
-    level whose solver fails or whose answer violates the constraints by more than
-    ``residual_tol``; ``x`` is then the answer of the levels above it (NaN if level 0 failed).
+    The levels' rows are copied into a :class:`TickProblem` and solved there
+    (:meth:`TickProblem.solve`: the shortcut, the backend, when a level fails).
     """
     n = bounds.lb.shape[0]
-    qps: list[QP] = []
-    sols: list[Solution] = []
-    x = np.full(n, np.nan)
-    above: list[Array] = []
-    for k, level in enumerate(levels):
-        if k == 0:
-            qp = top_level_qp(level, bounds, damping)
-        else:
-            Z = null_space_basis(np.vstack(above))
-            if Z.shape[1] == 0:
-                break
-            qp = null_space_qp(level, bounds, damping, x, Z)
-        fast = unconstrained_if_feasible(qp) if shortcut else None
-        sol = fast if fast is not None else solvers[k].solve(qp)
-        qps.append(qp)
-        sols.append(sol)
-        if fast is None and (not sol.ok or qp.primal_residual(sol.x) > residual_tol):
-            return HierarchyResult(x, tuple(qps), tuple(sols), k)
-        x = sol.x if k == 0 else x + Z @ sol.x
-        x = np.minimum(np.maximum(x, bounds.lb), bounds.ub)
-        above.append(level.Aw)  # rows of zero weight do not constrain lower levels
-    return HierarchyResult(x, tuple(qps), tuple(sols), None)
+    prob = TickProblem(n, [lv.Aw.shape[0] for lv in levels], [lv.priority for lv in levels], damping)
+    for k, lv in enumerate(levels):
+        r0, r1 = prob.spans[k]
+        prob.A[r0:r1], prob.Aw[r0:r1], prob.bw[r0:r1] = lv.A, lv.Aw, lv.bw
+    G = bounds.G if bounds.h.shape[0] else np.zeros((0, n))
+    prob.solve(bounds.lb, bounds.ub, G, bounds.h, solvers, shortcut, residual_tol)
+    return prob.result()

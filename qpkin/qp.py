@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kernels
+from . import linalg
 
 Array = NDArray[np.float64]
 
@@ -73,12 +73,12 @@ class QP:
         """Largest violation of any constraint at x (0 when x is feasible); inf if x is not finite.
 
         max(0, lb − x, x − ub, G x − h, |C x − d|) over all entries
-        (:func:`qpkin.kernels.primal_residual`).
+        (:func:`qpkin.linalg.primal_residual`).
         """
         x = np.asarray(x, dtype=np.float64)
         if not math.isfinite(float(x @ x)):
             return float("inf")
-        return float(kernels.primal_residual(
+        return float(linalg.primal_residual(
             x, np.asarray(self.lb, dtype=np.float64), np.asarray(self.ub, dtype=np.float64),
             self.G_full(), np.asarray(self.h, dtype=np.float64), self.C_full(),
             np.asarray(self.d, dtype=np.float64),
@@ -113,7 +113,7 @@ class Solution:
             return False
         x = self.x
         if x.dtype == np.float64 and x.ndim == 1:
-            return bool(kernels.all_finite(x))
+            return bool(linalg.all_finite(x))
         return bool(np.all(np.isfinite(x)))
 
     def active_lower(self, qp: QP, tol: float = ACTIVE_TOL) -> NDArray[np.bool_]:

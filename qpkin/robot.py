@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kernels, se3
+from . import linalg, se3
 from .couplings import Coupling, CouplingState, read_couplings
 from .errors import InvalidInput, ModelWarning, QpkinError, UnknownFrame
 from .urdf import DroppedMesh, PreparedUrdf, prepare_urdf
@@ -664,7 +664,7 @@ class Robot:
 
     def check_q(self, q: object, field: str = "q") -> Array:
         """q as a finite length-n vector, or InvalidInput naming ``field``."""
-        if type(q) is np.ndarray and q.dtype == _F64 and q.shape == self._q_shape and kernels.all_finite(q):
+        if type(q) is np.ndarray and q.dtype == _F64 and q.shape == self._q_shape and linalg.all_finite(q):
             return q  # the tick's common case, what vector() returns for it
         return vector(q, self.n, field)
 

@@ -8,8 +8,10 @@ Conventions (see ``docs/derivations.md``):
 - Body twist ``[V_b] = T⁻¹ Ṫ``, spatial twist ``[V_s] = Ṫ T⁻¹``, and
   ``[V] = [[ [ω], v ], [0, 0]]``.
 
-Numerics. Every function is a closed form evaluated on Python floats (no ``np.linalg`` call, one
-array allocated for the result): they run inside a 1 kHz control loop. The coefficients of the
+Numerics. Every function is a closed form (no ``np.linalg`` call, one array allocated for the
+result): they run inside a 1 kHz control loop. The logarithms and the adjoint action are the
+compiled kernels of :mod:`qpkin.se3_kernels` (the tick's task kernels call the same ones), so
+each formula is written once; the first call compiles them (:mod:`qpkin.jit`). The coefficients of the
 Rodrigues-type series are evaluated from their Taylor series when ``θ² < 1/16`` (θ < 0.25 rad),
 where the closed forms lose digits to cancellation, and from the closed forms above; both branches
 agree to ≲ 1e-14 relative at the switch. The SO(3) logarithm goes through a unit quaternion
@@ -28,7 +30,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from qpkin import jit, se3_kernels
 from qpkin.errors import InvalidInput
+from qpkin.se3_kernels import TAYLOR_T as _TAYLOR_T
 
 Array = NDArray[np.float64]
 
@@ -53,10 +57,10 @@ __all__ = [
 
 _F64 = np.float64
 
-#: Below this value of θ² (rad²) the series coefficients use their Taylor expansions.
-_TAYLOR_T = 0.0625
 
 _Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+#: Shepperd's quaternion, run as plain Python (the wire's conversions must not load numba).
+_quat = jit.plain(se3_kernels.quat)
 
 
 # --------------------------------------------------------------------------------------------
@@ -85,13 +89,6 @@ def _coeffs_abc(t: float) -> tuple[float, float, float]:
     return s / th, 2.0 * sh * sh / t, (th - s) / (t * th)
 
 
-def _coeff_d_taylor(t: float) -> float:
-    """D = (1 − (θ/2) cot(θ/2))/θ² for t = θ² < 1/16 (truncation error < 1e-15 relative)."""
-    return (1.0 / 12.0) + t * (
-        (1.0 / 720.0) + t * ((1.0 / 30240.0) + t * ((1.0 / 1209600.0) + t / 47900160.0))
-    )
-
-
 def _i_plus(wx: float, wy: float, wz: float, a: float, b: float) -> _Mat3:
     """Row-major entries of I + a[w] + b[w]², using [w]² = w wᵀ − |w|² I."""
     xx = wx * wx
@@ -108,47 +105,6 @@ def _i_plus(wx: float, wy: float, wz: float, a: float, b: float) -> _Mat3:
         bxy + az, 1.0 - b * (xx + zz), byz - ax,
         bxz - ay, byz + ax, 1.0 - b * (xx + yy),
     )  # fmt: skip
-
-
-def _quat(
-    r00: float, r01: float, r02: float,
-    r10: float, r11: float, r12: float,
-    r20: float, r21: float, r22: float,
-) -> tuple[float, float, float, float]:  # fmt: skip
-    """Quaternion (w, x, y, z) of R with w ≥ 0 (Shepperd's method; not renormalised)."""
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)  # 4 q_w
-        qw, qx, qy, qz = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
-    elif r00 >= r11 and r00 >= r22:
-        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)  # 4 q_x
-        qw, qx, qy, qz = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
-    elif r11 >= r22:
-        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)  # 4 q_y
-        qw, qx, qy, qz = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)  # 4 q_z
-        qw, qx, qy, qz = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
-    if qw < 0.0:
-        return -qw, -qx, -qy, -qz
-    return qw, qx, qy, qz
-
-
-def _log_rot(
-    r00: float, r01: float, r02: float,
-    r10: float, r11: float, r12: float,
-    r20: float, r21: float, r22: float,
-) -> tuple[float, float, float, float, float]:  # fmt: skip
-    """(ωx, ωy, ωz, θ², D) of log R with D = (1 − (θ/2) cot(θ/2))/θ², θ = |ω| ∈ [0, π]."""
-    qw, qx, qy, qz = _quat(r00, r01, r02, r10, r11, r12, r20, r21, r22)
-    n = math.hypot(qx, qy, qz)  # sin(θ/2), up to the quaternion's norm
-    if n == 0.0:
-        return 0.0, 0.0, 0.0, 0.0, 1.0 / 12.0
-    half = math.atan2(n, qw)  # θ/2 ∈ [0, π/2]
-    f = 2.0 * half / n
-    t = 4.0 * half * half
-    d = _coeff_d_taylor(t) if t < _TAYLOR_T else (1.0 - half * qw / n) / t
-    return f * qx, f * qy, f * qz, t, d
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,9 +157,9 @@ def so3_log(R: Array) -> Array:
     R with ``q_w ≥ 0`` (Shepperd's method), equivalent to ``[ω] = θ (R − Rᵀ)/(2 sin θ)`` away
     from θ ∈ {0, π}. At θ = π exactly, ω and −ω are both logarithms; either may be returned.
     """
-    r = np.asarray(R).ravel().tolist()
-    wx, wy, wz, _, _ = _log_rot(*r)
-    return np.array((wx, wy, wz), dtype=_F64)
+    out = np.empty(3)
+    se3_kernels.so3_log(np.ascontiguousarray(R, dtype=_F64), out)
+    return out
 
 
 def so3_left_jacobian(w: Array) -> Array:
@@ -225,7 +181,7 @@ def so3_left_jacobian_inv(w: Array) -> Array:
     wx, wy, wz = np.asarray(w).tolist()
     t = wx * wx + wy * wy + wz * wz
     if t < _TAYLOR_T:
-        d = _coeff_d_taylor(t)
+        d = se3_kernels.coeff_d_taylor(t)
     else:
         h = 0.5 * math.sqrt(t)
         d = (1.0 - h * math.cos(h) / math.sin(h)) / t
@@ -260,16 +216,9 @@ def log(T: Array) -> Array:
     ``ω = log(R)^∨`` (:func:`so3_log`), ``v = J_l(ω)⁻¹ p`` with
     ``J_l(ω)⁻¹ = I − ½[ω] + (1/θ²)(1 − (θ/2) cot(θ/2)) [ω]²``.
     """
-    r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz = np.asarray(T).ravel().tolist()[:12]
-    wx, wy, wz, _, d = _log_rot(r00, r01, r02, r10, r11, r12, r20, r21, r22)
-    # v = p − ½ ω×p + D ω×(ω×p)
-    cx = wy * pz - wz * py
-    cy = wz * px - wx * pz
-    cz = wx * py - wy * px
-    vx = px - 0.5 * cx + d * (wy * cz - wz * cy)
-    vy = py - 0.5 * cy + d * (wz * cx - wx * cz)
-    vz = pz - 0.5 * cz + d * (wx * cy - wy * cx)
-    return np.array((vx, vy, vz, wx, wy, wz), dtype=_F64)
+    out = np.empty(6)
+    se3_kernels.se3_log(np.ascontiguousarray(T, dtype=_F64), out)
+    return out
 
 
 def adjoint(T: Array) -> Array:
@@ -300,22 +249,9 @@ def adjoint_apply(T: Array, V: Array) -> Array:
 
     Same result as ``adjoint(T) @ V``; units follow V (m/s, rad/s for a twist).
     """
-    r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz = np.asarray(T).ravel().tolist()[:12]
-    vx, vy, vz, wx, wy, wz = np.asarray(V).tolist()
-    ax = r00 * wx + r01 * wy + r02 * wz
-    ay = r10 * wx + r11 * wy + r12 * wz
-    az = r20 * wx + r21 * wy + r22 * wz
-    return np.array(
-        (
-            r00 * vx + r01 * vy + r02 * vz + py * az - pz * ay,
-            r10 * vx + r11 * vy + r12 * vz + pz * ax - px * az,
-            r20 * vx + r21 * vy + r22 * vz + px * ay - py * ax,
-            ax,
-            ay,
-            az,
-        ),
-        dtype=_F64,
-    )
+    out = np.empty(6)
+    se3_kernels.adjoint_apply(np.ascontiguousarray(T, dtype=_F64), np.ascontiguousarray(V, dtype=_F64), out)
+    return out
 
 
 def inv(T: Array) -> Array:

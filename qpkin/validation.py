@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kernels
+from . import linalg, se3_kernels
 from .errors import InvalidInput
 
 Array = NDArray[np.float64]
@@ -38,7 +38,7 @@ def finite_array(value: Any, shape: tuple[int, ...], field: str) -> Array:
     """``value`` as a float64 array of exactly ``shape``, with every entry finite."""
     arr = _array(value, shape, field)
     if len(shape) == 1:
-        ok = kernels.all_finite(arr)
+        ok = linalg.all_finite(arr)
     else:
         ok = math.isfinite(float(np.sum(arr))) or bool(np.all(np.isfinite(arr)))
     if not ok:
@@ -55,9 +55,9 @@ def _check(T: Array, n_rows: int, field: str) -> None:
     """Raise unless T is finite, its rotation block orthonormal with det +1 within
     :data:`ROTATION_TOL` (‖RᵀR − I‖_max and |det R − 1|), and, for a pose, its last row (0, 0, 0, 1).
 
-    One compiled check (:func:`qpkin.kernels.pose_defect`): it runs on every target update.
+    One compiled check (:func:`qpkin.se3_kernels.pose_defect`): it runs on every target update.
     """
-    defect = kernels.pose_defect(T, n_rows, ROTATION_TOL)
+    defect = se3_kernels.pose_defect(T, n_rows, ROTATION_TOL)
     if defect == 1:
         raise InvalidInput(field, "contains NaN or Inf")
     if defect == 2:

@@ -36,11 +36,13 @@ from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation
 
 import qpkin
-from qpkin import kernels, limits, se3, tasks
+from qpkin import limits, linalg, se3, se3_kernels, tasks
 from qpkin.hierarchy import HierarchyResult, solve_levels, stack_levels
 from qpkin.limits import TickState, combine
+from qpkin.limits import kernels as limit_kernels
 from qpkin.qp import ACTIVE_TOL, QP
 from qpkin.solvers import make
+from qpkin.tasks import kernels as task_kernels
 
 Array = NDArray[np.float64]
 
@@ -93,7 +95,7 @@ def test_se3_log_matches_qpkin_se3(angle: float | None) -> None:
     out = np.empty(6)
     for _ in range(200):
         T = _random_pose(rng, angle)
-        kernels.se3_log(T, out)
+        se3_kernels.se3_log(T, out)
         ref = se3.log(T)
         if angle is not None and angle == np.pi:
             # ω and −ω are both logarithms at θ = π: compare the exponentials instead
@@ -143,7 +145,7 @@ def test_frame_kernel_matches_the_se3_formulas(robot_name: str) -> None:
         for twist_body, error_body in itertools.product((False, True), repeat=2):
             e, J, ff = np.empty(6), np.empty((6, n)), np.empty(6)
             xpos, xmat, i = robot.frame_arrays(fid)
-            kernels.frame_error_jacobian_ff(xpos, xmat, i, robot.jac_world_aligned_model(fid),
+            task_kernels.frame_error_jacobian_ff(xpos, xmat, i, robot.jac_world_aligned_model(fid),
                                             robot.dof_index, Td, V, twist_body, error_body,
                                             e, J, ff)
             e0, J0, ff0 = _old_frame_ejf(robot, fid, Td, V, twist_body, error_body)
@@ -151,7 +153,7 @@ def test_frame_kernel_matches_the_se3_formulas(robot_name: str) -> None:
             np.testing.assert_allclose(J, J0, rtol=0, atol=TOL["rows"])
             np.testing.assert_allclose(ff, ff0, rtol=0, atol=TOL["rows"])
             np.testing.assert_allclose(
-                (out := np.empty(6), kernels.spatial_twist(Td, V, twist_body, out))[0],
+                (out := np.empty(6), se3_kernels.spatial_twist(Td, V, twist_body, out))[0],
                 _old_spatial_twist(Td, V, twist_body), rtol=0, atol=TOL["rows"])
 
 
@@ -166,7 +168,7 @@ def test_task_law_is_the_masked_weighted_numpy_law() -> None:
         idx = np.flatnonzero(mask)
         m = idx.size
         A, b, Aw, bw = np.empty((m, n)), np.empty(m), np.empty((m, n)), np.empty(m)
-        kernels.task_law(e, J, ff, gain, weight, idx, A, b, Aw, bw)
+        task_kernels.task_law(e, J, ff, gain, weight, idx, A, b, Aw, bw)
         b0 = (ff + gain * e)[idx]
         np.testing.assert_array_equal(A, J[idx])
         np.testing.assert_array_equal(b, b0)  # same operations, same order: bit-identical
@@ -229,7 +231,7 @@ def test_combine_boxes_matches_the_rank_ordered_clip() -> None:
         boxes = np.stack((lo, lo + rng.normal(size=(k, n))), axis=1)  # some have ub < lb
         order = rng.permutation(k).astype(np.intp)
         lb, ub = np.empty(n), np.empty(n)
-        kernels.combine_boxes(boxes, order, lb, ub)
+        limit_kernels.combine_boxes(boxes, order, lb, ub)
         l0, u0 = boxes[order[0], 0], boxes[order[0], 1]
         for j in order[1:]:
             l0, u0 = (np.minimum(np.maximum(boxes[j, 0], l0), u0),
@@ -269,7 +271,7 @@ def test_box_provenance_matches_the_numpy_sources_and_relaxed() -> None:
                 lo[rng.random(n) < 0.5] = -np.inf
             boxes.append(Box(f"b{j}", lo, np.maximum(hi, lo), j))
         lb, ub = np.empty(n), np.empty(n)
-        kernels.combine_boxes(np.array([(b.lb, b.ub) for b in boxes]), np.arange(k), lb, ub)
+        limit_kernels.combine_boxes(np.array([(b.lb, b.ub) for b in boxes]), np.arange(k), lb, ub)
         bounds = Bounds(lb, ub, np.zeros((0, n)), np.zeros(0), tuple(boxes), ())
         lb_src, ub_src, relaxed = _old_sources_relaxed(boxes)
         assert bounds.sources() == (lb_src, ub_src)
@@ -300,7 +302,7 @@ def test_normal_equations_and_unconstrained_solve_match_numpy_and_lapack() -> No
         Aw, bw = rng.normal(size=(m, n)), rng.normal(size=m)
         lam = float(rng.choice([0.0, 1e-6, 1e-2]))
         H, g = np.empty((n, n)), np.empty(n)
-        kernels.normal_equations(Aw, bw, lam, H, g)
+        linalg.normal_equations(Aw, bw, lam, H, g)
         np.testing.assert_allclose(H, Aw.T @ Aw + lam * np.eye(n), rtol=0, atol=TOL["normal_equations"])
         np.testing.assert_allclose(g, -(Aw.T @ bw), rtol=0, atol=TOL["normal_equations"])
         _, x0, info = lapack.dposv(H, -g)
@@ -311,7 +313,7 @@ def test_normal_equations_and_unconstrained_solve_match_numpy_and_lapack() -> No
         lb, ub = np.full(n, -box), np.full(n, box)
         G = rng.normal(size=(2, n))
         h = rng.uniform(0.0, 2.0, 2)
-        ok = kernels.unconstrained(H, g, lb, ub, G, h, L, x)
+        ok = linalg.unconstrained(H, g, lb, ub, G, h, L, x)
         if info != 0:
             assert not ok
             continue
@@ -333,7 +335,7 @@ def test_near_singularity_test_matches_lapack() -> None:
         if abs(np.linalg.svd(A, compute_uv=False).min() - s) < 1e-9:
             continue  # on the threshold: either answer is right
         want = lapack.dpotrf(M - s * s * np.eye(M.shape[0]))[1] != 0
-        assert kernels.not_positive_definite_shifted(A, s * s) == want
+        assert linalg.not_positive_definite_shifted(A, s * s) == want
 
 
 @pytest.mark.parametrize(
@@ -672,7 +674,7 @@ def test_last_result_is_a_snapshot_of_its_tick() -> None:
 # =============================================================================== import and plain Python
 _SCRIPT = """
 import json, sys, numpy as np, qpkin
-from qpkin import tasks, limits, kernels
+from qpkin import tasks, limits, jit
 assert "numba" not in sys.modules, "import qpkin imported numba"
 robot = qpkin.Robot.builtin("panda")
 ctrl = qpkin.Controller(robot, [tasks.FrameTask("f", frame="tcp", gain=25.0, error="space"),
@@ -689,7 +691,7 @@ for k in range(40):
     cmd = ctrl.step(q)
     q = cmd.q_next
     out.append(cmd.qdot)
-print(kernels.compiled())
+print(jit.compiled())
 print(json.dumps(np.array(out).tolist()))
 """
 
@@ -727,7 +729,7 @@ def test_null_space_terms_match_the_numpy_formulas() -> None:
         h = rng.uniform(2.0, 4.0, G.shape[0])
         H, g = np.empty((k, k)), np.empty(k)
         Gz, hz = np.empty((2 * n + G.shape[0], k)), np.empty(2 * n + G.shape[0])
-        rows = kernels.null_space_terms(Aw, bw, Z, x, lb, ub, G, h, lam, H, g, Gz, hz)
+        rows = linalg.null_space_terms(Aw, bw, Z, x, lb, ub, G, h, lam, H, g, Gz, hz)
         AZ = Aw @ Z
         np.testing.assert_allclose(H, AZ.T @ AZ + lam * np.eye(k), rtol=0, atol=TOL["normal_equations"])
         g_ref = Z.T @ (Aw.T @ (Aw @ x - bw) + lam * x)

@@ -5,8 +5,8 @@ Every kind is registered in :data:`KINDS` by its class decorator :func:`register
 limit defined outside qpkin uses the same way (docs/extending.md).
 """
 
-from .base import KINDS, Box, Inequalities, Limit, TickState, register
-from .combine import Bounds, combine
+from .base import KINDS, Box, BoxLimit, Inequalities, InequalityLimit, Limit, TickState, register
+from .combine import Bounds, LimitSet, combine
 
 # isort: off
 # The import order is the registration order, the order in which kinds are listed.
@@ -20,12 +20,15 @@ __all__ = [
     "KINDS",
     "Bounds",
     "Box",
+    "BoxLimit",
     "FrameSpeedLimit",
     "Inequalities",
+    "InequalityLimit",
     "JointAccelerationLimit",
     "JointPositionLimit",
     "JointVelocityLimit",
     "Limit",
+    "LimitSet",
     "TickState",
     "braking_speed",
     "combine",

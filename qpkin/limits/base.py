@@ -86,6 +86,25 @@ class Limit(ABC):
         :meth:`box_layout`, the same boxes :meth:`constraints` returns, without value types."""
         raise NotImplementedError(f"{type(self).__name__} has no write_boxes")
 
+    def inequality_layout(self) -> tuple[str, ...] | None:
+        """Names of the rows of G θ̇ ≤ h that :meth:`write_inequalities` may write (its slot in
+        the tick's inequality buffer, sized at bind time), or None if the limit has no
+        :meth:`write_inequalities`."""
+        return None
+
+    def write_inequalities(
+        self, robot: Robot, q_base: Array, qdot_prev: Array, dt: float, G: Array, h: Array
+    ) -> int:
+        """Write this tick's rows into G (k_max, n) and h (k_max,), the limit's slot; return how
+        many rows k ≤ k_max it wrote (the first k; they are named by
+        :meth:`inequality_row_names`). ``robot.update(q)`` has been called."""
+        raise NotImplementedError(f"{type(self).__name__} has no write_inequalities")
+
+    def inequality_row_names(self, k: int) -> tuple[str, ...]:
+        """Names of the k rows written this tick (default: the first k of the layout)."""
+        layout = self.inequality_layout()
+        return () if layout is None else layout[:k]
+
 
 class BoxLimit(Limit):
     """A limit made only of boxes, computed by :meth:`write_boxes` (and so by one kernel).
@@ -106,6 +125,30 @@ class BoxLimit(Limit):
         out = np.empty((len(layout), 2, state.robot.n))
         self.write_boxes(state.q_base, state.qdot_prev, state.dt, out)
         return tuple(Box(name, out[j, 0], out[j, 1], rank) for j, (name, rank) in enumerate(layout))
+
+
+class InequalityLimit(Limit):
+    """A limit made only of inequality rows, computed by :meth:`write_inequalities`.
+
+    :meth:`constraints` wraps what :meth:`write_inequalities` writes into one
+    :class:`Inequalities` value.
+    """
+
+    @abstractmethod
+    def inequality_layout(self) -> tuple[str, ...]:
+        """Names of the rows of the limit's slot."""
+
+    @abstractmethod
+    def write_inequalities(
+        self, robot: Robot, q_base: Array, qdot_prev: Array, dt: float, G: Array, h: Array
+    ) -> int:
+        """See :meth:`Limit.write_inequalities`."""
+
+    def constraints(self, state: TickState) -> tuple[Box | Inequalities, ...]:
+        k_max = len(self.inequality_layout())
+        G, h = np.empty((k_max, state.robot.n)), np.empty(k_max)
+        k = self.write_inequalities(state.robot, state.q_base, state.qdot_prev, state.dt, G, h)
+        return (Inequalities(self.name, G[:k], h[:k], self.inequality_row_names(k)),)
 
 
 #: Every limit kind: YAML name → class (see :mod:`qpkin.kinds`).

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import kernels
-from .base import Array, Box, Inequalities, Limit, TickState
+from ..robot import Robot
+from . import kernels
+from .base import Array, Box, Limit, TickState
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ class Bounds:
     def sources(self) -> tuple[list[str], list[str]]:
         """Per joint, the name of the limit that set the lower and the upper bound ("" if none).
 
-        Replays the rank-ordered combination (:func:`qpkin.kernels.box_provenance`).
+        Replays the rank-ordered combination (:func:`qpkin.limits.kernels.box_provenance`).
         """
         lb_src, ub_src, _ = self._provenance()
         names = [b.name for b in self.boxes]
@@ -68,29 +69,188 @@ class Bounds:
         return tuple(b.name for b, r in zip(self.boxes, relaxed, strict=True) if r)
 
 
-def combine(limits: tuple[Limit, ...], state: TickState) -> Bounds:
-    """One box and one inequality block from every limit at ``state`` (see module docstring)."""
-    n = state.robot.n
-    boxes: list[Box] = []
-    ineqs: list[Inequalities] = []
-    for limit in limits:
-        for c in limit.constraints(state):
-            if isinstance(c, Box):
-                boxes.append(c)
+class LimitSet:
+    """The limits of one controller and the buffers they write every tick.
+
+    Bound limits in; per tick, :meth:`write` fills, without building value types:
+
+    - ``boxes`` (k, 2, n): one slot per box of every limit, in declaration order (its
+      :meth:`~Limit.box_layout`), combined in rank order into ``lb``, ``ub``
+      (:func:`qpkin.limits.kernels.combine_boxes`);
+    - ``G`` (m_max, n), ``h`` (m_max,): one slot of rows per inequality limit (its
+      :meth:`~Limit.inequality_layout`, sized here), compacted so that the tick's rows are
+      ``G[:n_rows]``, ``h[:n_rows]``.
+
+    A limit with neither layout (only :meth:`~Limit.constraints`) is asked for its value types
+    every tick and copied into its slots; the slots are re-sized when its output changes size.
+    :meth:`bounds`, :meth:`sources`, :meth:`relaxed` and :meth:`active` read the buffers.
+    """
+
+    def __init__(self, limits: tuple[Limit, ...], n: int) -> None:
+        self.limits = tuple(limits)
+        self.n = n
+        self.lb, self.ub = np.full(n, -np.inf), np.full(n, np.inf)
+        self._generic_sizes: dict[int, tuple[int, int]] = {}
+        self.n_rows = 0
+        self._layout()
+
+    # ------------------------------------------------------------------ layout (bind time)
+    def _layout(self) -> None:
+        n = self.n
+        box_names: list[tuple[str, int]] = []
+        row_slots = 0
+        self._plan: list[tuple[Limit, int, int, int, int, int]] = []  # (lim, kind, b0, b1, r0, r1)
+        for j, lim in enumerate(self.limits):
+            boxes = lim.box_layout()
+            rows = lim.inequality_layout()
+            b0, r0 = len(box_names), row_slots
+            if boxes is None and rows is None:
+                nb, nr = self._generic_sizes.get(j, (0, 0))
+                box_names += [("", 0)] * nb  # named when written
+                row_slots += nr
+                kind = _GENERIC
             else:
-                ineqs.append(c)
-    boxes.sort(key=lambda b: b.rank)
-    if boxes:
-        # clip(new, lb, ub) for both sides in rank order; the higher-ranked box always wins.
-        stacked = np.array([(b.lb, b.ub) for b in boxes], dtype=np.float64).reshape(len(boxes), 2, n)
-        lb, ub = np.empty(n), np.empty(n)
-        kernels.combine_boxes(stacked, np.arange(len(boxes)), lb, ub)
-    else:
-        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
-    if ineqs:
-        G = np.vstack([i.G for i in ineqs])
-        h = np.concatenate([i.h for i in ineqs])
-        names = tuple(r for i in ineqs for r in i.row_names)
-    else:
-        G, h, names = np.zeros((0, n)), np.zeros(0), ()
-    return Bounds(lb, ub, G, h, tuple(boxes), names)
+                box_names += list(boxes or ())
+                row_slots += len(rows or ())
+                kind = (_BOXES if boxes is not None else 0) | (_ROWS if rows is not None else 0)
+            self._plan.append((lim, kind, b0, len(box_names), r0, row_slots))
+        self.box_names = box_names
+        self.boxes = np.zeros((len(box_names), 2, n))
+        self.G, self.h = np.zeros((row_slots, n)), np.zeros(row_slots)
+        self._row_names: list[tuple[str, ...]] = [() for _ in self._plan]
+        self._sort_boxes()
+
+    def _sort_boxes(self) -> None:
+        """Rank order (stable: declaration order within a rank), as :func:`combine` sorts."""
+        names = self.box_names
+        self.order = np.array(sorted(range(len(names)), key=lambda j: names[j][1]), dtype=np.intp)
+
+    # ------------------------------------------------------------------ the tick
+    def write(self, robot: Robot, q: Array, q_base: Array, qdot_prev: Array, dt: float) -> None:
+        """Every limit's boxes and rows at this tick, and the combined box (class docstring)."""
+        G, h = self.G, self.h
+        m = 0
+        for j, (lim, kind, b0, b1, r0, r1) in enumerate(self._plan):
+            if kind == _GENERIC:
+                if self._write_generic(j, lim, TickState(robot, q, q_base, qdot_prev, dt), m):
+                    return self.write(robot, q, q_base, qdot_prev, dt)  # re-sized: once more
+                k = r1 - r0
+            else:
+                if kind & _BOXES:
+                    lim.write_boxes(q_base, qdot_prev, dt, self.boxes[b0:b1])
+                if not kind & _ROWS:
+                    continue
+                k = lim.write_inequalities(robot, q_base, qdot_prev, dt, G[r0:r1], h[r0:r1])
+                self._row_names[j] = lim.inequality_row_names(k)
+            if m != r0:  # an earlier slot was not full: keep the tick's rows contiguous
+                G[m : m + k] = G[r0 : r0 + k]
+                h[m : m + k] = h[r0 : r0 + k]
+            m += k
+        self.n_rows = m
+        if self.order.shape[0]:
+            kernels.combine_boxes(self.boxes, self.order, self.lb, self.ub)
+        else:
+            self.lb.fill(-np.inf)
+            self.ub.fill(np.inf)
+
+    def _write_generic(self, j: int, lim: Limit, state: TickState, m: int) -> bool:
+        """Copy a limit's value types into its slots; True when the slots had to be re-sized."""
+        cs = lim.constraints(state)
+        boxes = [c for c in cs if isinstance(c, Box)]
+        ineqs = [c for c in cs if not isinstance(c, Box)]
+        sizes = (len(boxes), sum(int(i.h.shape[0]) for i in ineqs))
+        _, _, b0, b1, r0, r1 = self._plan[j]
+        if sizes != (b1 - b0, r1 - r0):
+            self._generic_sizes[j] = sizes
+            self._layout()
+            return True
+        for i, bx in enumerate(boxes):
+            self.boxes[b0 + i, 0] = bx.lb
+            self.boxes[b0 + i, 1] = bx.ub
+            if self.box_names[b0 + i] != (bx.name, bx.rank):
+                self.box_names[b0 + i] = (bx.name, bx.rank)
+                self._sort_boxes()
+        r = r0
+        for iq in ineqs:
+            k = int(iq.h.shape[0])
+            self.G[r : r + k] = iq.G
+            self.h[r : r + k] = iq.h
+            r += k
+        self._row_names[j] = tuple(name for iq in ineqs for name in iq.row_names)
+        return False
+
+    # ------------------------------------------------------------------ reading the buffers
+    @property
+    def G_tick(self) -> Array:
+        """This tick's rows of G (a view)."""
+        return self.G[: self.n_rows]
+
+    @property
+    def h_tick(self) -> Array:
+        """This tick's entries of h (a view)."""
+        return self.h[: self.n_rows]
+
+    def row_names(self) -> tuple[str, ...]:
+        """The names of this tick's rows of G θ̇ ≤ h, in order."""
+        return tuple(name for names in self._row_names for name in names)
+
+    def _provenance(self) -> tuple[list[int], list[int], list[bool]]:
+        n, k = self.n, self.boxes.shape[0]
+        lb_src, ub_src = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+        relaxed = np.zeros(k, dtype=np.bool_)
+        if k:
+            kernels.box_provenance(self.boxes, self.order, lb_src, ub_src, relaxed)
+        else:
+            lb_src[:] = ub_src[:] = -1
+        return lb_src.tolist(), ub_src.tolist(), relaxed.tolist()
+
+    def sources(self) -> tuple[list[str], list[str]]:
+        """Per joint, the name of the limit that set the lower and the upper bound ("" if none)."""
+        lb_src, ub_src, _ = self._provenance()
+        names = [name for name, _ in self.box_names]
+        return [names[j] if j >= 0 else "" for j in lb_src], [names[j] if j >= 0 else "" for j in ub_src]
+
+    def relaxed(self) -> tuple[str, ...]:
+        """Names of the boxes that contradicted higher-ranked ones, in rank order."""
+        _, _, rel = self._provenance()
+        return tuple(self.box_names[j][0] for j in self.order.tolist() if rel[j])
+
+    def active(
+        self, qdot: Array, joint_names: tuple[str, ...] | list[str], tol: float
+    ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Names of the bounds that hold with equality at qdot (e.g.
+        "joint_velocity:joint3:upper", then the rows of G), and, when any does, the names of the
+        relaxed boxes (a relaxed box always leaves one active)."""
+        low = np.flatnonzero(qdot - self.lb <= tol).tolist()
+        high = np.flatnonzero(self.ub - qdot <= tol).tolist()
+        rows: list[str] = []
+        if self.n_rows:
+            names = self.row_names()
+            rows = [names[i] for i in np.flatnonzero(self.h_tick - self.G_tick @ qdot <= tol).tolist()]
+        if not (low or high or rows):
+            return (), ()
+        lb_src, ub_src = self.sources()
+        out = [f"{lb_src[i]}:{joint_names[i]}:lower" for i in low]
+        out += [f"{ub_src[i]}:{joint_names[i]}:upper" for i in high]
+        return tuple(out + rows), self.relaxed()
+
+    def bounds(self) -> Bounds:
+        """The :class:`Bounds` value of this tick (copies; boxes in rank order)."""
+        boxes = tuple(
+            Box(self.box_names[j][0], self.boxes[j, 0].copy(), self.boxes[j, 1].copy(),
+                self.box_names[j][1])
+            for j in self.order.tolist()
+        )  # fmt: skip
+        return Bounds(self.lb.copy(), self.ub.copy(), self.G_tick.copy(), self.h_tick.copy(), boxes,
+                      self.row_names())
+
+
+_BOXES, _ROWS, _GENERIC = 1, 2, 4
+
+
+def combine(limits: tuple[Limit, ...], state: TickState) -> Bounds:
+    """One box and one inequality block from every (bound) limit at ``state`` (module docstring):
+    a :class:`LimitSet` written once and read as a :class:`Bounds`."""
+    out = LimitSet(tuple(limits), state.robot.n)
+    out.write(state.robot, state.q, state.q_base, state.qdot_prev, state.dt)
+    return out.bounds()

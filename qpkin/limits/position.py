@@ -21,16 +21,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
+from . import kernels
 from .base import RANK_POSITION_DAMPER, RANK_POSITION_HARD, Array, BoxLimit, Limit, register
 
 
 def braking_speed(distance: Array, a_max: Array, dt: float) -> Array:
     """Largest θ̇ ≥ 0 with θ̇ Δt + θ̇²/(2 θ̈_max) ≤ distance (distance clipped at 0), rad/s.
 
-    θ̇ = −θ̈_max Δt + √((θ̈_max Δt)² + 2 θ̈_max max(d, 0)) (:func:`qpkin.kernels.braking`);
+    θ̇ = −θ̈_max Δt + √((θ̈_max Δt)² + 2 θ̈_max max(d, 0)) (:func:`qpkin.limits.kernels.braking`);
     the arguments broadcast like numpy arrays.
     """
     d, a = np.broadcast_arrays(np.asarray(distance, dtype=np.float64), np.asarray(a_max, dtype=np.float64))
@@ -87,5 +87,5 @@ class JointPositionLimit(BoxLimit):
     def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
         """Hard box (range + braking) and damper box (module docstring), each with ub ≥ lb so
         that outside the range (or inside the margin band) the box still points back inside
-        (:func:`qpkin.kernels.position_boxes`)."""
+        (:func:`qpkin.limits.kernels.position_boxes`)."""
         kernels.position_boxes(q_base, self._hi_lo, self._brake, dt, self.gain, self.margin, out)

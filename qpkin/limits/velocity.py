@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .. import kernels
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import per_axis
+from . import kernels
 from .base import RANK_ACCELERATION, RANK_VELOCITY, Array, BoxLimit, Limit, register
 
 
@@ -39,7 +39,7 @@ class JointVelocityLimit(BoxLimit):
         return ((self.name, RANK_VELOCITY),)
 
     def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
-        """−θ̇_max ≤ θ̇ ≤ θ̇_max (:func:`qpkin.kernels.velocity_box`)."""
+        """−θ̇_max ≤ θ̇ ≤ θ̇_max (:func:`qpkin.limits.kernels.velocity_box`)."""
         kernels.velocity_box(self.v_max, out)
 
 
@@ -67,5 +67,5 @@ class JointAccelerationLimit(BoxLimit):
         return ((self.name, RANK_ACCELERATION),)
 
     def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:
-        """θ̇_prev − θ̈_max Δt ≤ θ̇ ≤ θ̇_prev + θ̈_max Δt (:func:`qpkin.kernels.acceleration_box`)."""
+        """θ̇_prev − θ̈_max Δt ≤ θ̇ ≤ θ̇_prev + θ̈_max Δt (:func:`qpkin.limits.kernels.acceleration_box`)."""
         kernels.acceleration_box(qdot_prev, self.a_max, dt, out)

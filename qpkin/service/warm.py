@@ -198,11 +198,11 @@ class Warmup:
     """
 
     def __init__(self) -> None:
-        from .. import kernels
+        from .. import jit
 
         self._t0 = time.perf_counter()
         self.seeded = seed_numba_cache()
-        self.jit = kernels.compiled()  # creates the dispatchers (imports numba); compiles nothing
+        self.jit = jit.compiled()  # creates the dispatchers (imports numba); compiles nothing
         self.counter = CompileCounter() if self.jit else None
 
     def run(self, cfg: SessionConfig | None) -> WarmReport:
@@ -211,9 +211,9 @@ class Warmup:
         Raises what the kernels or the config raise: a server that cannot tick must not report
         SERVING.
         """
-        from .. import kernels
+        from ..warmup import warmup
 
-        kernels.warmup()
+        warmup()
         status, ticks = "", 0
         if cfg is not None:
             status, ticks = dry_session(cfg), DRY_TICKS

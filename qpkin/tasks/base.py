@@ -23,11 +23,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kernels
 from ..errors import InvalidInput
 from ..kinds import Registry
 from ..robot import Robot
 from ..validation import per_axis
+from . import kernels
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -151,7 +151,7 @@ class Task(ABC):
         """(e, J, ẋ_ff) on every axis at q; ``robot.update(q)`` has been called."""
 
     def rows(self, robot: Robot, q: Array) -> TaskRows:
-        """The rows A θ̇ ≈ ẋ_ff + K e of this task, masked (:func:`qpkin.kernels.task_law`)."""
+        """The rows A θ̇ ≈ ẋ_ff + K e of this task, masked (:func:`qpkin.tasks.kernels.task_law`)."""
         e, J, ff = self.error_jacobian_feedforward(robot, q)
         idx = self._rows_idx
         m, n = len(idx), J.shape[1]
@@ -170,7 +170,7 @@ class Task(ABC):
         Aw, bw (slices of a level's stacked buffers); return the error e on every axis.
 
         The controller's tick calls this instead of :meth:`rows`: the same law
-        (:func:`qpkin.kernels.task_law`), no value type, the weighting done once. A subclass may
+        (:func:`qpkin.tasks.kernels.task_law`), no value type, the weighting done once. A subclass may
         override it with a kernel that also computes e, J and ẋ_ff (FrameTask does).
         """
         e, J, ff = self.error_jacobian_feedforward(robot, q)

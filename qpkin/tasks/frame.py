@@ -19,10 +19,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .. import kernels, se3
+from .. import se3
 from ..errors import InvalidInput
 from ..robot import Robot
 from ..validation import pose, rotation, vector
+from . import kernels
 from .base import Array, ErrorPart, PoseReferenced, Task, register
 
 ErrorFrame = Literal["body", "space"]
@@ -131,7 +132,7 @@ class FrameTask(_FrameBound, PoseReferenced):
         """Body: (log(T⁻¹T_d), J_b, Ad_{T⁻¹} V_d^s); space: (Ad_T e_b, J_s, V_d^s).
 
         Ad_{T⁻¹} V_d^s = Ad_{T⁻¹T_d} V_d: the eq. 11.16 feedforward (ẋ_ff = 0 when V_d = 0).
-        One kernel, :func:`qpkin.kernels.frame_error_jacobian_ff`, also used by the tick.
+        One kernel, :func:`qpkin.tasks.kernels.frame_error_jacobian_ff`, also used by the tick.
         """
         assert self.target_pose is not None
         xpos, xmat, i = robot.frame_arrays(self._fid)
@@ -144,7 +145,7 @@ class FrameTask(_FrameBound, PoseReferenced):
         return e, J, ff
 
     def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
-        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.kernels.frame_task_rows`)."""
+        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.frame_task_rows`)."""
         assert self.target_pose is not None
         xpos, xmat, i = robot.frame_arrays(self._fid)
         e = np.empty(6)

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import kernels
 from ..robot import Robot
 from ..validation import vector
+from . import kernels
 from .base import Array, ErrorPart, JointReferenced, JointSpaceTask, register
 
 
@@ -67,7 +67,7 @@ class PostureTask(JointSpaceTask, JointReferenced):
         return e, self._selection, self.target_qdot
 
     def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
-        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.kernels.joint_task_rows`)."""
+        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.joint_task_rows`)."""
         assert self.target_q is not None and self.target_qdot is not None
         e = np.empty(self.dim)
         kernels.joint_task_rows(

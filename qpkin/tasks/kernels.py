@@ -1,0 +1,161 @@
+"""Compiled kernels of the task kinds (numba, :mod:`qpkin.jit`): the task law and the rows of
+the frame and joint-space tasks, written into a level's buffers.
+
+Conventions: twists (v, ω); Jacobians 6×n with rows (v, ω); units m, rad, s.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..jit import kernel
+from ..se3_kernels import _log_se3, spatial_twist
+
+
+@kernel
+def task_law(
+    e: Any, J: Any, ff: Any, gain: Any, weight: Any, idx: Any,
+    A: Any, b: Any, Aw: Any, bw: Any,
+) -> None:  # fmt: skip
+    """The task law on the axes ``idx``: b = ẋ_ff + K e, A = J, and the weighted rows w A, w b.
+
+    Row k of the outputs is axis i = idx[k]: b_k = ff_i + K_i e_i, A_k = J_i, (Aw_k, bw_k) =
+    w_i (A_k, b_k). The cost of the rows is ½ Σ_k (Aw_k θ̇ − bw_k)².
+    """
+    n = J.shape[1]
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        w = weight[i]
+        bk = ff[i] + gain[i] * e[i]
+        b[k] = bk
+        bw[k] = w * bk
+        for j in range(n):
+            a = J[i, j]
+            A[k, j] = a
+            Aw[k, j] = w * a
+    return
+
+
+@kernel
+def frame_error_jacobian_ff(
+    xpos: Any, xmat: Any, f: int, jac: Any, dofs: Any,
+    Td: Any, V: Any, twist_body: bool, error_body: bool,
+    e: Any, J: Any, ff: Any,
+) -> None:  # fmt: skip
+    """The frame task's (e, J, ẋ_ff) at the current kinematics (qpkin.tasks.frame).
+
+    T = [R p] is frame ``f`` (row f of MuJoCo's ``xpos`` (·, 3) and ``xmat`` (·, 9)); ``jac`` is
+    its world-aligned Jacobian on the model's dofs, of which the columns ``dofs`` are taken.
+    With e_b = log(T⁻¹ T_d)^∨ and V_d^s = :func:`spatial_twist` (ẋ_ff = 0 when V = 0):
+
+        body:   e = e_b,            J = [Rᵀ J_p; Rᵀ J_ω],        ẋ_ff = Ad_{T⁻¹} V_d^s
+        space:  e = Ad_T e_b,       J = [J_p + [p]× J_ω; J_ω],   ẋ_ff = V_d^s
+    """
+    r00, r01, r02 = xmat[f, 0], xmat[f, 1], xmat[f, 2]
+    r10, r11, r12 = xmat[f, 3], xmat[f, 4], xmat[f, 5]
+    r20, r21, r22 = xmat[f, 6], xmat[f, 7], xmat[f, 8]
+    px, py, pz = xpos[f, 0], xpos[f, 1], xpos[f, 2]
+    # T_bd = T⁻¹ T_d = [Rᵀ R_d, Rᵀ (p_d − p)]
+    d00, d01, d02 = Td[0, 0], Td[0, 1], Td[0, 2]
+    d10, d11, d12 = Td[1, 0], Td[1, 1], Td[1, 2]
+    d20, d21, d22 = Td[2, 0], Td[2, 1], Td[2, 2]
+    ex, ey, ez = Td[0, 3] - px, Td[1, 3] - py, Td[2, 3] - pz
+    eb = np.empty(6)
+    _log_se3(
+        r00 * d00 + r10 * d10 + r20 * d20, r00 * d01 + r10 * d11 + r20 * d21,
+        r00 * d02 + r10 * d12 + r20 * d22,
+        r01 * d00 + r11 * d10 + r21 * d20, r01 * d01 + r11 * d11 + r21 * d21,
+        r01 * d02 + r11 * d12 + r21 * d22,
+        r02 * d00 + r12 * d10 + r22 * d20, r02 * d01 + r12 * d11 + r22 * d21,
+        r02 * d02 + r12 * d12 + r22 * d22,
+        r00 * ex + r10 * ey + r20 * ez, r01 * ex + r11 * ey + r21 * ez,
+        r02 * ex + r12 * ey + r22 * ez,
+        eb,
+    )  # fmt: skip
+    moving = False
+    for i in range(6):
+        if V[i] != 0.0:
+            moving = True
+    vs = np.zeros(6)
+    if moving:
+        spatial_twist(Td, V, twist_body, vs)
+    n = dofs.shape[0]
+    if error_body:
+        for i in range(6):
+            e[i] = eb[i]
+        # Ad_{T⁻¹} V_s = (Rᵀ v_s − Rᵀ p × Rᵀ ω_s, Rᵀ ω_s) = (Rᵀ (v_s − p × ω_s), Rᵀ ω_s)
+        vx = vs[0] - (py * vs[5] - pz * vs[4])
+        vy = vs[1] - (pz * vs[3] - px * vs[5])
+        vz = vs[2] - (px * vs[4] - py * vs[3])
+        ff[0] = r00 * vx + r10 * vy + r20 * vz
+        ff[1] = r01 * vx + r11 * vy + r21 * vz
+        ff[2] = r02 * vx + r12 * vy + r22 * vz
+        ff[3] = r00 * vs[3] + r10 * vs[4] + r20 * vs[5]
+        ff[4] = r01 * vs[3] + r11 * vs[4] + r21 * vs[5]
+        ff[5] = r02 * vs[3] + r12 * vs[4] + r22 * vs[5]
+        for k in range(n):
+            c = dofs[k]
+            a0, a1, a2 = jac[0, c], jac[1, c], jac[2, c]
+            b0, b1, b2 = jac[3, c], jac[4, c], jac[5, c]
+            J[0, k] = r00 * a0 + r10 * a1 + r20 * a2
+            J[1, k] = r01 * a0 + r11 * a1 + r21 * a2
+            J[2, k] = r02 * a0 + r12 * a1 + r22 * a2
+            J[3, k] = r00 * b0 + r10 * b1 + r20 * b2
+            J[4, k] = r01 * b0 + r11 * b1 + r21 * b2
+            J[5, k] = r02 * b0 + r12 * b1 + r22 * b2
+    else:
+        # Ad_T e_b = (R v + p × (R ω), R ω)
+        ax = r00 * eb[3] + r01 * eb[4] + r02 * eb[5]
+        ay = r10 * eb[3] + r11 * eb[4] + r12 * eb[5]
+        az = r20 * eb[3] + r21 * eb[4] + r22 * eb[5]
+        e[0] = r00 * eb[0] + r01 * eb[1] + r02 * eb[2] + py * az - pz * ay
+        e[1] = r10 * eb[0] + r11 * eb[1] + r12 * eb[2] + pz * ax - px * az
+        e[2] = r20 * eb[0] + r21 * eb[1] + r22 * eb[2] + px * ay - py * ax
+        e[3] = ax
+        e[4] = ay
+        e[5] = az
+        for i in range(6):
+            ff[i] = vs[i]
+        for k in range(n):
+            c = dofs[k]
+            b0, b1, b2 = jac[3, c], jac[4, c], jac[5, c]
+            # J_p + [p]× J_ω
+            J[0, k] = jac[0, c] + (py * b2 - pz * b1)
+            J[1, k] = jac[1, c] + (pz * b0 - px * b2)
+            J[2, k] = jac[2, c] + (px * b1 - py * b0)
+            J[3, k] = b0
+            J[4, k] = b1
+            J[5, k] = b2
+
+
+@kernel
+def frame_task_rows(
+    xpos: Any, xmat: Any, f: int, jac: Any, dofs: Any,
+    Td: Any, V: Any, twist_body: bool, error_body: bool,
+    gain: Any, weight: Any, idx: Any,
+    e: Any, A: Any, b: Any, Aw: Any, bw: Any,
+) -> None:  # fmt: skip
+    """:func:`frame_error_jacobian_ff` then :func:`task_law`: the frame task's rows in one call."""
+    J = np.empty((6, dofs.shape[0]))
+    ff = np.empty(6)
+    frame_error_jacobian_ff(xpos, xmat, f, jac, dofs, Td, V, twist_body, error_body, e, J, ff)
+    task_law(e, J, ff, gain, weight, idx, A, b, Aw, bw)
+
+
+@kernel
+def joint_error(target: Any, q: Any, joints: Any, e: Any) -> None:
+    """e_k = θ_d,k − θ_joints[k] (rad): the error of a joint-space task."""
+    for k in range(joints.shape[0]):
+        e[k] = target[k] - q[joints[k]]
+
+
+@kernel
+def joint_task_rows(
+    target: Any, q: Any, joints: Any, S: Any, ff: Any, gain: Any, weight: Any, idx: Any,
+    e: Any, A: Any, b: Any, Aw: Any, bw: Any,
+) -> None:  # fmt: skip
+    """:func:`joint_error` then :func:`task_law` with J = S (rows of I): a posture task's rows."""
+    joint_error(target, q, joints, e)
+    task_law(e, S, ff, gain, weight, idx, A, b, Aw, bw)

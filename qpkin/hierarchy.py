@@ -87,6 +87,10 @@ class HierarchyResult:
 
 
 _UNCONSTRAINED = "unconstrained"
+#: The solver name of a level solved by the compiled active-set method (qpkin.linalg.active_set).
+ACTIVE_SET = "active_set"
+#: Iterations of the compiled active-set method before a level goes to its backend.
+ACTIVE_SET_MAX_ITER = 200
 
 
 class TickProblem:
@@ -114,6 +118,7 @@ class TickProblem:
             self.spans.append((r, r + int(size)))
             r += int(size)
         self.x = np.zeros(n)
+        self._x_top = np.zeros(n)  # level 0's answer (x moves on in the lower levels)
         self.H, self.g, self.L = np.zeros((n, n)), np.zeros(n), np.zeros((n, n))
         self._levels = len(self.spans)
         self._rows_cap = 0
@@ -136,7 +141,7 @@ class TickProblem:
         ]
 
     def _reset_record(self) -> None:
-        self.solutions: list[Solution | str] = []
+        self.solutions: list[Solution | tuple[str, int]] = []
         self.shapes: list[tuple[int, int]] = []  # per lower level: (k, rows)
         self.failed_level: int | None = None
         self._bounds: tuple[Array, Array, Array, Array] | None = None
@@ -165,13 +170,10 @@ class TickProblem:
         x, n = self.x, self.n
         r0, r1 = self.spans[0]
         Aw0, bw0 = self.Aw[r0:r1], self.bw[r0:r1]
-        if shortcut:
-            ok = linalg.solve_top(Aw0, bw0, self.damping, lb, ub, G, h, self.H, self.g, self.L, x)
-        else:
-            linalg.normal_equations(Aw0, bw0, self.damping, self.H, self.g)
-            ok = False
-        if ok:
-            self.solutions.append(_UNCONSTRAINED)
+        linalg.normal_equations(Aw0, bw0, self.damping, self.H, self.g)
+        it = linalg.solve_qp(self.H, self.g, lb, ub, G, h, self.L, x, ACTIVE_SET_MAX_ITER) if shortcut else -1
+        if it >= 0:
+            self.solutions.append(_marker(it))
             np.minimum(np.maximum(x, lb), ub, out=x)
         else:
             qp = QP(H=self.H.copy(), g=self.g.copy(), lb=lb.copy(), ub=ub.copy(), G=G.copy(), h=h.copy())
@@ -182,21 +184,22 @@ class TickProblem:
                 self.failed_level = 0
                 return 0
             np.minimum(np.maximum(sol.x, lb), ub, out=x)
+        self._x_top[:] = x
         if self._levels > 1:
             self._size_lower(int(h.shape[0]))
         for lv in range(1, self._levels):
             buf = self._lower[lv - 1]
             s0, s1 = self.spans[lv]
-            k, rows, solved = linalg.lower_level(
+            k, rows, it = linalg.lower_level(
                 self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1], self.damping, x, lb, ub, G, h,
-                NULL_SPACE_RTOL, shortcut, buf["Z"], buf["H"], buf["g"], buf["G"], buf["h"],
-                buf["L"], buf["z"],
+                NULL_SPACE_RTOL, shortcut, ACTIVE_SET_MAX_ITER, buf["Z"], buf["H"], buf["g"],
+                buf["G"], buf["h"], buf["L"], buf["z"],
             )  # fmt: skip
             if k == 0:
                 break  # no freedom left: the levels below have nothing to act on
             self.shapes.append((k, rows))
-            if solved:
-                self.solutions.append(_UNCONSTRAINED)
+            if it >= 0:
+                self.solutions.append(_marker(it))
                 continue
             qp = self._lower_qp(lv)
             sol = solvers[lv].solve(qp)
@@ -231,19 +234,18 @@ class TickProblem:
                 sols.append(sol)
                 continue
             if lv == 0:
-                x = self._top_x()
+                x = self._x_top.copy()
             else:
                 k, _ = self.shapes[lv - 1]
                 x = self._lower[lv - 1]["z"][:k].copy()
-            sols.append(Solution(x=x, status=SolveStatus.SOLVED, iterations=0, solver=_UNCONSTRAINED))
+            name, iterations = sol
+            sols.append(Solution(x=x, status=SolveStatus.SOLVED, iterations=iterations, solver=name))
         return HierarchyResult(self.x.copy(), tuple(qps[: len(sols)]), tuple(sols), self.failed_level)
 
-    def _top_x(self) -> Array:
-        """Level 0's unconstrained minimiser −H⁻¹g, re-solved from its Cholesky factor."""
-        x = np.empty(self.n)
-        x[:] = -self.g
-        linalg.cholesky_solve(self.L, x, x)
-        return x
+
+def _marker(iterations: int) -> tuple[str, int]:
+    """(solver name, iterations) of a level solved in the kernels (:func:`qpkin.linalg.solve_qp`)."""
+    return (_UNCONSTRAINED, 0) if iterations == 0 else (ACTIVE_SET, iterations)
 
 
 def solve_levels(

@@ -174,21 +174,16 @@ def unconstrained(H: Any, g: Any, lb: Any, ub: Any, G: Any, h: Any, L: Any, x: A
     """
     if not cholesky(H, L):
         return False
-    n = g.shape[0]
-    for i in range(n):
-        x[i] = -g[i]
-    cholesky_solve(L, x, x)
+    minimiser(L, g, x)
     return feasible(x, lb, ub, G, h)
 
 
 @kernel
-def solve_top(
-    Aw: Any, bw: Any, damping: float, lb: Any, ub: Any, G: Any, h: Any,
-    H: Any, g: Any, L: Any, x: Any,
-) -> bool:  # fmt: skip
-    """:func:`normal_equations` into H, g, then :func:`unconstrained` into x (True: x is optimal)."""
-    normal_equations(Aw, bw, damping, H, g)
-    return unconstrained(H, g, lb, ub, G, h, L, x)
+def minimiser(L: Any, g: Any, x: Any) -> None:
+    """x = −H⁻¹g from the lower Cholesky factor L of H (the unconstrained minimiser)."""
+    for i in range(g.shape[0]):
+        x[i] = -g[i]
+    cholesky_solve(L, x, x)
 
 
 @kernel
@@ -277,23 +272,53 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
 
 
 @kernel
+def solve_qp(
+    H: Any, g: Any, lb: Any, ub: Any, G: Any, h: Any, L: Any, x: Any, max_iter: int
+) -> int:
+    """The exact solve of one level's QP in the kernels: −1 when it has no answer.
+
+    0: the unconstrained minimiser x = −H⁻¹g is feasible, so it is the optimum (KKT with every
+    multiplier zero); k > 0: :func:`active_set` found the optimum in k iterations, starting
+    from it. −1: H is not positive definite, or the active-set method gave up; the caller then
+    asks a backend.
+    """
+    if not cholesky(H, L):
+        return -1
+    minimiser(L, g, x)
+    if feasible(x, lb, ub, G, h):
+        return 0
+    n = g.shape[0]
+    ss = 0.0
+    for i in range(n):
+        ss += x[i] * x[i]
+    if not math.isfinite(ss):
+        return -1
+    return active_set(H, g, L, lb, ub, G, h, x, ACTIVE_SET_TOL, max_iter)
+
+
+#: Slack (same unit as x) below which :func:`active_set` counts a constraint as violated.
+ACTIVE_SET_TOL = 1e-12
+
+
+@kernel
 def lower_level(
     above: Any, Aw: Any, bw: Any, damping: float, x: Any, lb: Any, ub: Any, G: Any, h: Any,
-    rtol: float, shortcut: bool, Zf: Any, Hf: Any, g: Any, Gzf: Any, hz: Any, Lf: Any, z: Any,
-) -> tuple[int, int, bool]:  # fmt: skip
-    """A lower level in place (qpkin.hierarchy): basis, projected QP, and its shortcut solve.
+    rtol: float, shortcut: bool, max_iter: int,
+    Zf: Any, Hf: Any, g: Any, Gzf: Any, hz: Any, Lf: Any, z: Any,
+) -> tuple[int, int, int]:  # fmt: skip
+    """A lower level in place (qpkin.hierarchy): basis, projected QP, and its compiled solve.
 
     Z = :func:`null_space_basis` of the rows ``above`` (the weighted rows of every higher
     level), k its width; then :func:`null_space_terms` writes the QP in z (H, g, Gz z ≤ hz,
     ``rows`` rows) into the flat buffers Zf, Hf, Gzf (read as (n, k), (k, k), (rows, k)).
-    With ``shortcut``, when the unconstrained minimiser z = −H⁻¹g satisfies Gz z ≤ hz it is the
-    optimum: θ̇ ← clip(θ̇ + Z z, lb, ub) and ``solved`` is True. Returns (k, rows, solved).
+    With ``shortcut``, :func:`solve_qp` solves it and θ̇ ← clip(θ̇ + Z z, lb, ub). Returns
+    (k, rows, iterations): iterations as :func:`solve_qp` (−1: not solved here).
     """
     n = x.shape[0]
     Zn = Zf[: n * n].reshape((n, n))
     k = null_space_basis(above, rtol, Zn)
     if k == 0:
-        return 0, 0, False
+        return 0, 0, -1
     Z = np.empty((n, k))
     for i in range(n):
         for j in range(k):
@@ -303,30 +328,17 @@ def lower_level(
         for j in range(k):
             Zk[i, j] = Z[i, j]
     H = Hf[: k * k].reshape((k, k))
-    Gz = Gzf[: Gzf.shape[0] // n * k].reshape((Gzf.shape[0] // n, k))
-    gk, hzk, zk = g[:k], hz, z[:k]
-    rows = null_space_terms(Aw, bw, Zk, x, lb, ub, G, h, damping, H, gk, Gz, hzk)
+    cap = Gzf.shape[0] // n
+    Gz = Gzf[: cap * k].reshape((cap, k))
+    gk, zk = g[:k], z[:k]
+    rows = null_space_terms(Aw, bw, Zk, x, lb, ub, G, h, damping, H, gk, Gz, hz)
     if not shortcut:
-        return k, rows, False
-    L = Lf[: k * k].reshape((k, k))
-    if not cholesky(H, L):
-        return k, rows, False
-    for i in range(k):
-        zk[i] = -gk[i]
-    cholesky_solve(L, zk, zk)
-    ss = 0.0
-    for i in range(k):
-        ss += zk[i] * zk[i]
-    if not math.isfinite(ss):
-        return k, rows, False
-    for r in range(rows):
-        s = 0.0
-        for j in range(k):
-            s += Gz[r, j] * zk[j]
-        if s > hzk[r]:
-            return k, rows, False
-    add_null_space_step(Zk, zk, lb, ub, x)
-    return k, rows, True
+        return k, rows, -1
+    free = np.full(k, np.inf)
+    it = solve_qp(H, gk, -free, free, Gz[:rows], hz[:rows], Lf[: k * k].reshape((k, k)), zk, max_iter)
+    if it >= 0:
+        add_null_space_step(Zk, zk, lb, ub, x)
+    return k, rows, it
 
 
 @kernel
@@ -338,3 +350,183 @@ def add_null_space_step(Z: Any, z: Any, lb: Any, ub: Any, x: Any) -> None:
         for j in range(k):
             s += Z[i, j] * z[j]
         x[i] = min(max(s, lb[i]), ub[i])
+
+
+@kernel
+def active_set(
+    H: Any, g: Any, L: Any, lb: Any, ub: Any, G: Any, h: Any, x: Any, tol: float, max_iter: int
+) -> int:
+    """min ½xᵀHx + gᵀx s.t. lb ≤ x ≤ ub, G x ≤ h, by Goldfarb and Idnani's dual active-set
+    method (Math. Programming 27, 1983); returns its iterations, or −1 when it gives up.
+
+    L is the lower Cholesky factor of H (H = L Lᵀ, from :func:`cholesky`) and x on entry the
+    unconstrained minimiser −H⁻¹g. Every iterate is the optimum of the problem restricted to
+    its active set, with multipliers u ≥ 0 (dual feasible): the method adds the most violated
+    constraint (slack below −``tol``) and drops any constraint whose multiplier would turn
+    negative, until no constraint is violated. The basis J (JᵀHJ = I, J = L⁻ᵀ at the start) and
+    the triangular R with JᵀN = [R; 0] (N: normals of the active constraints) are updated by
+    Givens rotations. −1: infeasible (a violated constraint that no step can reach), linearly
+    dependent active normals, or more than ``max_iter`` iterations; x is then undefined.
+    Constraints are c_iᵀx ≥ d_i: x_i ≥ lb_i (i < n), −x_i ≥ −ub_i (n ≤ i < 2n),
+    −G_r x ≥ −h_r (2n + r); infinite bounds are skipped.
+    """
+    n = x.shape[0]
+    m = h.shape[0]
+    nc = 2 * n + m
+    J = np.zeros((n, n))  # J = L⁻ᵀ: solve L Jᵀ = I column by column (J upper triangular)
+    for c in range(n):
+        for i in range(n):
+            s = 1.0 if i == c else 0.0
+            for k in range(i):
+                s -= L[i, k] * J[c, k]
+            J[c, i] = s / L[i, i]
+    R = np.zeros((n, n))
+    d = np.empty(n)
+    z = np.empty(n)
+    r = np.empty(n)
+    u = np.zeros(n)
+    act = np.empty(n, dtype=np.int64)
+    is_active = np.zeros(nc, dtype=np.bool_)
+    q = 0
+    for it in range(max_iter):
+        # 1. the most violated constraint p
+        p = -1
+        worst = -tol
+        for i in range(nc):
+            if is_active[i]:
+                continue
+            s = _slack(i, n, x, lb, ub, G, h)
+            if s < worst:
+                worst = s
+                p = i
+        if p < 0:
+            return it
+        up = 0.0
+        while True:
+            # 2a. d = Jᵀ n⁺, primal direction z = J₂ d₂, dual direction r = R⁻¹ d₁
+            for j in range(n):
+                d[j] = _normal_dot_column(p, n, J, j, G)
+            for i in range(n):
+                s = 0.0
+                for j in range(q, n):
+                    s += J[i, j] * d[j]
+                z[i] = s
+            for i in range(q - 1, -1, -1):
+                s = d[i]
+                for k in range(i + 1, q):
+                    s -= R[i, k] * r[k]
+                r[i] = s / R[i, i]
+            # 2b. the partial (dual) step t1 and the full (primal) step t2
+            t1 = math.inf
+            ell = -1
+            for j in range(q):
+                if r[j] > 0.0 and u[j] / r[j] < t1:
+                    t1 = u[j] / r[j]
+                    ell = j
+            nz = _normal_dot(p, n, z, G)
+            zz = 0.0
+            for i in range(n):
+                zz += z[i] * z[i]
+            t2 = math.inf
+            if zz > 1e-24 and nz > 0.0:
+                t2 = -_slack(p, n, x, lb, ub, G, h) / nz
+            if t2 == math.inf and t1 == math.inf:
+                return -1  # infeasible
+            t = min(t1, t2)
+            for j in range(q):
+                u[j] -= t * r[j]
+            up += t
+            if t2 < math.inf:
+                for i in range(n):
+                    x[i] += t * z[i]
+            if t2 <= t1:
+                # add p: rotate d[q+1:] to zero (columns of J), new column of R = d[:q+1]
+                for j in range(n - 1, q, -1):
+                    a, b = d[j - 1], d[j]
+                    hh = math.sqrt(a * a + b * b)
+                    if hh == 0.0:
+                        continue
+                    c, s = a / hh, b / hh
+                    d[j - 1] = hh
+                    d[j] = 0.0
+                    for k in range(n):
+                        ja, jb = J[k, j - 1], J[k, j]
+                        J[k, j - 1] = c * ja + s * jb
+                        J[k, j] = -s * ja + c * jb
+                if q >= n or abs(d[q]) <= 1e-14:
+                    return -1  # dependent normals
+                for i in range(q + 1):
+                    R[i, q] = d[i]
+                act[q] = p
+                u[q] = up
+                is_active[p] = True
+                q += 1
+                break
+            # drop the constraint ell, restore R's triangle (rows of R = columns of J)
+            is_active[act[ell]] = False
+            for j in range(ell, q - 1):
+                act[j] = act[j + 1]
+                u[j] = u[j + 1]
+                for i in range(n):
+                    R[i, j] = R[i, j + 1]
+            q -= 1
+            for i in range(n):
+                R[i, q] = 0.0
+            for j in range(ell, q):
+                a, b = R[j, j], R[j + 1, j]
+                hh = math.sqrt(a * a + b * b)
+                if hh == 0.0:
+                    continue
+                c, s = a / hh, b / hh
+                R[j, j] = hh
+                R[j + 1, j] = 0.0
+                for k in range(j + 1, q):
+                    ra, rb = R[j, k], R[j + 1, k]
+                    R[j, k] = c * ra + s * rb
+                    R[j + 1, k] = -s * ra + c * rb
+                for k in range(n):
+                    ja, jb = J[k, j], J[k, j + 1]
+                    J[k, j] = c * ja + s * jb
+                    J[k, j + 1] = -s * ja + c * jb
+    return -1
+
+
+@kernel
+def _slack(i: int, n: int, x: Any, lb: Any, ub: Any, G: Any, h: Any) -> float:
+    """c_iᵀx − d_i of constraint i of :func:`active_set` (inf for an infinite bound)."""
+    if i < n:
+        return x[i] - lb[i] if math.isfinite(lb[i]) else math.inf
+    if i < 2 * n:
+        k = i - n
+        return ub[k] - x[k] if math.isfinite(ub[k]) else math.inf
+    row = i - 2 * n
+    s = float(h[row])
+    for j in range(n):
+        s -= G[row, j] * x[j]
+    return s
+
+
+@kernel
+def _normal_dot(i: int, n: int, v: Any, G: Any) -> float:
+    """c_iᵀ v for the normal c_i of constraint i of :func:`active_set`."""
+    if i < n:
+        return float(v[i])
+    if i < 2 * n:
+        return float(-v[i - n])
+    s = 0.0
+    for j in range(n):
+        s -= G[i - 2 * n, j] * v[j]
+    return s
+
+
+@kernel
+def _normal_dot_column(i: int, n: int, J: Any, col: int, G: Any) -> float:
+    """c_iᵀ J[:, col] for the normal c_i of constraint i of :func:`active_set`."""
+    if i < n:
+        return float(J[i, col])
+    if i < 2 * n:
+        return float(-J[i - n, col])
+    s = 0.0
+    for j in range(n):
+        s -= G[i - 2 * n, j] * J[j, col]
+    return s

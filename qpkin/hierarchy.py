@@ -125,6 +125,8 @@ class TickProblem:
         self._lower: list[dict[str, Array]] = []
         self._size_lower(0)
         self._inf = np.full(n, np.inf)
+        r0, r1 = self.spans[0] if self.spans else (0, 0)
+        self._top_rows = (self.Aw[r0:r1], self.bw[r0:r1])
         self._reset_record()
 
     def _size_lower(self, n_ineq: int) -> None:
@@ -165,16 +167,17 @@ class TickProblem:
         violation above ``residual_tol``; ``x`` is then the answer of the levels above it
         (NaN if level 0 failed). ``lb``, ``ub``, ``G``, ``h``: the tick's limits (read only).
         """
-        self._reset_record()
+        solutions: list[Solution | tuple[str, int]] = []
+        self.solutions = solutions
+        self.shapes = []
+        self.failed_level = None
         self._bounds = (lb, ub, G, h)
         x, n = self.x, self.n
-        r0, r1 = self.spans[0]
-        Aw0, bw0 = self.Aw[r0:r1], self.bw[r0:r1]
-        linalg.normal_equations(Aw0, bw0, self.damping, self.H, self.g)
-        it = linalg.solve_qp(self.H, self.g, lb, ub, G, h, self.L, x, ACTIVE_SET_MAX_ITER) if shortcut else -1
+        Aw0, bw0 = self._top_rows
+        it = linalg.solve_top(Aw0, bw0, self.damping, lb, ub, G, h, shortcut, ACTIVE_SET_MAX_ITER,
+                              self.H, self.g, self.L, x, self._x_top)
         if it >= 0:
-            self.solutions.append(_marker(it))
-            np.minimum(np.maximum(x, lb), ub, out=x)
+            solutions.append(_UNCONSTRAINED_0 if it == 0 else _marker(it))
         else:
             qp = QP(H=self.H.copy(), g=self.g.copy(), lb=lb.copy(), ub=ub.copy(), G=G.copy(), h=h.copy())
             sol = solvers[0].solve(qp)
@@ -183,8 +186,8 @@ class TickProblem:
                 x.fill(np.nan)
                 self.failed_level = 0
                 return 0
+            self._x_top[:] = sol.x
             np.minimum(np.maximum(sol.x, lb), ub, out=x)
-        self._x_top[:] = x
         if self._levels > 1:
             self._size_lower(int(h.shape[0]))
         for lv in range(1, self._levels):
@@ -243,9 +246,12 @@ class TickProblem:
         return HierarchyResult(self.x.copy(), tuple(qps[: len(sols)]), tuple(sols), self.failed_level)
 
 
+_UNCONSTRAINED_0 = (_UNCONSTRAINED, 0)
+
+
 def _marker(iterations: int) -> tuple[str, int]:
     """(solver name, iterations) of a level solved in the kernels (:func:`qpkin.linalg.solve_qp`)."""
-    return (_UNCONSTRAINED, 0) if iterations == 0 else (ACTIVE_SET, iterations)
+    return _UNCONSTRAINED_0 if iterations == 0 else (ACTIVE_SET, iterations)
 
 
 def solve_levels(

@@ -296,6 +296,24 @@ def solve_qp(
     return active_set(H, g, L, lb, ub, G, h, x, ACTIVE_SET_TOL, max_iter)
 
 
+@kernel
+def solve_top(
+    Aw: Any, bw: Any, damping: float, lb: Any, ub: Any, G: Any, h: Any, shortcut: bool,
+    max_iter: int, H: Any, g: Any, L: Any, x: Any, x_top: Any,
+) -> int:  # fmt: skip
+    """Level 0 in one call: :func:`normal_equations` into H, g; with ``shortcut``,
+    :func:`solve_qp` into x_top, then x = clip(x_top, lb, ub). Returns as :func:`solve_qp`
+    (−1 also when ``shortcut`` is off: the backend solves H, g)."""
+    normal_equations(Aw, bw, damping, H, g)
+    if not shortcut:
+        return -1
+    it = solve_qp(H, g, lb, ub, G, h, L, x_top, max_iter)
+    if it >= 0:
+        for i in range(x.shape[0]):
+            x[i] = min(max(x_top[i], lb[i]), ub[i])
+    return it
+
+
 #: Slack (same unit as x) below which :func:`active_set` counts a constraint as violated.
 ACTIVE_SET_TOL = 1e-12
 

@@ -91,7 +91,6 @@ class LimitSet:
         self.n = n
         self.lb, self.ub = np.full(n, -np.inf), np.full(n, np.inf)
         self._generic_sizes: dict[int, tuple[int, int]] = {}
-        self.n_rows = 0
         self._layout()
 
     # ------------------------------------------------------------------ layout (bind time)
@@ -119,6 +118,20 @@ class LimitSet:
         self.G, self.h = np.zeros((row_slots, n)), np.zeros(row_slots)
         self._row_names: list[tuple[str, ...]] = [() for _ in self._plan]
         self._sort_boxes()
+        # the common case, limits that only write boxes: their writers and slots, bound once
+        boxes_only = all(kind == _BOXES for _, kind, *_ in self._plan)
+        self._box_writers = (
+            [(lim.write_boxes, self.boxes[b0:b1]) for lim, _, b0, b1, _, _ in self._plan]
+            if boxes_only else None
+        )  # fmt: skip
+        self._set_rows(0)
+
+    def _set_rows(self, m: int) -> None:
+        """This tick's rows: ``G_tick = G[:m]``, ``h_tick = h[:m]`` (views, kept while m holds)."""
+        self.n_rows = m
+        #: This tick's rows of G and entries of h (views of the slots' buffers).
+        self.G_tick: Array = self.G[:m]
+        self.h_tick: Array = self.h[:m]
 
     def _sort_boxes(self) -> None:
         """Rank order (stable: declaration order within a rank), as :func:`combine` sorts."""
@@ -128,6 +141,13 @@ class LimitSet:
     # ------------------------------------------------------------------ the tick
     def write(self, robot: Robot, q: Array, q_base: Array, qdot_prev: Array, dt: float) -> None:
         """Every limit's boxes and rows at this tick, and the combined box (class docstring)."""
+        writers = self._box_writers
+        if writers is not None:
+            for write_boxes, out in writers:
+                write_boxes(q_base, qdot_prev, dt, out)
+            if writers:
+                kernels.combine_boxes(self.boxes, self.order, self.lb, self.ub)
+            return
         G, h = self.G, self.h
         m = 0
         for j, (lim, kind, b0, b1, r0, r1) in enumerate(self._plan):
@@ -146,7 +166,8 @@ class LimitSet:
                 G[m : m + k] = G[r0 : r0 + k]
                 h[m : m + k] = h[r0 : r0 + k]
             m += k
-        self.n_rows = m
+        if m != self.n_rows:
+            self._set_rows(m)
         if self.order.shape[0]:
             kernels.combine_boxes(self.boxes, self.order, self.lb, self.ub)
         else:
@@ -180,16 +201,6 @@ class LimitSet:
         return False
 
     # ------------------------------------------------------------------ reading the buffers
-    @property
-    def G_tick(self) -> Array:
-        """This tick's rows of G (a view)."""
-        return self.G[: self.n_rows]
-
-    @property
-    def h_tick(self) -> Array:
-        """This tick's entries of h (a view)."""
-        return self.h[: self.n_rows]
-
     def row_names(self) -> tuple[str, ...]:
         """The names of this tick's rows of G θ̇ ≤ h, in order."""
         return tuple(name for names in self._row_names for name in names)

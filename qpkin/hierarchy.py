@@ -64,7 +64,7 @@ def add_to_diagonal(M: Array, value: float) -> None:
 
 
 def null_space_basis(A: Array, rtol: float = NULL_SPACE_RTOL) -> Array:
-    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I (full SVD,
+    """Orthonormal basis Z (n×k) of null(A): A Z = 0, ZᵀZ = I (pivoted Householder QR,
     :func:`qpkin.linalg.null_space_basis`)."""
     n = A.shape[1]
     Z = np.empty((n, n))

@@ -249,25 +249,68 @@ def all_finite(a: Any) -> bool:
 def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
     """Z[:, :k] = an orthonormal basis of null(A) (A Z = 0, ZᵀZ = I); returns k.
 
-    From the full SVD A = U S Vᵀ (LAPACK): the rows of Vᵀ past the rank, the rank counting the
-    singular values σ > rtol·σ_max. A with no rows: Z = I, k = n. Z is (n, ≥k), C-ordered.
+    Householder QR of Aᵀ with column pivoting, Aᵀ P = Q R (a rank-revealing factorisation:
+    |R_00| ≥ |R_11| ≥ …, |R_00| the largest row norm of A): the rank r counts the pivots
+    |R_jj| > rtol·|R_00|, and Z = the last n − r columns of Q. A with no rows (or zero): Z = I,
+    k = n. Z is (n, ≥k), C-ordered.
     """
     m, n = A.shape
-    if m == 0:
-        for i in range(n):
-            for j in range(n):
-                Z[i, j] = 1.0 if i == j else 0.0
-        return int(n)
-    _, s, vt = np.linalg.svd(A)
-    rank = 0
-    if s.shape[0] and s[0] > 0.0:
-        for i in range(s.shape[0]):
-            if s[i] > rtol * s[0]:
-                rank += 1
-    k = n - rank
-    for i in range(n):
-        for j in range(k):
-            Z[i, j] = vt[rank + j, i]
+    W = np.empty((n, m))  # Aᵀ, reduced in place
+    for i in range(m):
+        for j in range(n):
+            W[j, i] = A[i, j]
+    V = np.zeros((n, n))  # Householder vectors, column j acting on rows j..n-1
+    beta = np.zeros(n)
+    r = 0
+    r00 = 0.0
+    for j in range(min(m, n)):
+        best, best_c = -1.0, j
+        for c in range(j, m):
+            s = 0.0
+            for i in range(j, n):
+                s += W[i, c] * W[i, c]
+            if s > best:
+                best, best_c = s, c
+        norm = math.sqrt(best)
+        if j == 0:
+            r00 = norm
+        if not norm > rtol * r00 or norm == 0.0:
+            break
+        if best_c != j:
+            for i in range(n):
+                W[i, j], W[i, best_c] = W[i, best_c], W[i, j]
+        alpha = -norm if W[j, j] >= 0.0 else norm
+        vv = 0.0
+        for i in range(j, n):
+            V[i, j] = W[i, j]
+        V[j, j] -= alpha
+        for i in range(j, n):
+            vv += V[i, j] * V[i, j]
+        if vv > 0.0:
+            beta[j] = 2.0 / vv
+            for c in range(j + 1, m):
+                s = 0.0
+                for i in range(j, n):
+                    s += V[i, j] * W[i, c]
+                s *= beta[j]
+                for i in range(j, n):
+                    W[i, c] -= s * V[i, j]
+        W[j, j] = alpha
+        r += 1
+    k = n - r
+    for i in range(n):  # Z = H_0 ⋯ H_{r−1} [0; I]
+        for c in range(k):
+            Z[i, c] = 1.0 if i == r + c else 0.0
+    for j in range(r - 1, -1, -1):
+        if beta[j] == 0.0:
+            continue
+        for c in range(k):
+            s = 0.0
+            for i in range(j, n):
+                s += V[i, j] * Z[i, c]
+            s *= beta[j]
+            for i in range(j, n):
+                Z[i, c] -= s * V[i, j]
     return int(k)
 
 

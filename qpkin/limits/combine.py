@@ -231,19 +231,24 @@ class LimitSet:
     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Names of the bounds that hold with equality at qdot (e.g.
         "joint_velocity:joint3:upper", then the rows of G), and, when any does, the names of the
-        relaxed boxes (a relaxed box always leaves one active)."""
-        low = np.flatnonzero(qdot - self.lb <= tol).tolist()
-        high = np.flatnonzero(self.ub - qdot <= tol).tolist()
-        rows: list[str] = []
+        relaxed boxes (a relaxed box always leaves one active); one kernel,
+        :func:`qpkin.limits.kernels.active_bounds`."""
+        n, k = self.n, self.boxes.shape[0]
+        low, high = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+        rows = np.zeros(self.n_rows, dtype=np.bool_)
+        relaxed = np.zeros(k, dtype=np.bool_)
+        if not kernels.active_bounds(qdot, self.lb, self.ub, self.G_tick, self.h_tick, self.boxes,
+                                     self.order, tol, low, high, rows, relaxed):
+            return (), ()
+        box = [name for name, _ in self.box_names] + [""]  # index −1: no box set it
+        lo, hi = low.tolist(), high.tolist()
+        out = [f"{box[j]}:{joint_names[i]}:lower" for i, j in enumerate(lo) if j != -2]
+        out += [f"{box[j]}:{joint_names[i]}:upper" for i, j in enumerate(hi) if j != -2]
         if self.n_rows:
             names = self.row_names()
-            rows = [names[i] for i in np.flatnonzero(self.h_tick - self.G_tick @ qdot <= tol).tolist()]
-        if not (low or high or rows):
-            return (), ()
-        lb_src, ub_src = self.sources()
-        out = [f"{lb_src[i]}:{joint_names[i]}:lower" for i in low]
-        out += [f"{ub_src[i]}:{joint_names[i]}:upper" for i in high]
-        return tuple(out + rows), self.relaxed()
+            out += [names[r] for r in np.flatnonzero(rows).tolist()]
+        rel = relaxed.tolist()
+        return tuple(out), tuple(self.box_names[j][0] for j in self.order.tolist() if rel[j])
 
     def bounds(self) -> Bounds:
         """The :class:`Bounds` value of this tick (copies; boxes in rank order)."""

@@ -164,3 +164,40 @@ def finish(
         if h[r] - s <= tol:
             active = True
     return active
+
+
+@kernel
+def active_bounds(
+    qdot: Any, lb: Any, ub: Any, G: Any, h: Any, boxes: Any, order: Any, tol: float,
+    low: Any, high: Any, rows: Any, relaxed: Any,
+) -> int:  # fmt: skip
+    """Which bounds hold at qdot within ``tol``, and which box set each: the active-limit report.
+
+    low[i] (high[i]) = the index of the box that set joint i's lower (upper) bound when that
+    bound is active, −1 when it is active but no box set it, −2 when it is not active;
+    rows[r] = row r of G qdot ≤ h is active; relaxed[j] as :func:`box_provenance` (written only
+    when something is active). Returns the number of active bounds and rows.
+    """
+    n = qdot.shape[0]
+    count = 0
+    for i in range(n):
+        low[i] = -1 if qdot[i] - lb[i] <= tol else -2
+        high[i] = -1 if ub[i] - qdot[i] <= tol else -2
+        count += (low[i] == -1) + (high[i] == -1)
+    for r in range(h.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += G[r, j] * qdot[j]
+        rows[r] = h[r] - s <= tol
+        count += rows[r]
+    if count == 0 or order.shape[0] == 0:
+        return count
+    lb_src = np.empty(n, dtype=np.intp)
+    ub_src = np.empty(n, dtype=np.intp)
+    box_provenance(boxes, order, lb_src, ub_src, relaxed)
+    for i in range(n):
+        if low[i] == -1:
+            low[i] = lb_src[i]
+        if high[i] == -1:
+            high[i] = ub_src[i]
+    return count

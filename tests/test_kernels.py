@@ -9,9 +9,10 @@ Three layers:
    infeasible), on the same inputs, over a few thousand ticks of the panda circle with limits
    active and not, body and space error, world and body feedforward, masks and both integration
    modes;
-3. the controller's buffered tick against the generic public path (``Task.rows`` →
-   ``stack_levels`` → ``combine`` → ``solve_levels``) over every supported combination of task
-   kinds, limit sets and levels.
+3. the controller's one assembly path against the strict hierarchy solved independently
+   (equality form, quadprog) from the public value types (``Task.rows``, ``combine``), and
+   against the damped least-squares law, over every supported combination of task kinds,
+   limit sets and levels.
 
 Plus: ``import qpkin`` imports no numba, and the kernels run as plain Python (QPKIN_NO_NUMBA=1)
 with the same results.
@@ -31,13 +32,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation
 
 import qpkin
 from qpkin import limits, linalg, se3, se3_kernels, tasks
-from qpkin.hierarchy import HierarchyResult, solve_levels, stack_levels
 from qpkin.limits import TickState, combine
 from qpkin.limits import kernels as limit_kernels
 from qpkin.qp import ACTIVE_TOL, QP
@@ -548,17 +549,56 @@ def test_tick_matches_the_pre_optimisation_tick(case: _Case) -> None:
         assert n_active > 20 and n_solver > 20, (n_active, n_solver)
 
 
-# =============================================================================== 3. generic path
-def _generic_step(ctrl: qpkin.Controller, q: Array, qdot_prev: Array, q_ref: Array | None,
-                  solvers: Sequence[Any]) -> tuple[HierarchyResult, Any, Array, list[Any]]:
-    """One tick through the public building blocks (Task.rows, combine, stack_levels, solve_levels)."""
-    robot = ctrl.robot
-    robot.update(q)
-    q_base = q if ctrl.integrate_from == "measured" or q_ref is None else q_ref
-    rows = [t.rows(robot, q) for t in ctrl.tasks.values()]
-    bounds = combine(ctrl.limits, TickState(robot, q, q_base, qdot_prev, ctrl.dt))
-    result = solve_levels(stack_levels(rows), bounds, ctrl.damping, solvers, shortcut=ctrl.shortcut)
-    return result, bounds, np.minimum(np.maximum(result.x, bounds.lb), bounds.ub), rows
+# =============================================================================== 3. the one path
+def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float) -> tuple[Array, list[Array]]:
+    """θ̇ of the strict hierarchy, from the rows and bounds alone, by another formulation and
+    another solver: level k minimises ½‖W_k(A_k θ̇ − b_k)‖² + ½λ‖θ̇‖² subject to the box, G θ̇ ≤ h
+    and the equalities W_j A_j θ̇ = W_j A_j θ̇*_{k−1} of every level above (design notes §3),
+    solved by quadprog through qpsolvers (where quadprog rejects a degenerate vertex: the
+    null-space form with scipy's basis and daqp). Returns θ̇ and the weighted rows of each level."""
+    import qpsolvers
+
+    levels: list[tuple[Array, Array]] = []
+    for p in sorted({r.priority for r in rows}):
+        mine = [r for r in rows if r.priority == p]
+        A = np.vstack([r.A for r in mine])
+        w = np.concatenate([r.w for r in mine])
+        levels.append((w[:, None] * A, w * np.concatenate([r.b for r in mine])))
+    n = bounds.lb.shape[0]
+    x = np.zeros(n)
+    above = np.zeros((0, n))
+    G = bounds.G if bounds.h.shape[0] else None
+    h = bounds.h if bounds.h.shape[0] else None
+    for Aw, bw in levels:
+        if above.shape[0] and np.linalg.matrix_rank(above) >= n:
+            break
+        P = Aw.T @ Aw + damping * np.eye(n)
+        qv = -(Aw.T @ bw)
+        A_eq = above if above.shape[0] else None
+        b_eq = above @ x if above.shape[0] else None
+        sol = qpsolvers.solve_qp(P, qv, G, h, A_eq, b_eq, lb=bounds.lb, ub=bounds.ub, solver="quadprog")
+        if sol is None:
+            # quadprog rejects the degenerate vertices of box + equalities (a box corner where
+            # the equalities leave a point: rounding b_eq makes it "infeasible"). The same level
+            # in the null-space form: scipy's SVD basis Z, θ̇ = θ̇* + Z z, the box and G as rows
+            # in z with their right-hand sides clipped at 0, daqp (then proxqp) in z.
+            Z = scipy.linalg.null_space(above, rcond=1e-9)
+            AZ = Aw @ Z
+            G_z = np.vstack([Z, -Z] + ([bounds.G @ Z] if G is not None else []))
+            h_z = np.concatenate([bounds.ub - x, x - bounds.lb]
+                                 + ([bounds.h - bounds.G @ x] if h is not None else []))
+            keep = np.isfinite(h_z)
+            for solver in ("daqp", "proxqp"):
+                z = qpsolvers.solve_qp(AZ.T @ AZ + damping * np.eye(Z.shape[1]),
+                                       Z.T @ (Aw.T @ (Aw @ x - bw) + damping * x),
+                                       G_z[keep], np.maximum(h_z[keep], 0.0), solver=solver)
+                if z is not None:
+                    sol = x + Z @ z
+                    break
+        assert sol is not None
+        x = np.minimum(np.maximum(sol, bounds.lb), bounds.ub)
+        above = np.vstack([above, Aw])
+    return x, [Aw for Aw, _ in levels]
 
 
 _TASK_SETS: dict[str, Callable[[], list[tasks.Task]]] = {
@@ -594,15 +634,27 @@ _LIMIT_SETS: dict[str, Callable[[], list[limits.Limit]]] = {
 }
 
 
+#: |θ̇ − reference| (rad/s): two exact solvers of the same strictly convex QPs, whose Hessians
+#: have κ ≈ 1e6 (λ = 1e-6 fixes the redundant direction), so round-off moves x by ≲ 1e-10.
+HIERARCHY_TOL = 1e-7
+#: |A_j θ̇ − A_j θ̇*_j| of a higher level j after the lower ones (rad/s, m/s): round-off.
+STRICT_TOL = 1e-9
+
+
 @pytest.mark.parametrize("shortcut", [True, False])
 @pytest.mark.parametrize("limit_set", list(_LIMIT_SETS))
 @pytest.mark.parametrize("task_set", list(_TASK_SETS))
-def test_buffered_tick_equals_the_generic_path(task_set: str, limit_set: str, shortcut: bool) -> None:
+def test_the_tick_is_the_strict_hierarchy_of_its_rows(task_set: str, limit_set: str, shortcut: bool) -> None:
+    """Every task stack and limit set through the one assembly path: each tick's θ̇ equals the
+    hierarchy solved independently (:func:`_reference_hierarchy`: equality form, quadprog) from
+    the public value types (``Task.rows``, ``combine``); higher levels keep their achieved
+    task velocity; with one level and no active bound θ̇ is the damped least-squares law; and
+    the ticks with active bounds are solved in the kernels (the compiled active-set method)
+    with the shortcut, by the backend without it."""
     robot = qpkin.Robot.builtin("panda")
     ts = _TASK_SETS[task_set]()
     ctrl = qpkin.Controller(robot, ts, _LIMIT_SETS[limit_set](), dt=0.002, solver="daqp",
                             shortcut=shortcut)
-    solvers = [make("daqp") for _ in ctrl._solvers]
     rng = np.random.default_rng(8)
     q = robot.q_home.copy()
     targets = {}
@@ -620,37 +672,50 @@ def test_buffered_tick_equals_the_generic_path(task_set: str, limit_set: str, sh
         elif isinstance(t, tasks.PostureTask):
             qd = q[t.joint_index] + 0.4
             targets[t.name] = lambda k, qd=qd: {"q": qd}
-    n_active = 0
+    n_active = n_compiled = 0
+    worst = 0.0
     for k in range(60):
         for name, f in targets.items():
             ctrl.set_target(name, **f(k))
         qdot_prev = ctrl.qdot_prev.copy()
-        q_ref = None if ctrl.q_ref is None else ctrl.q_ref.copy()
-        q_meas = q + rng.normal(scale=1e-4, size=robot.n)
+        q_base = q_meas = q + rng.normal(scale=1e-4, size=robot.n)
         cmd = ctrl.step(q_meas)
-        result, bounds, qdot, rows = _generic_step(ctrl, q_meas, qdot_prev, q_ref, solvers)
-        assert result.failed_level is None and cmd.status is not qpkin.Status.FALLBACK
-        np.testing.assert_allclose(cmd.qdot, qdot, rtol=0, atol=TOL["command"])
+        assert cmd.status is not qpkin.Status.FALLBACK
+        robot.update(q_meas)
+        rows = [t.rows(robot, q_meas) for t in ctrl.tasks.values()]
+        bounds = combine(ctrl.limits, TickState(robot, q_meas, q_base, qdot_prev, ctrl.dt))
+        got_bounds = ctrl.last_bounds
+        assert got_bounds is not None
+        for fld in ("lb", "ub", "G", "h"):
+            np.testing.assert_array_equal(getattr(got_bounds, fld), getattr(bounds, fld), err_msg=fld)
+        assert got_bounds.ineq_names == bounds.ineq_names
+        want, weighted = _reference_hierarchy(rows, bounds, ctrl.damping)
+        np.testing.assert_allclose(cmd.qdot, want, rtol=0, atol=HIERARCHY_TOL)
+        worst = max(worst, float(np.abs(cmd.qdot - want).max()))
         for r in rows:
             np.testing.assert_allclose(cmd.errors[r.name], r.error, rtol=0, atol=TOL["command"])
-        got, want = ctrl.last_result, result
-        assert got is not None and len(got.qps) == len(want.qps)
-        for a, b in zip(got.qps, want.qps, strict=True):
-            for fld in ("H", "g", "lb", "ub", "G", "h"):
-                np.testing.assert_allclose(getattr(a, fld), getattr(b, fld), rtol=0,
-                                           atol=TOL["command"], err_msg=fld)
-        assert [s.solver for s in got.solutions] == [s.solver for s in want.solutions]
-        gb = ctrl.last_bounds
-        assert gb is not None
-        assert [(bx.name, bx.rank) for bx in gb.boxes] == [(bx.name, bx.rank) for bx in bounds.boxes]
-        for a, b in zip(gb.boxes, bounds.boxes, strict=True):
-            np.testing.assert_allclose(a.lb, b.lb, rtol=0, atol=TOL["command"])
-            np.testing.assert_allclose(a.ub, b.ub, rtol=0, atol=TOL["command"])
-        assert gb.sources() == bounds.sources() and gb.ineq_names == bounds.ineq_names
+        res = ctrl.last_result
+        assert res is not None and res.ok
+        # strictness: what level j achieved (θ̇ after level j) is kept by every level below
+        x_j = res.solutions[0].x
+        np.testing.assert_allclose(weighted[0] @ cmd.qdot,
+                                   weighted[0] @ np.clip(x_j, bounds.lb, bounds.ub), rtol=0,
+                                   atol=STRICT_TOL)
+        if len(weighted) == 1 and not cmd.active_limits:
+            Aw, bw = weighted[0], np.concatenate([r.w * r.b for r in rows])
+            law = qpkin.laws.damped_least_squares(Aw, bw, ctrl.damping)
+            np.testing.assert_allclose(cmd.qdot, law, rtol=0, atol=HIERARCHY_TOL)
         n_active += bool(cmd.active_limits)
+        solvers = {s.solver for s in res.solutions}
+        n_compiled += "active_set" in solvers
+        if not shortcut:
+            assert solvers == {"daqp"}
         q = cmd.q_next
+    print(f"{task_set} / {limit_set} / shortcut={shortcut}: max |θ̇ − reference| = {worst:.1e} rad/s")
     if limit_set in ("velocity", "acceleration", "all-joint", "two-velocity-limits"):
         assert n_active > 0
+        if shortcut:
+            assert n_compiled > 0
 
 
 def test_last_result_is_a_snapshot_of_its_tick() -> None:

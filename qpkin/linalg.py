@@ -166,27 +166,6 @@ def feasible(x: Any, lb: Any, ub: Any, G: Any, h: Any) -> bool:
 
 
 @kernel
-def unconstrained(H: Any, g: Any, lb: Any, ub: Any, G: Any, h: Any, L: Any, x: Any) -> bool:
-    """x = −H⁻¹ g (Cholesky, scratch L) and whether it is feasible: then it is the QP optimum.
-
-    False when H is not positive definite or x violates a bound, a row of G x ≤ h, or is not
-    finite; x is then undefined.
-    """
-    if not cholesky(H, L):
-        return False
-    minimiser(L, g, x)
-    return feasible(x, lb, ub, G, h)
-
-
-@kernel
-def minimiser(L: Any, g: Any, x: Any) -> None:
-    """x = −H⁻¹g from the lower Cholesky factor L of H (the unconstrained minimiser)."""
-    for i in range(g.shape[0]):
-        x[i] = -g[i]
-    cholesky_solve(L, x, x)
-
-
-@kernel
 def not_positive_definite_shifted(A: Any, s2: float) -> bool:
     """True when A Aᵀ − s² I (m ≤ n; else Aᵀ A − s² I) is not positive definite, i.e. when the
     smallest singular value of A is below s (the controller's near-singularity test)."""
@@ -327,10 +306,12 @@ def solve_qp(
     """
     if not cholesky(H, L):
         return -1
-    minimiser(L, g, x)
+    n = g.shape[0]
+    for i in range(n):
+        x[i] = -g[i]
+    cholesky_solve(L, x, x)
     if feasible(x, lb, ub, G, h):
         return 0
-    n = g.shape[0]
     ss = 0.0
     for i in range(n):
         ss += x[i] * x[i]
@@ -434,29 +415,36 @@ def active_set(
     n = x.shape[0]
     m = h.shape[0]
     nc = 2 * n + m
-    J = np.zeros((n, n))  # J = L⁻ᵀ: solve L Jᵀ = I column by column (J upper triangular)
-    for c in range(n):
+    # one work buffer: J, R (n×n), d, z, r, u, the active list (n each), the active flags (nc)
+    w = np.zeros(2 * n * n + 5 * n + nc)
+    J = w[: n * n].reshape((n, n))
+    R = w[n * n : 2 * n * n].reshape((n, n))
+    o = 2 * n * n
+    d, z, r = w[o : o + n], w[o + n : o + 2 * n], w[o + 2 * n : o + 3 * n]
+    u, act = w[o + 3 * n : o + 4 * n], w[o + 4 * n : o + 5 * n]  # act: constraint indices
+    is_active = w[o + 5 * n :]
+    for c in range(n):  # J = L⁻ᵀ: solve L Jᵀ = I column by column (J upper triangular)
         for i in range(n):
             s = 1.0 if i == c else 0.0
             for k in range(i):
                 s -= L[i, k] * J[c, k]
             J[c, i] = s / L[i, i]
-    R = np.zeros((n, n))
-    d = np.empty(n)
-    z = np.empty(n)
-    r = np.empty(n)
-    u = np.zeros(n)
-    act = np.empty(n, dtype=np.int64)
-    is_active = np.zeros(nc, dtype=np.bool_)
     q = 0
     for it in range(max_iter):
         # 1. the most violated constraint p
         p = -1
         worst = -tol
         for i in range(nc):
-            if is_active[i]:
+            if is_active[i] != 0.0:
                 continue
-            s = _slack(i, n, x, lb, ub, G, h)
+            if i < n:
+                s = x[i] - lb[i] if math.isfinite(lb[i]) else math.inf
+            elif i < 2 * n:
+                s = ub[i - n] - x[i - n] if math.isfinite(ub[i - n]) else math.inf
+            else:
+                s = h[i - 2 * n]
+                for j in range(n):
+                    s -= G[i - 2 * n, j] * x[j]
             if s < worst:
                 worst = s
                 p = i
@@ -465,8 +453,16 @@ def active_set(
         up = 0.0
         while True:
             # 2a. d = Jᵀ n⁺, primal direction z = J₂ d₂, dual direction r = R⁻¹ d₁
-            for j in range(n):
-                d[j] = _normal_dot_column(p, n, J, j, G)
+            for j in range(n):  # d_j = c_pᵀ J[:, j]
+                if p < n:
+                    d[j] = J[p, j]
+                elif p < 2 * n:
+                    d[j] = -J[p - n, j]
+                else:
+                    s = 0.0
+                    for i in range(n):
+                        s -= G[p - 2 * n, i] * J[i, j]
+                    d[j] = s
             for i in range(n):
                 s = 0.0
                 for j in range(q, n):
@@ -484,13 +480,22 @@ def active_set(
                 if r[j] > 0.0 and u[j] / r[j] < t1:
                     t1 = u[j] / r[j]
                     ell = j
-            nz = _normal_dot(p, n, z, G)
+            # c_pᵀz and the slack of p
+            if p < n:
+                nz, sp = z[p], x[p] - lb[p]
+            elif p < 2 * n:
+                nz, sp = -z[p - n], ub[p - n] - x[p - n]
+            else:
+                nz, sp = 0.0, h[p - 2 * n]
+                for i in range(n):
+                    nz -= G[p - 2 * n, i] * z[i]
+                    sp -= G[p - 2 * n, i] * x[i]
             zz = 0.0
             for i in range(n):
                 zz += z[i] * z[i]
             t2 = math.inf
             if zz > 1e-24 and nz > 0.0:
-                t2 = -_slack(p, n, x, lb, ub, G, h) / nz
+                t2 = -sp / nz
             if t2 == math.inf and t1 == math.inf:
                 return -1  # infeasible
             t = min(t1, t2)
@@ -518,13 +523,13 @@ def active_set(
                     return -1  # dependent normals
                 for i in range(q + 1):
                     R[i, q] = d[i]
-                act[q] = p
+                act[q] = float(p)
                 u[q] = up
-                is_active[p] = True
+                is_active[p] = 1.0
                 q += 1
                 break
             # drop the constraint ell, restore R's triangle (rows of R = columns of J)
-            is_active[act[ell]] = False
+            is_active[int(act[ell])] = 0.0
             for j in range(ell, q - 1):
                 act[j] = act[j + 1]
                 u[j] = u[j + 1]
@@ -550,44 +555,3 @@ def active_set(
                     J[k, j] = c * ja + s * jb
                     J[k, j + 1] = -s * ja + c * jb
     return -1
-
-
-@kernel
-def _slack(i: int, n: int, x: Any, lb: Any, ub: Any, G: Any, h: Any) -> float:
-    """c_iᵀx − d_i of constraint i of :func:`active_set` (inf for an infinite bound)."""
-    if i < n:
-        return x[i] - lb[i] if math.isfinite(lb[i]) else math.inf
-    if i < 2 * n:
-        k = i - n
-        return ub[k] - x[k] if math.isfinite(ub[k]) else math.inf
-    row = i - 2 * n
-    s = float(h[row])
-    for j in range(n):
-        s -= G[row, j] * x[j]
-    return s
-
-
-@kernel
-def _normal_dot(i: int, n: int, v: Any, G: Any) -> float:
-    """c_iᵀ v for the normal c_i of constraint i of :func:`active_set`."""
-    if i < n:
-        return float(v[i])
-    if i < 2 * n:
-        return float(-v[i - n])
-    s = 0.0
-    for j in range(n):
-        s -= G[i - 2 * n, j] * v[j]
-    return s
-
-
-@kernel
-def _normal_dot_column(i: int, n: int, J: Any, col: int, G: Any) -> float:
-    """c_iᵀ J[:, col] for the normal c_i of constraint i of :func:`active_set`."""
-    if i < n:
-        return float(J[i, col])
-    if i < 2 * n:
-        return float(-J[i - n, col])
-    s = 0.0
-    for j in range(n):
-        s -= G[i - 2 * n, j] * J[j, col]
-    return s

@@ -314,7 +314,7 @@ def test_normal_equations_and_unconstrained_solve_match_numpy_and_lapack() -> No
         lb, ub = np.full(n, -box), np.full(n, box)
         G = rng.normal(size=(2, n))
         h = rng.uniform(0.0, 2.0, 2)
-        ok = linalg.unconstrained(H, g, lb, ub, G, h, L, x)
+        ok = linalg.solve_qp(H, g, lb, ub, G, h, L, x, 0) == 0  # 0 iterations: the minimiser alone
         if info != 0:
             assert not ok
             continue

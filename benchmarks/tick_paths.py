@@ -237,7 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "scenario": "tick_paths",
         "ticks": args.ticks, "warmup": args.warmup, "block": args.block,
         "cases": results, "ratios": ratios,
-        "command": "python benchmarks/tick_paths.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": " ".join(["python benchmarks/tick_paths.py",
+                             *(argv if argv is not None else sys.argv[1:])]),
         "machine": machine(),
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -4,8 +4,9 @@ Each :meth:`Controller.step`:
 
 1. validates q_measured (nothing changes if it is rejected);
 2. computes the kinematics once, then every task's rows A θ̇ ≈ ẋ_ff + K e;
-3. combines the limits into one box and inequalities on θ̇ (qpkin.limits.combine);
-4. solves the levels with strict priority (qpkin.hierarchy);
+3. writes the limits' boxes and inequality rows into their slots and combines the boxes
+   (qpkin.limits.LimitSet);
+4. solves the levels with strict priority in place (qpkin.hierarchy.TickProblem);
 5. guarantees the command: finite, inside the box, q_next inside the position range; if a
    solver fails the command is the documented fallback (damped least squares of the top level,
    clipped to the box; a hold if that still violates an inequality), with status FALLBACK.

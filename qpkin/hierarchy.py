@@ -13,6 +13,11 @@ so every higher level keeps exactly the task velocity it achieved (A_j Z = 0). I
 
 z = 0 is feasible whenever θ̇* is, so a lower level can never make a solved problem infeasible.
 Level 0 is the plain weighted problem in θ̇ with its box: the fast common case.
+
+:class:`TickProblem` holds every level's rows and QP in buffers sized once and solves them in
+place with the kernels of :mod:`qpkin.linalg` (the unconstrained minimiser when it is feasible,
+else the compiled active-set method, else the level's backend); :func:`solve_levels` is the same
+on rows given as :class:`Level` values.
 """
 
 from __future__ import annotations

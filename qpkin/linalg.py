@@ -1,7 +1,9 @@
 """Compiled linear-algebra kernels of the tick (numba, see :mod:`qpkin.jit`).
 
-Cholesky factor and solve, the normal equations of a level, the projected QP of a lower level
-(null-space form), the feasibility test, the unconstrained minimiser, the primal residual.
+Cholesky factor and solve, the normal equations of a level, the null-space basis and the
+projected QP of a lower level, the feasibility test, the exact QP solve of a level (the
+unconstrained minimiser, else Goldfarb and Idnani's dual active-set method), the primal
+residual.
 Results agree with the numpy/LAPACK formulas to round-off (tests/test_kernels.py).
 """
 

@@ -210,3 +210,29 @@ def test_run_quick_writes_json_and_readme(tmp_path: Path) -> None:
 def test_service_hook_without_service_file(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setattr(run, "SERVICE", tmp_path / "missing_service.py")
     assert run.run_service_hook(quick=True) == 0
+
+
+# ---------------------------------------------------------------------------- tick_paths.py
+def test_tick_paths_writes_json_and_renders(tmp_path: Path) -> None:
+    from benchmarks import render, tick_paths
+
+    out = tmp_path / "tick_paths.json"
+    assert tick_paths.main(["--ticks", "40", "--warmup", "5", "--block", "5", "--no-startup",
+                            "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    cases = data["cases"]
+    assert {"one_level", "one_level_frame_speed", "one_level_velocity_active",
+            "panda_circle_served", "iiwa14_nullspace"} <= set(cases)
+    for c in cases.values():
+        assert c["timing"]["n"] == 35 and c["timing"]["median_us"] > 0
+    # the case meant to keep a velocity bound active does so (after the first ticks), the free
+    # one never does
+    assert cases["one_level_velocity_active"]["timing"]["active_fraction"] == 1.0
+    assert cases["one_level"]["timing"]["active_fraction"] == 0.0
+    assert {"served/one_level", "frame_speed/one_level", "velocity_active/one_level"} <= set(data["ratios"])
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"intro\n\n{render.PATHS_BEGIN}\nold\n{render.PATHS_END}\n\ntail\n")
+    render.render_tick_paths(tmp_path, (doc,))
+    text = doc.read_text()
+    assert "old" not in text and text.startswith("intro") and text.rstrip().endswith("tail")
+    assert "| served/one_level |" in text and "`panda_circle` as served" in text

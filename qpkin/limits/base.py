@@ -2,6 +2,12 @@
 
 Each concrete limit class declares its ``kind`` (its YAML name; its YAML parameters are its
 constructor's) and joins the registry :data:`KINDS` with :func:`register` (:mod:`qpkin.kinds`).
+
+A limit states them in one of two ways: as value types (:meth:`Limit.constraints`, the simple
+way, e.g. for a user's own limit), or by writing them into the tick's buffers
+(:meth:`Limit.write_boxes`, :meth:`Limit.write_inequalities`, with their layouts fixed at bind
+time: :class:`BoxLimit`, :class:`InequalityLimit`), which keeps the tick free of allocation.
+Both end up in the same buffers (:class:`qpkin.limits.LimitSet`).
 """
 
 from __future__ import annotations
@@ -77,8 +83,10 @@ class Limit(ABC):
         """The boxes and/or inequalities of this limit at ``state``."""
 
     def box_layout(self) -> tuple[tuple[str, int], ...] | None:
-        """(name, rank) of each box :meth:`write_boxes` writes, or None if the limit has no
-        :meth:`write_boxes` (then the controller calls :meth:`constraints` every tick)."""
+        """(name, rank) of each box :meth:`write_boxes` writes (its slots in the tick's box
+        buffer, sized at bind time), or None if the limit has no :meth:`write_boxes`. A limit
+        with neither layout is asked for :meth:`constraints` every tick instead, and its output
+        copied into slots of the same buffers (:class:`qpkin.limits.LimitSet`)."""
         return None
 
     def write_boxes(self, q_base: Array, qdot_prev: Array, dt: float, out: Array) -> None:

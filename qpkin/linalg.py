@@ -269,13 +269,7 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
             vv += V[i, j] * V[i, j]
         if vv > 0.0:
             beta[j] = 2.0 / vv
-            for c in range(j + 1, m):
-                s = 0.0
-                for i in range(j, n):
-                    s += V[i, j] * W[i, c]
-                s *= beta[j]
-                for i in range(j, n):
-                    W[i, c] -= s * V[i, j]
+            reflect(V, j, beta[j], W, j + 1, m)
         W[j, j] = alpha
         r += 1
     k = n - r
@@ -283,16 +277,22 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
         for c in range(k):
             Z[i, c] = 1.0 if i == r + c else 0.0
     for j in range(r - 1, -1, -1):
-        if beta[j] == 0.0:
-            continue
-        for c in range(k):
-            s = 0.0
-            for i in range(j, n):
-                s += V[i, j] * Z[i, c]
-            s *= beta[j]
-            for i in range(j, n):
-                Z[i, c] -= s * V[i, j]
+        if beta[j] != 0.0:
+            reflect(V, j, beta[j], Z, 0, k)
     return int(k)
+
+
+@kernel
+def reflect(V: Any, j: int, beta: float, M: Any, c0: int, c1: int) -> None:
+    """M[j:, c] ← (I − β v vᵀ) M[j:, c] for the columns c0 ≤ c < c1, v = V[j:, j] (Householder)."""
+    n = V.shape[0]
+    for c in range(c0, c1):
+        s = 0.0
+        for i in range(j, n):
+            s += V[i, j] * M[i, c]
+        s *= beta
+        for i in range(j, n):
+            M[i, c] -= s * V[i, j]
 
 
 @kernel

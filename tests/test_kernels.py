@@ -1,4 +1,6 @@
-"""The compiled kernels (qpkin.kernels) and the buffered tick compute what the numpy code did.
+"""The compiled kernels and the one tick path compute what the numpy code did.
+
+The kernels: qpkin.linalg, qpkin.se3_kernels, qpkin.tasks.kernels, qpkin.limits.kernels.
 
 Three layers:
 

@@ -33,7 +33,9 @@ CORE_PREFIXES = (
     "qpkin.hierarchy",
     "qpkin.solvers",
     "qpkin.controller",
-    "qpkin.kernels",
+    "qpkin.jit",
+    "qpkin.linalg",
+    "qpkin.se3_kernels",
 )
 BOTTOM = ("qpkin.errors", "qpkin.status", "qpkin.validation", "qpkin.kinds")
 

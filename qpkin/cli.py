@@ -465,7 +465,14 @@ _SERVE_HELP = """Start the gRPC service (and a Prometheus metrics endpoint).
 Example:
   qpkin serve --config configs/panda_circle.yaml --port 50051 --metrics-port 9100
   qpkin serve --realtime          # SCHED_FIFO 50 and CPU latency 0 µs (see docs/service.md)
+  qpkin serve --udp 50052 --uds /run/qpkin/tick.sock   # the datagram tick path
+  qpkin serve --host 0.0.0.0 --tls-cert srv.pem --tls-key srv.key --auth-token-file token
+
+Binds 127.0.0.1 unless --host says otherwise; config uploads are refused unless
+--allow-config-upload (docs/service.md, "Security").
 """
+
+
 
 
 @app.command("serve", help=_SERVE_HELP)
@@ -505,13 +512,38 @@ def serve_cmd(
             "--cpus", envvar="QPKIN_CPUS", help="Run the server's threads on these CPUs, e.g. 1 or 0,2."
         ),
     ] = None,
+    udp: Annotated[
+        int | None,
+        typer.Option("--udp", min=0, max=65535, help="Datagram tick path on this UDP port (0: any free)."),
+    ] = None,
+    uds: Annotated[
+        str | None, typer.Option("--uds", help="Datagram tick path on this Unix datagram socket.")
+    ] = None,
+    tls_cert: Annotated[Path | None, typer.Option("--tls-cert", help="TLS certificate chain (PEM).")] = None,
+    tls_key: Annotated[Path | None, typer.Option("--tls-key", help="TLS private key (PEM).")] = None,
+    tls_client_ca: Annotated[
+        Path | None, typer.Option("--tls-client-ca", help="CA of client certificates: mutual TLS (PEM).")
+    ] = None,
+    auth_token_file: Annotated[
+        Path | None,
+        typer.Option("--auth-token-file", help="Require this shared token (metadata authorization: Bearer)."),
+    ] = None,
+    allow_config_upload: Annotated[
+        bool,
+        typer.Option("--allow-config-upload", help="Accept uploaded configs (files only from --model-dir)."),
+    ] = False,
+    model_dir: Annotated[
+        Path | None, typer.Option("--model-dir", help="Where uploaded configs may name model files.")
+    ] = None,
 ) -> None:
     commands = _service_commands()
     try:
         tuning = commands.realtime_tuning(realtime, rt_priority, cpu_latency_us, cpus)
-    except ValueError as exc:  # InvalidInput
+        opts = commands.server_options(udp, uds, tls_cert, tls_key, tls_client_ca, auth_token_file,
+                                       allow_config_upload, model_dir)
+    except ValueError as exc:  # InvalidInput, or options that do not fit together
         raise typer.BadParameter(str(exc)) from None
-    code = commands.serve(config, host, port, metrics_port, tuning)
+    code = commands.serve(config, host, port, metrics_port, tuning, **opts)
     raise typer.Exit(int(code))
 
 
@@ -528,8 +560,15 @@ def health_cmd(
     host: Annotated[str, typer.Option("--host", help="Service address.")] = "127.0.0.1",
     port: Annotated[int, typer.Option("--port", min=0, max=65535, help="gRPC port.")] = 50051,
     timeout: Annotated[float, typer.Option("--timeout", min=0.0, help="Seconds to wait.")] = 2.0,
+    tls_ca: Annotated[
+        Path | None, typer.Option("--tls-ca", help="Speak TLS; the CA of the server's certificate (PEM).")
+    ] = None,
+    tls_cert: Annotated[
+        Path | None, typer.Option("--tls-cert", help="Client certificate (mutual TLS).")
+    ] = None,
+    tls_key: Annotated[Path | None, typer.Option("--tls-key", help="Client key (mutual TLS).")] = None,
 ) -> None:
-    code = _service_commands().health(host, port, timeout)
+    code = _service_commands().health(host, port, timeout, tls_ca, tls_cert, tls_key)
     raise typer.Exit(int(code))
 
 

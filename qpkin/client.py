@@ -12,10 +12,18 @@ packs them by the target (wire) kind and keys the server announced for each task
 >>> with Client(addr, session_id=c.session_id, role="commander") as cmdr:  # doctest: +SKIP
 ...     cmdr.set_targets({"tcp": {"pose": T_d}})
 
-The Control stream is lockstep: :meth:`Client.tick` writes one request and waits for its reply.
-Internally the client runs a private grpc.aio event loop on the calling thread, so a tick adds
-no thread hand-off of its own (gRPC's threads still do theirs). A Client is not thread-safe: use
-one per thread.
+The tick is lockstep on every transport: :meth:`Client.tick` sends one request and waits for
+its reply. ``transport="grpc"`` (default) ticks on the Control stream; the client runs a
+private grpc.aio event loop on the calling thread, so a tick adds no thread hand-off of its own
+(gRPC's threads still do theirs). ``transport="udp"`` or ``"uds"`` opens the session over gRPC
+and ticks over the server's datagram socket (one blocking socket, :mod:`qpkin.transport`): a
+reply that does not come within ``tick_timeout`` raises :class:`TickTimeout`, and the next tick
+goes on with the next seq (the server answers it with a STALE_STATE hold: docs/service.md).
+
+>>> with Client(addr, config_name="panda_circle", transport="udp") as c:  # doctest: +SKIP
+...     cmd = c.tick(q)
+
+A Client is not thread-safe: use one per thread.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from .errors import InvalidInput, QpkinError
 from .proto.qpkin.v1 import controller_pb2 as pb
 from .proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
 from .status import Status
+from .transport import DEFAULT_TICK_TIMEOUT_S, TRANSPORTS, ChannelSecurity, DatagramTransport
 
 Array = wire.Array
 Targets = Mapping[str, Mapping[str, Any]]
@@ -44,6 +53,11 @@ _ROLES = {"writer": pb.ROLE_WRITER, "observer": pb.ROLE_OBSERVER, "commander": p
 
 class ServiceClosed(QpkinError):
     """The server ended the Control stream (it sent its final reply, or the call failed)."""
+
+
+class TickTimeout(QpkinError):
+    """No reply within the datagram transport's ``tick_timeout``: hold the robot (keep the last
+    command's position, zero velocity) and tick again with the next seq."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +132,12 @@ class Client:
         role: ``"writer"`` (streams ticks), ``"commander"`` (sets targets) or ``"observer"``.
         session_id: join this existing session instead of creating one.
         timeout: seconds to wait for the server and for each unary call.
+        transport: where :meth:`tick` goes: ``"grpc"`` (the Control stream), ``"udp"`` or
+            ``"uds"`` (the server's datagram socket, ``serve --udp`` / ``--uds``).
+        tick_timeout: seconds a datagram tick waits for its reply (:class:`TickTimeout`).
+        datagram_address: override the datagram endpoint the server announced
+            (``(host, port)`` for UDP, a path for UDS).
+        security: TLS and the auth token (:class:`qpkin.transport.ChannelSecurity`).
 
     Raises ``grpc.RpcError`` when the server refuses (INVALID_ARGUMENT for a bad config,
     FAILED_PRECONDITION when the session already has a writer).
@@ -133,11 +153,23 @@ class Client:
         role: str = "writer",
         session_id: str | None = None,
         timeout: float = 10.0,
+        transport: str = "grpc",
+        tick_timeout: float = DEFAULT_TICK_TIMEOUT_S,
+        datagram_address: Any = None,
+        security: ChannelSecurity | None = None,
     ) -> None:
         if role not in _ROLES:
             raise InvalidInput("role", f"must be one of {', '.join(_ROLES)}, got {role!r}")
+        if transport not in TRANSPORTS:
+            raise InvalidInput("transport", f"must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
+        if not tick_timeout > 0:
+            raise InvalidInput("tick_timeout", f"must be > 0 s, got {tick_timeout!r}")
         self.address = address
         self.timeout = timeout
+        self.transport = transport
+        self.security = security or ChannelSecurity()
+        self._metadata = self.security.metadata()
+        self._datagram: DatagramTransport | None = None
         self._loop = asyncio.new_event_loop()
         self._channel: Any = None
         self._call: Any = None
@@ -145,6 +177,8 @@ class Client:
         self._closed = False
         try:
             self._run(self._open(config_yaml, config_name, name, role, session_id))
+            if transport != "grpc":
+                self._datagram = self._open_datagram(transport, datagram_address, tick_timeout)
         except BaseException:
             self._shutdown_loop()
             raise
@@ -157,14 +191,14 @@ class Client:
         """Call a unary RPC; the call object is created inside the client's own loop."""
 
         async def call() -> Any:
-            return await getattr(self._stub, method)(request, timeout=self.timeout)
+            return await getattr(self._stub, method)(request, timeout=self.timeout, metadata=self._metadata)
 
         return self._run(call())
 
     async def _open(
         self, config_yaml: str | None, config_name: str | None, name: str, role: str, session_id: str | None
     ) -> None:
-        self._channel = grpc.aio.insecure_channel(self.address)
+        self._channel = self.security.aio_channel(self.address)
         self._stub = pb_grpc.ControllerServiceStub(self._channel)
         await asyncio.wait_for(self._channel.channel_ready(), self.timeout)
         req = pb.OpenSessionRequest(client_name=name, role=_ROLES[role], session_id=session_id or "")
@@ -172,7 +206,7 @@ class Client:
             req.config_yaml = config_yaml
         elif config_name is not None:
             req.config_name = config_name
-        r = await self._stub.OpenSession(req, timeout=self.timeout)
+        r = await self._stub.OpenSession(req, timeout=self.timeout, metadata=self._metadata)
         roles = {v: k for k, v in _ROLES.items()}
         self.info = SessionInfo(
             session_id=r.session_id,
@@ -195,6 +229,26 @@ class Client:
             telemetry_decimation=r.telemetry_decimation,
             raw=r,
         )
+
+    def _open_datagram(self, transport: str, address: Any, tick_timeout: float) -> DatagramTransport:
+        r = self.info.raw
+        if not r.session_token:
+            raise InvalidInput("transport", f"a {self.info.role} gets no session token; only a writer ticks")
+        if address is None:
+            if transport == "udp":
+                if not r.udp_port:
+                    raise InvalidInput("transport", "the server has no UDP tick socket (serve --udp PORT)")
+                address = (self.address.rsplit(":", 1)[0].strip("[]"), r.udp_port)
+            else:
+                if not r.uds_path:
+                    raise InvalidInput("transport", "the server has no Unix tick socket (serve --uds PATH)")
+                address = r.uds_path
+        return DatagramTransport(transport, address, r.session_token, tick_timeout)
+
+    @property
+    def session_token(self) -> bytes:
+        """The writer's datagram token (16 bytes; empty for other roles): a secret."""
+        return bytes(self.info.raw.session_token)
 
     @property
     def session_id(self) -> str:
@@ -224,7 +278,7 @@ class Client:
     # ------------------------------------------------------------------ the tick
     async def _exchange(self, req: pb.ControlRequest) -> pb.ControlReply | None:
         if self._call is None:
-            self._call = self._stub.Control()
+            self._call = self._stub.Control(metadata=self._metadata)
         try:
             await self._call.write(req)
         except (grpc.RpcError, grpc.aio.UsageError, asyncio.InvalidStateError):
@@ -246,9 +300,21 @@ class Client:
         return reply  # type: ignore[no-any-return]
 
     def send(self, request: pb.ControlRequest) -> pb.ControlReply:
-        """Send one raw ControlRequest (ids filled in when empty) and return the raw reply."""
+        """Send one raw ControlRequest and return the raw reply (on gRPC the ids are filled in
+        when empty; a datagram carries the token instead). :class:`TickTimeout` when a datagram
+        reply does not come in time."""
         if self._closed:
             raise ServiceClosed("the Control stream has ended")
+        if self._datagram is not None:
+            dgram = self._datagram.exchange(request.seq, request.SerializeToString())
+            if dgram is None:
+                raise TickTimeout(
+                    f"no reply to seq {request.seq} within {self._datagram.timeout:g} s "
+                    f"({self.transport}); hold, and tick again with the next seq"
+                )
+            if dgram.final:
+                self._closed = True
+            return dgram
         if not request.session_id:
             request.session_id = self.info.session_id
         if not request.client_id:
@@ -319,7 +385,7 @@ class Client:
         request = pb.WatchTelemetryRequest(decimation=decimation, **self._ids())
 
         async def start() -> Any:
-            return self._stub.WatchTelemetry(request)
+            return self._stub.WatchTelemetry(request, metadata=self._metadata)
 
         call = self._run(start())
         count = 0
@@ -345,7 +411,8 @@ class Client:
             self._call = None
         if self._channel is not None:
             with contextlib.suppress(grpc.RpcError):  # the server may be gone already
-                await self._stub.CloseSession(pb.CloseSessionRequest(**self._ids()), timeout=self.timeout)
+                await self._stub.CloseSession(pb.CloseSessionRequest(**self._ids()), timeout=self.timeout,
+                                              metadata=self._metadata)
             await self._channel.close()
             self._channel = None
 
@@ -353,6 +420,9 @@ class Client:
         """End the stream, detach from the session (CloseSession) and close the channel."""
         if self._loop.is_closed():
             return
+        if self._datagram is not None:
+            self._datagram.close()
+            self._datagram = None
         try:
             self._run(self._close())
         finally:

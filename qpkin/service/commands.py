@@ -10,8 +10,12 @@ code without the CLI.
   cannot be bound 1. ``--realtime`` runs the server's threads under SCHED_FIFO and holds a CPU
   wake-up latency request (:mod:`qpkin.realtime`); what the process may not do is logged as a
   ``realtime_unavailable`` warning and the server serves anyway. ``--cpus`` pins its threads.
+  ``--udp PORT`` / ``--uds PATH`` add the datagram tick path (:mod:`.datagram`); ``--tls-*``,
+  ``--auth-token-file``, ``--allow-config-upload`` and ``--model-dir`` are the security options
+  (:mod:`.security`). It binds 127.0.0.1 unless ``--host`` says otherwise.
 - :func:`health`: one standard gRPC health check; 0 when the server answers SERVING within
-  ``timeout`` s, 1 otherwise. It waits for the server to come up for at most ``timeout``.
+  ``timeout`` s, 1 otherwise. It waits for the server to come up for at most ``timeout``. It
+  speaks TLS with ``--tls-ca`` (and mutual TLS with ``--tls-cert``/``--tls-key``).
 """
 
 from __future__ import annotations
@@ -22,11 +26,12 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from ..realtime import DEFAULT_CPU_LATENCY_US, DEFAULT_PRIORITY, RealtimeTuning
 
 #: Defaults shared with qpkin.cli.
-DEFAULT_SERVE_HOST = "0.0.0.0"
+DEFAULT_SERVE_HOST = "127.0.0.1"
 DEFAULT_HEALTH_HOST = "127.0.0.1"
 DEFAULT_PORT = 50051
 DEFAULT_METRICS_PORT = 9100
@@ -34,17 +39,26 @@ DEFAULT_HEALTH_TIMEOUT_S = 3.0
 
 
 def serve(
-    config: Path | None, host: str, port: int, metrics_port: int, realtime: RealtimeTuning | None = None
+    config: Path | None,
+    host: str,
+    port: int,
+    metrics_port: int,
+    realtime: RealtimeTuning | None = None,
+    **server_options: Any,
 ) -> int:
     """Serve until SIGTERM/SIGINT; returns the process exit code.
 
     ``realtime``: applied once the server's threads exist, released at exit (None: none).
+    ``server_options``: the keyword arguments of :class:`.server.Server` (``udp_port``,
+    ``uds_path``, ``tls``, ``auth_token``, ``uploads``); see :func:`server_options`.
     """
     from . import logs
 
     logger = logs.setup()
     try:
-        return asyncio.run(_serve(config, host, port, metrics_port, logs.EventLog(logger), realtime))
+        return asyncio.run(
+            _serve(config, host, port, metrics_port, logs.EventLog(logger), realtime, server_options)
+        )
     except KeyboardInterrupt:  # a second Ctrl-C during shutdown
         return 130
 
@@ -56,6 +70,7 @@ async def _serve(
     metrics_port: int,
     log: object,
     realtime: RealtimeTuning | None = None,
+    server_options: dict[str, Any] | None = None,
 ) -> int:
     from ..errors import ConfigError
     from .logs import EventLog
@@ -68,7 +83,8 @@ async def _serve(
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
-    server = Server(host=host, port=port, metrics_port=metrics_port, config=config, log=log)
+    server = Server(host=host, port=port, metrics_port=metrics_port, config=config, log=log,
+                    **(server_options or {}))
     try:
         await server.start()
     except ConfigError as exc:
@@ -136,13 +152,61 @@ def parse_cpus(text: str) -> frozenset[int]:
     return check_cpus(values)
 
 
-def health(host: str, port: int, timeout: float) -> int:
-    """Standard gRPC health check of the whole server; prints the status; exit code."""
+def server_options(
+    udp: int | None = None,
+    uds: str | None = None,
+    tls_cert: Path | None = None,
+    tls_key: Path | None = None,
+    tls_client_ca: Path | None = None,
+    auth_token_file: Path | None = None,
+    allow_config_upload: bool = False,
+    model_dir: Path | None = None,
+) -> dict[str, Any]:
+    """The datagram and security options of ``qpkin serve`` as :class:`.server.Server` keyword
+    arguments. Raises ValueError naming the option when they do not fit together or a file
+    cannot be read."""
+    from .security import TlsFiles, UploadPolicy, read_token
+
+    if (tls_cert is None) != (tls_key is None):
+        raise ValueError("--tls-cert and --tls-key go together")
+    if tls_client_ca is not None and tls_cert is None:
+        raise ValueError("--tls-client-ca (mutual TLS) needs --tls-cert and --tls-key")
+    if model_dir is not None and not model_dir.is_dir():
+        raise ValueError(f"--model-dir {model_dir}: not a directory")
+    for opt, p in (("--tls-cert", tls_cert), ("--tls-key", tls_key), ("--tls-client-ca", tls_client_ca),
+                   ("--auth-token-file", auth_token_file)):
+        if p is not None and not p.is_file():
+            raise ValueError(f"{opt} {p}: no such file")
+    out: dict[str, Any] = {"udp_port": udp, "uds_path": uds,
+                           "uploads": UploadPolicy(allow_config_upload, model_dir)}
+    if tls_cert is not None and tls_key is not None:
+        out["tls"] = TlsFiles(tls_cert, tls_key, tls_client_ca)
+    if auth_token_file is not None:
+        out["auth_token"] = read_token(auth_token_file)
+    return out
+
+
+def health(
+    host: str,
+    port: int,
+    timeout: float,
+    tls_ca: Path | None = None,
+    tls_cert: Path | None = None,
+    tls_key: Path | None = None,
+) -> int:
+    """Standard gRPC health check of the whole server; prints the status; exit code.
+
+    ``tls_ca``: speak TLS, checking the server against this CA (PEM); ``tls_cert``/``tls_key``:
+    this probe's client certificate for a mutual-TLS server.
+    """
     import grpc
     from grpc_health.v1 import health_pb2, health_pb2_grpc
 
+    from ..transport import ChannelSecurity
+
     target = f"{host}:{port}"
-    with grpc.insecure_channel(target) as channel:
+    security = ChannelSecurity(tls=tls_ca is not None, tls_ca=tls_ca, tls_cert=tls_cert, tls_key=tls_key)
+    with security.channel(target) as channel:
         stub = health_pb2_grpc.HealthStub(channel)
         try:
             resp = stub.Check(
@@ -175,18 +239,37 @@ def main(argv: Sequence[str] | None = None) -> int:
                          help="CPU wake-up latency request with --realtime, µs (-1: none)")
     p_serve.add_argument("--cpus", default=None,
                          help="run the server's threads on these CPUs, e.g. 1 or 0,2")
+    p_serve.add_argument("--udp", type=int, default=None, metavar="PORT",
+                         help="serve the datagram tick path on this UDP port (0: any free)")
+    p_serve.add_argument("--uds", default=None, metavar="PATH",
+                         help="serve the datagram tick path on this Unix datagram socket")
+    p_serve.add_argument("--tls-cert", type=Path, default=None, help="TLS certificate chain (PEM)")
+    p_serve.add_argument("--tls-key", type=Path, default=None, help="TLS private key (PEM)")
+    p_serve.add_argument("--tls-client-ca", type=Path, default=None,
+                         help="CA of client certificates: mutual TLS (PEM)")
+    p_serve.add_argument("--auth-token-file", type=Path, default=None,
+                         help="require this shared token (metadata authorization: Bearer ...)")
+    p_serve.add_argument("--allow-config-upload", action="store_true",
+                         help="accept OpenSession config_yaml (files only from --model-dir)")
+    p_serve.add_argument("--model-dir", type=Path, default=None,
+                         help="the directory uploaded configs may name model files in")
     p_health = sub.add_parser("health", help="gRPC health probe (exit 0 when SERVING)")
     p_health.add_argument("--host", default=DEFAULT_HEALTH_HOST)
     p_health.add_argument("--port", type=int, default=DEFAULT_PORT)
     p_health.add_argument("--timeout", type=float, default=DEFAULT_HEALTH_TIMEOUT_S)
+    p_health.add_argument("--tls-ca", type=Path, default=None, help="speak TLS; the server's CA (PEM)")
+    p_health.add_argument("--tls-cert", type=Path, default=None, help="client certificate (mutual TLS)")
+    p_health.add_argument("--tls-key", type=Path, default=None, help="client key (mutual TLS)")
     args = parser.parse_args(argv)
     if args.command == "serve":
         try:
             rt = realtime_tuning(args.realtime, args.rt_priority, args.cpu_latency_us, args.cpus)
+            opts = server_options(args.udp, args.uds, args.tls_cert, args.tls_key, args.tls_client_ca,
+                                  args.auth_token_file, args.allow_config_upload, args.model_dir)
         except ValueError as exc:
             parser.error(str(exc))
-        return serve(args.config, args.host, args.port, args.metrics_port, rt)
-    return health(args.host, args.port, args.timeout)
+        return serve(args.config, args.host, args.port, args.metrics_port, rt, **opts)
+    return health(args.host, args.port, args.timeout, args.tls_ca, args.tls_cert, args.tls_key)
 
 
 if __name__ == "__main__":

@@ -37,9 +37,15 @@ def packaged_names() -> tuple[str, ...]:
 
 
 def load_session_config(
-    *, yaml_text: str | None = None, name: str | None = None, path: str | Path | None = None
+    *,
+    yaml_text: str | None = None,
+    name: str | None = None,
+    path: str | Path | None = None,
+    base_dir: Path | None = None,
 ) -> SessionConfig:
     """Exactly one of ``yaml_text``, ``name`` (packaged) or ``path`` → a SessionConfig.
+
+    ``base_dir``: where the relative paths of a ``yaml_text`` resolve (default: the cwd).
 
     Raises :class:`qpkin.ConfigError` (``.problems``: one message per problem).
     """
@@ -53,7 +59,6 @@ def load_session_config(
                 "config_name",
             )
         path = qconfig.packaged(name)
-    base_dir: Path | None = None
     if path is not None:
         p = Path(path)
         text, source, base_dir = qconfig.read_text(p), str(p), p.resolve().parent

@@ -14,6 +14,11 @@ name                               type       meaning
 ``qpkin_rejected_inputs_total``    counter    malformed inputs, ``field`` = the top-level
                                               field (q, qdot, targets, timestamp_s, ...)
 ``qpkin_rpc_errors_total``         counter    RPCs ended with a gRPC error, by method, code
+``qpkin_datagrams_total``          counter    datagrams received on a tick socket, by
+                                              ``transport`` (udp, uds)
+``qpkin_datagrams_dropped_total``  counter    datagrams not answered, by ``transport`` and
+                                              ``reason`` (bad_token, malformed, oversized,
+                                              send_failed, error)
 =================================  =========  ==============================================
 """
 
@@ -60,6 +65,13 @@ class Metrics:
         )
         self.rpc_errors = Counter(
             "qpkin_rpc_errors", "RPCs ended with a gRPC error", ["method", "code"], registry=r
+        )
+        self.datagrams = Counter(
+            "qpkin_datagrams", "Datagrams received on a tick socket", ["transport"], registry=r
+        )
+        self.datagram_drops = Counter(
+            "qpkin_datagrams_dropped", "Datagrams not answered, by reason", ["transport", "reason"],
+            registry=r,
         )
         # children bound once: the tick path does no label lookups
         self._status = {s: self.status.labels(s.value) for s in Status}

@@ -35,6 +35,9 @@ class ServerProcess:
         startup_timeout: seconds to wait for the ``serving`` event.
         realtime: pass ``--realtime`` (SCHED_FIFO and a CPU latency request, best effort).
         cpus: pass ``--cpus`` (e.g. ``"1"``: the server's threads on CPU 1).
+        udp: pass ``--udp`` (0: any free port; read back as :attr:`udp_port`).
+        uds: pass ``--uds PATH``.
+        args: more ``qpkin serve`` arguments (``--tls-cert``, ``--allow-config-upload``, ...).
     """
 
     def __init__(
@@ -49,6 +52,9 @@ class ServerProcess:
         startup_timeout: float = 60.0,
         realtime: bool = False,
         cpus: str | None = None,
+        udp: int | None = None,
+        uds: str | Path | None = None,
+        args: Sequence[str] = (),
     ) -> None:
         if command is None:
             command = [sys.executable, "-m", "qpkin.service.commands", "serve",
@@ -59,6 +65,11 @@ class ServerProcess:
                 command.append("--realtime")
             if cpus:
                 command += ["--cpus", cpus]
+            if udp is not None:
+                command += ["--udp", str(udp)]
+            if uds is not None:
+                command += ["--uds", str(uds)]
+            command += list(args)
         self.command = list(command)
         self.host = host
         self.env = dict(os.environ, **(env or {}))
@@ -67,6 +78,8 @@ class ServerProcess:
         self.raw_stderr: list[str] = []
         self.port = 0
         self.metrics_port: int | None = None
+        self.udp_port: int | None = None
+        self.uds_path: str | None = None
         self.proc: subprocess.Popen[str] | None = None
         self._serving = threading.Event()
         self._reader: threading.Thread | None = None
@@ -105,6 +118,9 @@ class ServerProcess:
                 self.port = int(event["port"])
                 mp = event.get("metrics_port")
                 self.metrics_port = int(mp) if mp is not None else None
+                up = event.get("udp_port")
+                self.udp_port = int(up) if up is not None else None
+                self.uds_path = event.get("uds_path")
                 self._serving.set()
 
     @property

@@ -1,8 +1,10 @@
 """The gRPC server (grpc.aio): the ControllerService, health, reflection, metrics, shutdown.
 
-Everything runs on one asyncio loop; a tick runs inline (the solve is a few hundred µs and a
-thread hop would cost as much). Configs are loaded and controllers built in a worker thread,
-so opening a session does not stall the other sessions' ticks.
+Everything gRPC runs on one asyncio loop; a tick runs inline (the solve is a few hundred µs
+and a thread hop would cost as much). Configs are loaded and controllers built in a worker
+thread, so opening a session does not stall the other sessions' ticks. The datagram tick
+sockets (``--udp``, ``--uds``) have one thread each (:mod:`.datagram`); every session call of
+either side holds :attr:`ControllerService.lock`.
 
 Each Control stream has a reader task that moves requests into a queue; the handler takes them
 one by one and writes one reply per request. On shutdown every handler is sent a sentinel
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import threading
 import time
 from pathlib import Path
 from typing import Any, NoReturn
@@ -27,10 +30,12 @@ from ..errors import ConfigError, InvalidInput, QpkinError
 from ..proto.qpkin.v1 import controller_pb2 as pb
 from ..proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
 from ..status import Status
-from . import convert
+from . import convert, framing
 from .configs import SessionConfig, load_session_config, packaged_names
+from .datagram import DatagramEndpoint, serve_datagrams
 from .logs import EventLog
 from .metrics import Metrics
+from .security import AuthInterceptor, TlsFiles, UploadPolicy
 from .session import (
     Client,
     ControlStream,
@@ -86,11 +91,20 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         log: EventLog,
         default_config: Path | None = None,
         registry: Registry | None = None,
+        uploads: UploadPolicy | None = None,
     ) -> None:
         self.metrics = metrics
         self.log = log
         self.default_config = default_config
         self.registry = registry or Registry()
+        self.uploads = uploads or UploadPolicy()
+        #: Held around every session call, by the asyncio handlers and the datagram threads.
+        self.lock = threading.Lock()
+        #: session token → (session_id, client_id) of the writer it was given to.
+        self.tokens: dict[bytes, tuple[str, str]] = {}
+        #: What OpenSession announces: the UDP port and the Unix socket path (set by Server).
+        self.udp_port = 0
+        self.uds_path = ""
         self.closing = False
         self._inboxes: set[asyncio.Queue[object]] = set()
         self._telemetry: dict[tuple[str, str], set[asyncio.Queue[pb.Telemetry | None]]] = {}
@@ -114,7 +128,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
     def _load(self, request: pb.OpenSessionRequest) -> SessionConfig:
         which = request.WhichOneof("config")
         if which == "config_yaml":
-            return load_session_config(yaml_text=request.config_yaml)
+            base = self.uploads.check(request.config_yaml)
+            return load_session_config(yaml_text=request.config_yaml, base_dir=base)
         if which == "config_name":
             return load_session_config(name=request.config_name)
         if self.default_config is None:
@@ -148,7 +163,13 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
             target_timeout_s=session.settings.target_timeout_s,
             state_timeout_s=session.settings.state_timeout_s,
             telemetry_decimation=session.settings.telemetry_decimation,
+            udp_port=self.udp_port,
+            uds_path=self.uds_path,
         )
+        if client.role is Role.WRITER:
+            token = framing.new_token()
+            self.tokens[token] = (session.session_id, client.client_id)
+            out.session_token = token
         out.joint_names.extend(robot.joint_names)
         out.task_names.extend(ctrl.tasks)
         for t in ctrl.tasks.values():
@@ -184,7 +205,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
             if request.session_id:
                 if request.WhichOneof("config") is not None:
                     raise InvalidArgument("give a session_id to join or a config to create, not both")
-                session = self.registry.get(request.session_id)
+                with self.lock:
+                    session = self.registry.get(request.session_id)
             else:
                 try:
                     cfg = await asyncio.to_thread(self._load, request)
@@ -194,16 +216,19 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                     raise InvalidArgument(head + "invalid config\n" + "\n".join(exc.problems)) from None
                 except QpkinError as exc:
                     raise InvalidArgument(f"invalid config: {exc}") from None
-                session = self.registry.create(cfg, ctrl, time.monotonic())
+                with self.lock:
+                    session = self.registry.create(cfg, ctrl, time.monotonic())
                 self.log.info("session_created", session=session.session_id, source=cfg.source,
                               config_hash=cfg.config_hash)
-            client = session.attach(request.client_name, role, time.monotonic())
+            with self.lock:
+                client = session.attach(request.client_name, role, time.monotonic())
+                info = self._session_info(session, client)
         except ServiceError as exc:
             await self._abort(context, "OpenSession", exc)
         self.log.info("client_attached", session=session.session_id, client=client.name,
                       client_id=client.client_id, role=role.value)
         self._update_gauges()
-        return self._session_info(session, client)
+        return info
 
     # ------------------------------------------------------------------ Control
     async def _read_into(self, context: Any, inbox: asyncio.Queue[object]) -> None:
@@ -238,9 +263,10 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
             raise InvalidArgument(
                 "the first ControlRequest of a stream must carry session_id and client_id"
             )
-        session = self.registry.get(req.session_id)
-        stream = session.open_stream(req.client_id, now)
-        session.client(req.client_id).streams += 1
+        with self.lock:
+            session = self.registry.get(req.session_id)
+            stream = session.open_stream(req.client_id, now)
+            session.client(req.client_id).streams += 1
         self.log.info("stream_opened", session=session.session_id, client_id=req.client_id)
         return session, stream
 
@@ -262,7 +288,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                     return
                 if item is _SHUTDOWN:
                     if session is not None and stream is not None and not stream.closed:
-                        final = session.final_hold(stream, "server shutting down: hold")
+                        with self.lock:
+                            final = session.final_hold(stream, "server shutting down: hold")
                         await context.write(convert.control_reply(final))
                         await self._drain(inbox, FINAL_DRAIN_S)
                     return
@@ -271,19 +298,21 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 req: pb.ControlRequest = item  # type: ignore[assignment]
                 if session is None or stream is None:
                     session, stream = self._bind(req, now)
-                inp = convert.parse_control(req, session.ctrl)
-                if inp.error is None and (
-                    (req.session_id and req.session_id != session.session_id)
-                    or (req.client_id and req.client_id != stream.client_id)
-                ):
-                    fld = "session_id" if req.session_id != session.session_id else "client_id"
-                    inp = convert.ControlInput(
-                        inp.seq, 0.0, inp.q, None, (),
-                        InvalidInput(fld, "differs from the first message of this stream"),
-                    )
-                result = session.tick(stream, inp, now)
-                await context.write(convert.control_reply(result))
-                self._observe(session, result, time.perf_counter() - t0)
+                with self.lock:
+                    inp = convert.parse_control(req, session.ctrl)
+                    if inp.error is None and (
+                        (req.session_id and req.session_id != session.session_id)
+                        or (req.client_id and req.client_id != stream.client_id)
+                    ):
+                        fld = "session_id" if req.session_id != session.session_id else "client_id"
+                        inp = convert.ControlInput(
+                            inp.seq, 0.0, inp.q, None, (),
+                            InvalidInput(fld, "differs from the first message of this stream"),
+                        )
+                    result = session.tick(stream, inp, now)
+                    reply = convert.control_reply(result)
+                await context.write(reply)
+                self.observe(session, result, time.perf_counter() - t0)
         except ServiceError as exc:
             await self._abort(context, "Control", exc)
         finally:
@@ -292,16 +321,18 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
             with contextlib.suppress(asyncio.CancelledError):
                 await reader
             if session is not None and stream is not None:
-                session.close_stream(stream)
-                c = session.clients.get(stream.client_id)
-                if c is not None:
-                    c.streams = max(0, c.streams - 1)
+                with self.lock:
+                    session.close_stream(stream)
+                    c = session.clients.get(stream.client_id)
+                    if c is not None:
+                        c.streams = max(0, c.streams - 1)
                 self.log.info("stream_closed", session=session.session_id, client_id=stream.client_id)
             self._active_handlers -= 1
             if self._active_handlers == 0:
                 self._handlers_done.set()
 
-    def _observe(self, session: Session, r: TickResult, tick_s: float) -> None:
+    def observe(self, session: Session, r: TickResult, tick_s: float) -> None:
+        """Metrics and rate-limited logs of one answered tick (either transport)."""
         solved = r.status in _SOLVED and r.solve_time_s > 0
         self.metrics.observe_tick(r.status, tick_s, r.solve_time_s if solved else None)
         sid = session.session_id
@@ -319,10 +350,12 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
     async def SetTargets(self, request: pb.SetTargetsRequest, context: Any) -> pb.SetTargetsResponse:
         now = time.monotonic()
         try:
-            session, _client = self._resolve(request.session_id, request.client_id, now)
+            with self.lock:
+                session, _client = self._resolve(request.session_id, request.client_id, now)
             try:
-                updates = convert.parse_targets(request.targets, session.ctrl)
-                version = session.set_targets(request.client_id, updates, now)
+                with self.lock:
+                    updates = convert.parse_targets(request.targets, session.ctrl)
+                    version = session.set_targets(request.client_id, updates, now)
             except ServiceError:
                 raise
             except QpkinError as exc:  # InvalidInput, UnknownTask: bad targets, not a fault
@@ -342,17 +375,21 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
     async def GetStatus(self, request: pb.GetStatusRequest, context: Any) -> pb.GetStatusResponse:
         now = time.monotonic()
         try:
-            session, _ = self._resolve(request.session_id, request.client_id, now)
+            with self.lock:
+                session, _ = self._resolve(request.session_id, request.client_id, now)
+                snap = session.snapshot(now)
         except ServiceError as exc:
             await self._abort(context, "GetStatus", exc)
-        return convert.status_response(session.snapshot(now), ROLE_TO_PB)
+        return convert.status_response(snap, ROLE_TO_PB)
 
     # ------------------------------------------------------------------ CloseSession
     async def CloseSession(self, request: pb.CloseSessionRequest, context: Any) -> pb.CloseSessionResponse:
         now = time.monotonic()
         try:
-            self._resolve(request.session_id, request.client_id, now)
-            ended = self.registry.detach(request.session_id, request.client_id)
+            with self.lock:
+                self._resolve(request.session_id, request.client_id, now)
+                ended = self.registry.detach(request.session_id, request.client_id)
+                self._forget_tokens()
         except ServiceError as exc:
             await self._abort(context, "CloseSession", exc)
         for q in self._telemetry.pop((request.session_id, request.client_id), set()):
@@ -372,18 +409,28 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         try:
             if self.closing:
                 raise Unavailable("the server is shutting down")
-            session, client = self._resolve(request.session_id, request.client_id, now)
+            with self.lock:
+                session, client = self._resolve(request.session_id, request.client_id, now)
         except ServiceError as exc:
             await self._abort(context, "WatchTelemetry", exc)
         queue: asyncio.Queue[pb.Telemetry | None] = asyncio.Queue(maxsize=16)
+        loop = asyncio.get_running_loop()
+        loop_thread = threading.get_ident()
 
-        def sink(r: TickResult, s: Session) -> None:
-            frame = convert.telemetry(r, s, time.monotonic())
+        def put(frame: pb.Telemetry) -> None:
             if queue.full():  # latest value wins: drop the oldest frame
                 queue.get_nowait()
             queue.put_nowait(frame)
 
-        key = session.subscribe(sink, request.decimation)
+        def sink(r: TickResult, s: Session) -> None:
+            frame = convert.telemetry(r, s, time.monotonic())
+            if threading.get_ident() == loop_thread:
+                put(frame)
+            else:  # a datagram thread's tick: hand the frame to the loop
+                loop.call_soon_threadsafe(put, frame)
+
+        with self.lock:
+            key = session.subscribe(sink, request.decimation)
         ident = (session.session_id, client.client_id)
         self._telemetry.setdefault(ident, set()).add(queue)
         client.streams += 1
@@ -395,20 +442,31 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 await context.write(frame)
                 client.last_seen = time.monotonic()
         finally:
-            session.unsubscribe(key)
+            with self.lock:
+                session.unsubscribe(key)
             self._telemetry.get(ident, set()).discard(queue)
             client.streams = max(0, client.streams - 1)
 
     # ------------------------------------------------------------------ lifecycle
     def sweep(self, now: float) -> None:
         """Expire leases, detach idle clients, refresh the gauges."""
-        detached, expired = self.registry.sweep(now)
+        with self.lock:
+            detached, expired = self.registry.sweep(now)
+            self._forget_tokens()
         for sid in expired:
             self.metrics.trip("lease_expired")
             self.log.warning(f"lease_expired:{sid}", "lease_expired", session=sid)
         for sid, cid in detached:
             self.log.info("client_expired", session=sid, client_id=cid)
         self._update_gauges()
+
+    def _forget_tokens(self) -> None:
+        """Drop the tokens of detached clients and ended sessions (call with the lock held)."""
+        sessions = self.registry.sessions
+        self.tokens = {
+            t: (sid, cid) for t, (sid, cid) in self.tokens.items()
+            if sid in sessions and cid in sessions[sid].clients
+        }
 
     async def shutdown(self, timeout: float) -> None:
         """Send every open stream its final reply and wait (≤ timeout s) for the handlers."""
@@ -434,6 +492,12 @@ class Server:
         metrics_port: HTTP port of ``/metrics`` (0: any free port; negative: no endpoint).
         config: the default config (a YAML file) for sessions that name none; validated at
             start (a bad file raises :class:`qpkin.ConfigError`).
+        udp_port: serve the datagram tick path on this UDP port of ``host`` (0: any free port;
+            None: no UDP socket).
+        uds_path: serve the datagram tick path on this Unix datagram socket (None: none).
+        tls: serve gRPC over TLS (mutual TLS with ``tls.client_ca``); None: plaintext.
+        auth_token: require ``authorization: Bearer <auth_token>`` on every RPC but health.
+        uploads: whether ``config_yaml`` is accepted, and from which model directory.
     """
 
     def __init__(
@@ -443,6 +507,12 @@ class Server:
         metrics_port: int = 9100,
         config: Path | None = None,
         log: EventLog | None = None,
+        *,
+        udp_port: int | None = None,
+        uds_path: str | Path | None = None,
+        tls: TlsFiles | None = None,
+        auth_token: str | None = None,
+        uploads: UploadPolicy | None = None,
     ) -> None:
         import logging
 
@@ -450,6 +520,13 @@ class Server:
         self.requested_port = port
         self.requested_metrics_port = metrics_port
         self.config = config
+        self.requested_udp_port = udp_port
+        self.uds_path = str(uds_path) if uds_path is not None else None
+        self.tls = tls
+        self.auth_token = auth_token
+        self.uploads = uploads or UploadPolicy()
+        self.udp_port: int | None = None
+        self.datagram: list[DatagramEndpoint] = []
         self.log = log or EventLog(logging.getLogger("qpkin.service"))
         self.metrics = Metrics()
         self.port = 0
@@ -476,16 +553,29 @@ class Server:
             await asyncio.to_thread(cfg.build)
         for name in ("", SERVICE_NAME):
             await self.health.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
-        self.service = ControllerService(self.metrics, self.log, self.config)
-        server = grpc.aio.server(options=[("grpc.so_reuseport", 0)])
+        self.service = ControllerService(self.metrics, self.log, self.config, uploads=self.uploads)
+        interceptors = [AuthInterceptor(self.auth_token)] if self.auth_token else []
+        server = grpc.aio.server(options=[("grpc.so_reuseport", 0)], interceptors=interceptors)
         pb_grpc.add_ControllerServiceServicer_to_server(self.service, server)
         health_pb2_grpc.add_HealthServicer_to_server(self.health, server)
         reflection.enable_server_reflection(
             (SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server
         )
-        self.port = server.add_insecure_port(f"{self.host}:{self.requested_port}")
+        address = f"{self.host}:{self.requested_port}"
+        if self.tls is not None:
+            self.port = server.add_secure_port(address, self.tls.server_credentials())
+        else:
+            self.port = server.add_insecure_port(address)
         if self.port == 0:
             raise OSError(f"cannot bind {self.host}:{self.requested_port}")
+        udp = (self.host, self.requested_udp_port) if self.requested_udp_port is not None else None
+        self.datagram = serve_datagrams(self.service, udp, self.uds_path)
+        for endpoint in self.datagram:
+            if endpoint.transport == "udp":
+                self.udp_port = int(endpoint.address[1])
+                self.service.udp_port = self.udp_port
+            else:
+                self.service.uds_path = str(self.uds_path)
         await server.start()
         self._grpc = server
         if self.requested_metrics_port >= 0:
@@ -498,6 +588,9 @@ class Server:
             await self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
         self._sweeper = asyncio.create_task(self._sweep_forever())
         self.log.info("serving", host=self.host, port=self.port, metrics_port=self.metrics_port,
+                      udp_port=self.udp_port, uds_path=self.uds_path, tls=self.tls is not None,
+                      mtls=self.tls is not None and self.tls.client_ca is not None,
+                      auth_token=self.auth_token is not None, config_upload=self.uploads.allow,
                       config=str(self.config) if self.config else None)
 
     async def _warm(self, cfg: SessionConfig | None) -> None:
@@ -528,8 +621,15 @@ class Server:
             self._sweeper.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._sweeper
+        for endpoint in self.datagram:
+            sent = endpoint.final_holds("server shutting down: hold")
+            if sent:
+                self.log.info("final_holds", transport=endpoint.transport, streams=sent)
         if self.service is not None:
             await self.service.shutdown(grace)
+        for endpoint in self.datagram:
+            await asyncio.to_thread(endpoint.stop)
+        self.datagram = []
         if self._grpc is not None:
             await self._grpc.stop(grace)
         self.metrics.stop()

@@ -192,7 +192,7 @@ class TaskInfo(_message.Message):
     def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ..., target_kind: _Optional[str] = ..., target_keys: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class OpenSessionResponse(_message.Message):
-    __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation")
+    __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation", "session_token", "udp_port", "uds_path")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     CLIENT_ID_FIELD_NUMBER: _ClassVar[int]
     ROLE_FIELD_NUMBER: _ClassVar[int]
@@ -206,6 +206,9 @@ class OpenSessionResponse(_message.Message):
     TARGET_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
     STATE_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
     TELEMETRY_DECIMATION_FIELD_NUMBER: _ClassVar[int]
+    SESSION_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    UDP_PORT_FIELD_NUMBER: _ClassVar[int]
+    UDS_PATH_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     client_id: str
     role: Role
@@ -219,7 +222,10 @@ class OpenSessionResponse(_message.Message):
     target_timeout_s: float
     state_timeout_s: float
     telemetry_decimation: int
-    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., dt: _Optional[float] = ..., task_names: _Optional[_Iterable[str]] = ..., config_hash: _Optional[str] = ..., tasks: _Optional[_Iterable[_Union[TaskInfo, _Mapping]]] = ..., limits: _Optional[_Union[JointLimits, _Mapping]] = ..., target_timeout_s: _Optional[float] = ..., state_timeout_s: _Optional[float] = ..., telemetry_decimation: _Optional[int] = ...) -> None: ...
+    session_token: bytes
+    udp_port: int
+    uds_path: str
+    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., dt: _Optional[float] = ..., task_names: _Optional[_Iterable[str]] = ..., config_hash: _Optional[str] = ..., tasks: _Optional[_Iterable[_Union[TaskInfo, _Mapping]]] = ..., limits: _Optional[_Union[JointLimits, _Mapping]] = ..., target_timeout_s: _Optional[float] = ..., state_timeout_s: _Optional[float] = ..., telemetry_decimation: _Optional[int] = ..., session_token: _Optional[bytes] = ..., udp_port: _Optional[int] = ..., uds_path: _Optional[str] = ...) -> None: ...
 
 class ControlRequest(_message.Message):
     __slots__ = ("session_id", "client_id", "seq", "timestamp_s", "q", "qdot", "targets")

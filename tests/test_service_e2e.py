@@ -1,4 +1,5 @@
-"""End to end: a real server process on loopback, a real gRPC client, 5,000 ticks at 500 Hz.
+"""End to end: a real server process on loopback, a real client, 5,000 ticks at 500 Hz, on
+each transport (the gRPC Control stream, the UDP and the Unix datagram tick sockets).
 
 Every reply must echo its seq, and the tracking errors (and commands) must equal those of an
 in-process controller built from the same packaged config and fed the same inputs, to 1e-9.
@@ -6,8 +7,10 @@ in-process controller built from the same packaged config and fed the same input
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,7 +29,7 @@ CONTROLLER_STATUSES = (Status.OK, Status.CONSTRAINED, Status.NEAR_SINGULAR, Stat
 
 @pytest.fixture(scope="module")
 def server() -> Iterator[ServerProcess]:
-    with ServerProcess() as srv:
+    with tempfile.TemporaryDirectory() as tmp, ServerProcess(udp=0, uds=Path(tmp) / "tick.sock") as srv:
         yield srv
 
 
@@ -40,7 +43,8 @@ def circle_target(T0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
     return T, V
 
 
-def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProcess) -> None:
+@pytest.mark.parametrize("transport", ["grpc", "udp", "uds"])
+def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProcess, transport: str) -> None:
     ref = load_session_config(name=CONFIG).build()
     robot = ref.robot
     dt = ref.dt
@@ -51,7 +55,7 @@ def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProc
 
     sent: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     replies: list[RemoteCommand] = []
-    with Client(server.address, config_name=CONFIG, name="e2e") as client:
+    with Client(server.address, config_name=CONFIG, name="e2e", transport=transport, tick_timeout=1.0) as client:
         assert client.info.dt == dt
         assert client.info.joint_names == robot.joint_names
         assert client.info.task_names == tuple(ref.tasks)
@@ -102,6 +106,6 @@ def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProc
     assert holds <= 5, f"{holds} STALE_STATE holds: the machine stalled for > state_timeout"
     rms = float(np.sqrt(np.mean(np.square(tracking[500:]))))
     assert rms < 1e-3  # feedforward tracking of the 0.3 m/s circle: well below a millimetre
-    print(f"\n5000 ticks in {elapsed:.2f} s; |Δerror| ≤ {worst_err:.1e}, |Δqdot| ≤ {worst_qdot:.1e}, "
+    print(f"\n{transport}: 5000 ticks in {elapsed:.2f} s; |Δerror| ≤ {worst_err:.1e}, |Δqdot| ≤ {worst_qdot:.1e}, "
           f"tcp RMS {rms * 1e3:.4f} mm, {holds} holds")
     assert server.alive()

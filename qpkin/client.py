@@ -246,6 +246,21 @@ class Client:
         return DatagramTransport(transport, address, r.session_token, tick_timeout)
 
     @property
+    def datagram(self) -> DatagramTransport | None:
+        """The datagram transport of :meth:`tick` (None on ``transport="grpc"``)."""
+        return self._datagram
+
+    def leave_open(self) -> None:
+        """Close this client's sockets but keep the session and this writer attached, so that
+        another process (e.g. the C++ client) can tick with :attr:`session_token`. The writer
+        is detached after 60 s without a tick (``CLIENT_IDLE_TIMEOUT_S``)."""
+        self._closed = True
+        if self._datagram is not None:
+            self._datagram.close()
+            self._datagram = None
+        self._shutdown_loop()
+
+    @property
     def session_token(self) -> bytes:
         """The writer's datagram token (16 bytes; empty for other roles): a secret."""
         return bytes(self.info.raw.session_token)

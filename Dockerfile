@@ -56,7 +56,8 @@ ENV PATH=/opt/qpkin/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     NUMBA_CACHE_DIR=/tmp/qpkin/numba \
-    QPKIN_NUMBA_CACHE_SEED=/opt/qpkin/numba-cache
+    QPKIN_NUMBA_CACHE_SEED=/opt/qpkin/numba-cache \
+    QPKIN_UDP=50052
 RUN groupadd --system --gid 10001 qpkin \
     && useradd --system --no-create-home --home-dir /nonexistent --uid 10001 --gid 10001 \
        --shell /usr/sbin/nologin qpkin
@@ -64,7 +65,8 @@ COPY --from=build /opt/qpkin /opt/qpkin
 COPY --from=build /src/qpkin/configs/panda_circle.yaml /etc/qpkin/panda.yaml
 USER 10001:10001
 WORKDIR /tmp
-EXPOSE 50051 9100
+# 50052/udp: the datagram tick path (QPKIN_UDP, `qpkin serve --udp`)
+EXPOSE 50051 9100 50052/udp
 HEALTHCHECK --interval=10s --timeout=5s --start-period=30s --retries=3 \
     CMD ["qpkin", "health", "--timeout", "3"]
 # --host 0.0.0.0: `qpkin serve` binds 127.0.0.1 by default; in a container the service must be

@@ -16,6 +16,7 @@ services:
     ports:
       - "50051:50051"   # gRPC
       - "9100:9100"     # Prometheus /metrics
+      - "50052:50052/udp"  # the datagram tick path (QPKIN_UDP in the image)
     # lets `qpkin serve --realtime` (or QPKIN_REALTIME=1) use SCHED_FIFO as the image's
     # unprivileged user; without it the server logs realtime_unavailable and serves anyway
     ulimits:

@@ -514,7 +514,8 @@ def serve_cmd(
     ] = None,
     udp: Annotated[
         int | None,
-        typer.Option("--udp", min=0, max=65535, help="Datagram tick path on this UDP port (0: any free)."),
+        typer.Option("--udp", min=0, max=65535, envvar="QPKIN_UDP",
+                     help="Datagram tick path on this UDP port (0: any free; env QPKIN_UDP)."),
     ] = None,
     uds: Annotated[
         str | None, typer.Option("--uds", help="Datagram tick path on this Unix datagram socket.")

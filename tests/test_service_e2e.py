@@ -55,7 +55,8 @@ def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProc
 
     sent: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     replies: list[RemoteCommand] = []
-    with Client(server.address, config_name=CONFIG, name="e2e", transport=transport, tick_timeout=1.0) as client:
+    with Client(server.address, config_name=CONFIG, name="e2e", transport=transport,
+                tick_timeout=1.0) as client:
         assert client.info.dt == dt
         assert client.info.joint_names == robot.joint_names
         assert client.info.task_names == tuple(ref.tasks)
@@ -106,6 +107,7 @@ def test_5000_ticks_at_500_hz_match_the_in_process_controller(server: ServerProc
     assert holds <= 5, f"{holds} STALE_STATE holds: the machine stalled for > state_timeout"
     rms = float(np.sqrt(np.mean(np.square(tracking[500:]))))
     assert rms < 1e-3  # feedforward tracking of the 0.3 m/s circle: well below a millimetre
-    print(f"\n{transport}: 5000 ticks in {elapsed:.2f} s; |Δerror| ≤ {worst_err:.1e}, |Δqdot| ≤ {worst_qdot:.1e}, "
+    print(f"\n{transport}: 5000 ticks in {elapsed:.2f} s; |Δerror| ≤ {worst_err:.1e}, "
+          f"|Δqdot| ≤ {worst_qdot:.1e}, "
           f"tcp RMS {rms * 1e3:.4f} mm, {holds} holds")
     assert server.alive()

@@ -42,7 +42,7 @@ while True:
 
 @pytest.fixture(scope="module")
 def server() -> Iterator[ServerProcess]:
-    with ServerProcess() as srv:
+    with ServerProcess(args=["--allow-config-upload"]) as srv:  # the config_yaml tests upload
         yield srv
     assert not [e for e in srv.logs if e.get("level") == "error"], srv.raw_stderr[-20:]
 

@@ -32,7 +32,7 @@ from typing import Any
 import grpc
 import yaml
 
-from .session import ServiceError
+from .session import PermissionDenied
 
 #: Metadata key of the shared auth token (value ``Bearer <token>``).
 AUTH_METADATA_KEY = "authorization"
@@ -40,12 +40,6 @@ AUTH_METADATA_KEY = "authorization"
 OPEN_SERVICES = ("/grpc.health.v1.Health/",)
 #: Config keys whose string values are file paths.
 PATH_KEYS = frozenset({"model", "path"})
-
-
-class PermissionDenied(ServiceError):
-    """The server's policy refuses the request (uploads disabled, a path outside --model-dir)."""
-
-    code = "PERMISSION_DENIED"
 
 
 @dataclass(frozen=True)

@@ -211,6 +211,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 try:
                     cfg = await asyncio.to_thread(self._load, request)
                     ctrl = await asyncio.to_thread(cfg.build)
+                except ServiceError:  # the upload policy's refusal
+                    raise
                 except ConfigError as exc:
                     head = f"{exc.source}: " if exc.source else ""
                     raise InvalidArgument(head + "invalid config\n" + "\n".join(exc.problems)) from None

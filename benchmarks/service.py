@@ -1,39 +1,36 @@
-"""Round-trip latency of the qpkin service at 500 Hz, next to the in-process tick, same run.
+"""Round-trip latency of the qpkin service on every transport, next to the transport floor, in
+one run against one ``qpkin serve`` (default mode: no root, no pinning, no real-time tuning).
 
-    python benchmarks/service.py [--ticks 5000] [--warmup 250] [--modes default,realtime]
-                                 [--scenarios panda_circle,one_level] [--json F]
+    python benchmarks/service.py [--ticks 5000] [--warmup 250] [--json F] [--skip-cpp]
+                                 [--flood-rate 20000] [--sessions 8]
 
-Two task stacks, both on the panda with Δt = 2 ms and the tcp target moving on a circle
-(r = 0.1 m, 0.30 m/s), sent with its feedforward twist *in every Control message*, so every
-tick solves the QP:
+Task stacks (panda, the tcp target moving on a circle r = 0.1 m at 0.30 m/s, sent with its
+feedforward twist in *every* request, so every tick solves the QP):
 
-- ``panda_circle``: the packaged config the Docker image serves: FrameTask at priority 0, the
-  posture at priority 1 (two strict levels), position, velocity and acceleration limits;
-- ``one_level``: the task stack of benchmarks/tick.py: FrameTask + PostureTask (weight 1e-2)
-  on one weighted level, position and velocity limits.
+- ``one_level``: benchmarks/tick.py's stack (FrameTask + PostureTask weight 1e-2 on one
+  level, position and velocity limits), paced at **1 kHz**;
+- ``panda_circle``: the packaged config as the Docker image serves it (two strict levels,
+  position, velocity and acceleration limits), paced at its own 500 Hz.
 
-Two modes, each a fresh server process on loopback:
+Per stack, one client at a time, timed per tick on the client from the call to the unpacked
+reply (packing, the transport both ways, the server's parse, session tick and pack):
 
-- ``default``: ``qpkin serve`` as it ships;
-- ``realtime``: ``qpkin serve --realtime --cpus <last CPU>``, and this client process under
-  the same :class:`qpkin.realtime.RealtimeTuning` (SCHED_FIFO 50 on every thread, a 0 µs CPU
-  latency request) on the first CPU, as a robot driver would run its own loop. What the
-  machine refuses is printed and recorded.
+1. **floor**: a bare echo of a 300-byte message over a blocking UDP socket and over a Unix
+   datagram socket, a server thread in another process: the transport alone;
+2. **python** ``Client.tick`` on ``grpc`` (the Control stream), ``udp`` and ``uds``;
+3. **cpp**: ``clients/cpp``'s driver (built with CMake if needed; ``--skip-cpp`` leaves it
+   out) on ``udp`` and ``uds``, the same target;
+4. **in-process**: ``set_target`` + ``step`` on the same inputs (the QP's own cost).
 
-Per mode and stack:
+Then: **sessions**: 8 driver processes (one session each, ``panda_circle`` at 500 Hz, UDP),
+started together, every tick counted (a reply that does not come within 100 ms is
+unanswered); and **flood**: ``one_level`` at 1 kHz over UDP, quiet and then while another
+process sends garbage datagrams (random bytes, some with the magic, some with a random
+token) at ``--flood-rate`` per second to the same port.
 
-1. **service**: one :class:`qpkin.client.Client`, paced at 500 Hz. Timed per tick on the
-   client: ``tick()`` from packing the request to the unpacked reply (serialisation, gRPC both
-   ways, parsing and validation, the controller's step, the reply). The server's own solve
-   time comes back in every reply.
-2. **in-process**: a controller built from the same config, fed the same q sequence and the
-   same targets, paced at 500 Hz too. Timed per tick: ``set_target`` + ``step``.
-3. **floor**: the same stream with no QP: every message repeats the previous ``seq``, so each
-   reply is a STALE_STATE hold (validation, the task errors at q, gRPC both ways).
-
-Prints p50 / p99 / p99.9 of each. Target on the 2-core machine: service p99 ≤ 1 ms. A
-benchmark, not a timed test: the machine is shared and noisy, quote the numbers with the
-machine they came from.
+Targets (the issue's, on the 2-core machine): datagram one_level p99 ≤ 300 µs and p99.9 ≤
+1 ms; datagram panda_circle p99 ≤ 400 µs; 8 sessions p99 ≤ 1 ms with nothing unanswered;
+flood p99 ≤ 2× quiet. A benchmark, not a timed test: quote the numbers with the machine's load.
 """
 
 from __future__ import annotations
@@ -42,10 +39,15 @@ import argparse
 import json
 import os
 import platform
+import shutil
+import socket
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -53,30 +55,26 @@ import yaml
 if __package__ in (None, ""):  # run as a script from a checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import contextlib
-import functools
-
 from qpkin import config as qconfig
-from qpkin.client import Client
-from qpkin.realtime import RealtimeTuning
+from qpkin.client import Client, TickTimeout
 from qpkin.service.configs import load_session_config
 from qpkin.service.convert import matrix_to_quat, quat_to_matrix
 from qpkin.service.process import ServerProcess
 
+ROOT = Path(__file__).resolve().parents[1]
+CPP_BUILD = ROOT / "build" / "cpp"
 RADIUS, PERIOD = 0.1, 2.1
-TARGET_P99_US = 1000.0
-MODES = ("default", "realtime")
-
-#: Puts this process under a mode's tuning while entered (entered after the Client exists, so
-#: its gRPC threads are included).
-Tune = Callable[[], contextlib.AbstractContextManager[object]]
+STACK_RATE_HZ = {"one_level": 1000.0, "panda_circle": 500.0}
+TARGETS_US = {"datagram_one_level_p99": 300.0, "datagram_one_level_p99.9": 1000.0,
+              "datagram_panda_circle_p99": 400.0, "sessions_p99": 1000.0}
+SESSION_TIMEOUT_S = 0.1
+ECHO_BYTES = 300
 
 
 def one_level_yaml() -> str:
     """The packaged panda_circle with benchmarks/tick.py's task stack (one weighted level)."""
     text = qconfig.read_text(qconfig.packaged("panda_circle"))
-    cfg = qconfig.loads(text, "panda_circle")
-    data = cfg.model_dump(mode="json", exclude_none=True)
+    data = qconfig.loads(text, "panda_circle").model_dump(mode="json", exclude_none=True)
     for t in data["tasks"]:
         t["priority"] = 0
         if t["kind"] == "posture":
@@ -86,9 +84,9 @@ def one_level_yaml() -> str:
     return str(yaml.safe_dump(data, sort_keys=False))
 
 
-def scenarios() -> dict[str, dict[str, str]]:
-    """name → Client/config keyword (``config_name`` or ``config_yaml``)."""
-    return {"panda_circle": {"config_name": "panda_circle"}, "one_level": {"config_yaml": one_level_yaml()}}
+def sources() -> dict[str, dict[str, str]]:
+    """Stack name → the Client keyword that opens it."""
+    return {"one_level": {"config_yaml": one_level_yaml()}, "panda_circle": {"config_name": "panda_circle"}}
 
 
 def circle(T0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -100,176 +98,357 @@ def circle(T0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
     return T, V
 
 
-def pace(deadline: float, dt: float) -> float:
-    deadline += dt
-    pause = deadline - time.perf_counter()
-    if pause > 0:
-        time.sleep(pause)
-        return deadline
-    return time.perf_counter()
+def start_pose(source: dict[str, str]) -> tuple[Any, np.ndarray, np.ndarray]:
+    """(a fresh reference controller, q0, the tcp pose at q0 as the wire rounds it)."""
+    ref = load_session_config(yaml_text=source["config_yaml"]).build() if "config_yaml" in source \
+        else load_session_config(name=source["config_name"]).build()
+    q0 = ref.robot.q_home.copy()
+    T0 = ref.robot.fk(q0, "tcp").copy()
+    T0[:3, :3] = quat_to_matrix(matrix_to_quat(T0[:3, :3]))
+    return ref, q0, T0
+
+
+def pacer(rate: float) -> Callable[[], None]:
+    """Sleeps to the next absolute deadline of a ``rate`` Hz loop."""
+    dt = 1.0 / rate
+    state = {"deadline": time.perf_counter()}
+
+    def wait() -> None:
+        state["deadline"] += dt
+        pause = state["deadline"] - time.perf_counter()
+        if pause > 0:
+            time.sleep(pause)
+        else:
+            state["deadline"] = time.perf_counter()
+
+    return wait
 
 
 def percentiles(samples_s: list[float]) -> dict[str, float]:
     a = np.asarray(samples_s) * 1e6
-    return {
-        "p50_us": float(np.percentile(a, 50)),
-        "p99_us": float(np.percentile(a, 99)),
-        "p99.9_us": float(np.percentile(a, 99.9)),
-        "max_us": float(a.max()),
-        "mean_us": float(a.mean()),
-    }
+    if a.size == 0:
+        return {}
+    return {"n": int(a.size), "p50_us": float(np.percentile(a, 50)), "p99_us": float(np.percentile(a, 99)),
+            "p99.9_us": float(np.percentile(a, 99.9)), "max_us": float(a.max())}
 
 
-def run_scenario(address: str, source: dict[str, str], ticks: int, warmup: int,
-                 tune: Tune) -> dict[str, object]:
-    """Service, in-process and floor of one task stack against the server at ``address``."""
-    if "config_name" in source:
-        ref = load_session_config(name=source["config_name"]).build()
-    else:
-        ref = load_session_config(yaml_text=source["config_yaml"]).build()
-    robot, dt = ref.robot, ref.dt
-    q = robot.q_home.copy()
-    T0 = robot.fk(q, "tcp").copy()
-    T0[:3, :3] = quat_to_matrix(matrix_to_quat(T0[:3, :3]))
-    targets = [circle(T0, k * dt) for k in range(ticks)]
+# ---------------------------------------------------------------------- the floor
+ECHO_SERVER = """
+import socket, sys, os
+kind, where = sys.argv[1], sys.argv[2]
+if kind == "udp":
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
+    print(s.getsockname()[1], flush=True)
+else:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM); s.bind(where)
+    print(where, flush=True)
+buf = bytearray(65536)
+while True:
+    n, addr = s.recvfrom_into(buf)
+    s.sendto(bytes(buf[:n]), addr)
+"""
 
-    # 1. through the service
+
+def echo_floor(kind: str, rate: float, ticks: int, warmup: int) -> dict[str, float]:
+    """A bare blocking-socket echo in another process (a thread doing recvfrom → sendto)."""
+    tmp = tempfile.mkdtemp(prefix="qpkin-echo-")
+    path = os.path.join(tmp, "echo.sock")
+    proc = subprocess.Popen([sys.executable, "-c", ECHO_SERVER, kind, path], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout is not None
+        where = proc.stdout.readline().strip()
+        if kind == "udp":
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.connect(("127.0.0.1", int(where)))
+        else:
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            s.bind("")
+            s.connect(where)
+        s.settimeout(1.0)
+        msg = os.urandom(ECHO_BYTES)
+        wait, rtt = pacer(rate), []
+        for _ in range(ticks):
+            t0 = time.perf_counter()
+            s.send(msg)
+            s.recv(65536)
+            rtt.append(time.perf_counter() - t0)
+            wait()
+        s.close()
+    finally:
+        proc.kill()
+        proc.wait()
+        shutil.rmtree(tmp, ignore_errors=True)
+    return percentiles(rtt[warmup:])
+
+
+# ---------------------------------------------------------------------- one client
+def python_client(srv: ServerProcess, transport: str, source: dict[str, str], rate: float, ticks: int,
+                  warmup: int) -> tuple[dict[str, Any], list[np.ndarray]]:
+    """``Client.tick`` with the circle target in every request; returns the stats and the qs."""
+    _, q, T0 = start_pose(source)
     rtt: list[float] = []
     solve: list[float] = []
     qs: list[np.ndarray] = []
     statuses: dict[str, int] = {}
-    yaml_text, name = source.get("config_yaml"), source.get("config_name")
-    with Client(address, yaml_text, name, name="bench") as client, tune():
-        deadline = time.perf_counter()
+    unanswered = 0
+    with Client(srv.address, name=f"bench-{transport}", transport=transport, tick_timeout=0.5, **source) as c:
+        wait = pacer(rate)
         for k in range(ticks):
-            T_d, V_d = targets[k]
+            T_d, V_d = circle(T0, k / rate)
             qs.append(q)
             t0 = time.perf_counter()
-            cmd = client.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
+            try:
+                cmd = c.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
+            except TickTimeout:
+                unanswered += 1
+                wait()
+                continue
             rtt.append(time.perf_counter() - t0)
             solve.append(cmd.solve_time_s)
             statuses[cmd.status.value] = statuses.get(cmd.status.value, 0) + 1
             q = cmd.q_next
-            deadline = pace(deadline, dt)
+            wait()
+    solved = [s for s in solve[warmup:] if s > 0]
+    return {"round_trip": percentiles(rtt[warmup:]), "server_solve": percentiles(solved),
+            "statuses": statuses, "unanswered": unanswered}, qs
 
-    # 2. in process, same inputs
-    local: list[float] = []
-    ref.set_target("tcp", pose=targets[0][0], twist=targets[0][1], twist_frame="world")
-    with tune():
-        deadline = time.perf_counter()
-        for k in range(1, ticks):
-            T_d, V_d = targets[k]
+
+def in_process(source: dict[str, str], qs: list[np.ndarray], rate: float, warmup: int) -> dict[str, float]:
+    ref, _, T0 = start_pose(source)
+    wait, local = pacer(rate), []
+    for k, q in enumerate(qs):
+        T_d, V_d = circle(T0, k / rate)
+        t0 = time.perf_counter()
+        ref.set_target("tcp", pose=T_d, twist=V_d, twist_frame="world")
+        ref.step(q)
+        local.append(time.perf_counter() - t0)
+        wait()
+    return percentiles(local[warmup:])
+
+
+def cpp_driver(skip: bool) -> Path | None:
+    """The built clients/cpp driver (configure + build when missing), or None."""
+    if skip or shutil.which("cmake") is None:
+        return None
+    exe = CPP_BUILD / "qpkin_driver"
+    cmd = [["cmake", "-S", str(ROOT / "clients" / "cpp"), "-B", str(CPP_BUILD), "-DCMAKE_BUILD_TYPE=Release"],
+           ["cmake", "--build", str(CPP_BUILD), "-j2"]]
+    for c in cmd:
+        if subprocess.run(c, capture_output=True, check=False).returncode != 0:
+            return None
+    return exe if exe.is_file() else None
+
+
+def cpp_client(exe: Path, srv: ServerProcess, transport: str, source: dict[str, str], rate: float,
+               ticks: int, warmup: int) -> dict[str, Any]:
+    _, q0, T0 = start_pose(source)
+    endpoint = f"udp://127.0.0.1:{srv.udp_port}" if transport == "udp" else f"uds://{srv.uds_path}"
+    center = [*T0[:3, 3], *matrix_to_quat(T0[:3, :3])]
+    with Client(srv.address, name="bench-cpp-session", **source) as opener:
+        out = subprocess.run(
+            [str(exe), "--endpoint", endpoint, "--token", opener.session_token.hex(),
+             "--q0", ",".join(repr(float(v)) for v in q0), "--ticks", str(ticks), "--rate", str(rate),
+             "--warmup", str(warmup), "--circle", ",".join(repr(float(v)) for v in center),
+             "--target-dt", repr(1.0 / rate), "--timeout-us", "500000"],
+            capture_output=True, text=True, timeout=600, check=True)
+    r: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"round_trip": {k: r[k] for k in ("p50_us", "p99_us", "p99.9_us", "max_us")},
+            "statuses": r["statuses"], "unanswered": r["timeouts"]}
+
+
+# ---------------------------------------------------------------------- several sessions
+def session_driver(address: str, transport: str, rate: float, ticks: int, out: str) -> int:
+    """One of the sessions' driver processes (``--_session-driver``): opens its session, says
+    ready, waits for "go" on stdin, ticks, writes its round trips (s) and unanswered count."""
+    source = sources()["panda_circle"]
+    _, q, T0 = start_pose(source)
+    with Client(address, name="robot", transport=transport, tick_timeout=SESSION_TIMEOUT_S, **source) as c:
+        c.tick(q)
+        print("ready", flush=True)
+        sys.stdin.readline()
+        rtt, unanswered, echoed = [], 0, 0
+        wait = pacer(rate)
+        for k in range(ticks):
+            T_d, V_d = circle(T0, k / rate)
             t0 = time.perf_counter()
-            ref.set_target("tcp", pose=T_d, twist=V_d, twist_frame="world")
-            ref.step(qs[k])
-            local.append(time.perf_counter() - t0)
-            deadline = pace(deadline, dt)
-
-    # 3. the floor: holds only (a repeated seq), no QP
-    floor: list[float] = []
-    yaml_text, name = source.get("config_yaml"), source.get("config_name")
-    with Client(address, yaml_text, name, name="floor") as client, tune():
-        client.tick(qs[0])
-        deadline = time.perf_counter()
-        for _ in range(max(warmup + 500, ticks // 4)):
-            t0 = time.perf_counter()
-            client.tick(qs[0], seq=1)
-            floor.append(time.perf_counter() - t0)
-            deadline = pace(deadline, dt)
-
-    svc = percentiles(rtt[warmup:])
-    inproc = percentiles(local[warmup:])
-    return {
-        "statuses": statuses,
-        "service_round_trip": svc,
-        "server_solve": percentiles([s for s in solve[warmup:] if s > 0]),
-        "in_process_tick": inproc,
-        "service_floor_hold": percentiles(floor[warmup:]),
-        "service_overhead_p50_us": svc["p50_us"] - inproc["p50_us"],
-        "meets_target": svc["p99_us"] <= TARGET_P99_US,
-    }
+            try:
+                cmd = c.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
+                rtt.append(time.perf_counter() - t0)
+                echoed += 1
+                q = cmd.q_next
+            except TickTimeout:
+                unanswered += 1
+            wait()
+    Path(out).write_text(json.dumps({"rtt_s": rtt, "unanswered": unanswered, "echoed": echoed}))
+    return 0
 
 
-def cpu_split() -> tuple[str | None, tuple[int, ...] | None]:
-    """(server ``--cpus``, client CPUs): the last and the first allowed CPU (None with one CPU)."""
-    allowed = sorted(os.sched_getaffinity(0))
-    if len(allowed) < 2:
-        return None, None
-    return str(allowed[-1]), (allowed[0],)
+def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup: int) -> dict[str, Any]:
+    tmp = Path(tempfile.mkdtemp(prefix="qpkin-sessions-"))
+    procs = [subprocess.Popen([sys.executable, __file__, "--_session-driver", srv.address, "udp", str(rate),
+                               str(ticks), str(tmp / f"{i}.json")], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True) for i in range(n)]
+    for p in procs:
+        assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+    for p in procs:
+        assert p.stdin is not None
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    for p in procs:
+        p.wait(timeout=600)
+    results = [json.loads((tmp / f"{i}.json").read_text()) for i in range(n)]
+    shutil.rmtree(tmp, ignore_errors=True)
+    pooled = [t for r in results for t in r["rtt_s"][warmup:]]
+    return {"sessions": n, "rate_hz": rate, "ticks_each": ticks, "round_trip": percentiles(pooled),
+            "unanswered": sum(r["unanswered"] for r in results),
+            "answered": sum(r["echoed"] for r in results),
+            "per_session_p99_us": [percentiles(r["rtt_s"][warmup:])["p99_us"] for r in results]}
 
 
-def run(modes: list[str], names: list[str], ticks: int, warmup: int) -> dict[str, object]:
-    """Every mode × task stack, each mode against its own fresh server process."""
-    stacks = scenarios()
-    results: dict[str, object] = {}
-    problems: dict[str, list[str]] = {}
-    for mode in modes:
-        realtime = mode == "realtime"
-        server_cpus, client_cpus = cpu_split() if realtime else (None, None)
-        tune: Tune = contextlib.nullcontext
-        if realtime:
-            tune = functools.partial(RealtimeTuning, cpus=client_cpus)
-        if realtime:
-            with RealtimeTuning(cpus=client_cpus) as probe:  # what this machine allows, recorded
-                problems["client"] = list(probe.problems)
-        with ServerProcess(metrics_port=-1, realtime=realtime, cpus=server_cpus) as srv:
-            results[mode] = {n: run_scenario(srv.address, stacks[n], ticks, warmup, tune) for n in names}
-            if realtime:
-                problems["server"] = [str(p) for e in srv.logs if e.get("event") == "realtime_unavailable"
-                                      for p in e.get("problems", [])]
-    return {
-        "ticks": ticks,
-        "warmup": warmup,
-        "rate_hz": 500.0,
-        "results": results,
-        "realtime_problems": problems,
-        "target_p99_us": TARGET_P99_US,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-    }
+# ---------------------------------------------------------------------- the flood
+FLOODER = """
+import os, random, socket, sys, time
+port, rate, seconds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+rng = random.Random(20261216)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+junk = [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 600))) for _ in range(256)]
+prefixes = [b"", b"QPK1", b"QPK1" + os.urandom(16)]
+sent, t0 = 0, time.perf_counter()
+while (now := time.perf_counter()) - t0 < seconds:
+    due = int((now - t0) * rate)
+    while sent < due:
+        s.sendto(prefixes[sent % 3] + junk[sent % 256], ("127.0.0.1", port))
+        sent += 1
+    time.sleep(0.0005)
+print(sent, flush=True)
+"""
 
 
-def report(res: dict[str, object]) -> str:
+def flood(srv: ServerProcess, rate_per_s: float, ticks: int, warmup: int) -> dict[str, Any]:
+    source = sources()["one_level"]
+    rate = STACK_RATE_HZ["one_level"]
+    quiet, _ = python_client(srv, "udp", source, rate, ticks, warmup)
+    seconds = ticks / rate + 3.0
+    flooder = subprocess.Popen(
+        [sys.executable, "-c", FLOODER, str(srv.udp_port), str(rate_per_s), str(seconds)],
+        stdout=subprocess.PIPE, text=True)
+    time.sleep(0.5)
+    noisy, _ = python_client(srv, "udp", source, rate, ticks, warmup)
+    sent = int((flooder.communicate(timeout=120)[0] or "0").strip() or 0)
+    q99, n99 = quiet["round_trip"]["p99_us"], noisy["round_trip"]["p99_us"]
+    return {"flood_rate_per_s": rate_per_s, "garbage_sent": sent, "quiet": quiet, "flooded": noisy,
+            "p99_ratio": n99 / q99, "within_2x": n99 <= 2 * q99}
+
+
+# ---------------------------------------------------------------------- the run
+def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int) -> dict[str, Any]:
+    tmp = tempfile.mkdtemp(prefix="qpkin-bench-")
+    res: dict[str, Any] = {"ticks": ticks, "warmup": warmup, "floor": {}, "stacks": {}}
+    for kind in ("udp", "uds"):
+        res["floor"][kind] = echo_floor(kind, 1000.0, ticks, warmup)
+    exe = cpp_driver(skip_cpp)
+    res["cpp_built"] = exe is not None
+    with ServerProcess(metrics_port=-1, udp=0, uds=Path(tmp) / "tick.sock",
+                       args=["--allow-config-upload"]) as srv:
+        deadline = time.monotonic() + 120
+        while not srv.events("kernels_ready") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for name, source in sources().items():
+            rate = STACK_RATE_HZ[name]
+            stack: dict[str, Any] = {"rate_hz": rate, "python": {}, "cpp": {}}
+            qs: list[np.ndarray] = []
+            for transport in ("grpc", "udp", "uds"):
+                stack["python"][transport], qs_t = python_client(srv, transport, source, rate, ticks, warmup)
+                qs = qs or qs_t
+            if exe is not None:
+                for transport in ("udp", "uds"):
+                    stack["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup)
+            stack["in_process"] = in_process(source, qs, rate, warmup)
+            res["stacks"][name] = stack
+        res["sessions"] = several_sessions(srv, n_sessions, 500.0, ticks, warmup)
+        res["flood"] = flood(srv, flood_rate, ticks, warmup)
+    shutil.rmtree(tmp, ignore_errors=True)
+    res["verdicts"] = verdicts(res)
+    res["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
+                      "cpus": os.cpu_count(), "load_avg": os.getloadavg()}
+    res["date"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    return res
+
+
+def verdicts(res: dict[str, Any]) -> dict[str, bool]:
+    """Each target of the issue, met or not, for the Python client on UDP (and C++ when built)."""
+    out: dict[str, bool] = {}
+    for client in ("python", "cpp"):
+        for transport in ("udp", "uds"):
+            one = res["stacks"]["one_level"][client].get(transport)
+            circle_ = res["stacks"]["panda_circle"][client].get(transport)
+            if one is None or circle_ is None:
+                continue
+            tag = f"{client}_{transport}"
+            out[f"{tag}: one_level p99 <= 300 us"] = (one["round_trip"]["p99_us"]
+                                                     <= TARGETS_US["datagram_one_level_p99"])
+            out[f"{tag}: one_level p99.9 <= 1 ms"] = (one["round_trip"]["p99.9_us"]
+                                                     <= TARGETS_US["datagram_one_level_p99.9"])
+            out[f"{tag}: panda_circle p99 <= 400 us"] = (circle_["round_trip"]["p99_us"]
+                                                        <= TARGETS_US["datagram_panda_circle_p99"])
+    s = res["sessions"]
+    out[f"{s['sessions']} sessions at 500 Hz: p99 <= 1 ms"] = (s["round_trip"]["p99_us"]
+                                                               <= TARGETS_US["sessions_p99"])
+    out[f"{s['sessions']} sessions at 500 Hz: nothing unanswered"] = s["unanswered"] == 0
+    out["garbage flood: p99 within 2x quiet"] = bool(res["flood"]["within_2x"])
+    return out
+
+
+def report(res: dict[str, Any]) -> str:
     """The results as a text table (µs)."""
-    lines = [f"{res['ticks']} ticks at 500 Hz per run (first {res['warmup']} excluded); "
-             f"load average {res['machine']['load_avg']}"]  # type: ignore[index]
-    lines.append(f"{'':48s} {'p50':>7s} {'p99':>7s} {'p99.9':>7s} {'max':>7s}   (µs)")
-    results = res["results"]
-    assert isinstance(results, dict)
-    for mode, by_stack in results.items():
-        for name, r in by_stack.items():
-            rows = [("service round trip (Client.tick)", r["service_round_trip"]),
-                    ("  of which: server QP solve", r["server_solve"]),
-                    ("in-process tick (set_target + step)", r["in_process_tick"]),
-                    ("service floor (hold reply, no QP)", r["service_floor_hold"])]
-            verdict = "meets" if r["meets_target"] else "MISSES"
-            lines.append(f"[{mode}] {name}: statuses {r['statuses']}; p99 {verdict} the "
-                         f"{TARGET_P99_US:.0f} µs target")
-            for label, p in rows:
-                lines.append(f"  {label:46s} {p['p50_us']:7.0f} {p['p99_us']:7.0f} "
-                             f"{p['p99.9_us']:7.0f} {p['max_us']:7.0f}")
-    for who, probs in res["realtime_problems"].items():  # type: ignore[attr-defined]
-        for prob in probs:
-            lines.append(f"realtime not fully applied ({who}): {prob}")
+    lines = [f"{res['ticks']} ticks per row (first {res['warmup']} excluded); load average "
+             f"{res['machine']['load_avg']}",
+             f"{'':44s} {'p50':>7s} {'p99':>7s} {'p99.9':>7s} {'max':>7s}  (µs)"]
+
+    def row(label: str, p: dict[str, float], extra: str = "") -> None:
+        if p:
+            lines.append(f"  {label:42s} {p['p50_us']:7.0f} {p['p99_us']:7.0f} {p['p99.9_us']:7.0f} "
+                         f"{p['max_us']:7.0f}  {extra}")
+
+    lines.append("floor: bare echo, 300 B, blocking sockets, 1 kHz")
+    for kind, p in res["floor"].items():
+        row(kind, p)
+    for name, st in res["stacks"].items():
+        lines.append(f"{name} at {st['rate_hz']:.0f} Hz")
+        for client in ("python", "cpp"):
+            for transport, r in st[client].items():
+                row(f"{client} {transport}", r["round_trip"], f"unanswered {r['unanswered']}")
+        row("in-process set_target + step", st["in_process"])
+        srv_solve = st["python"]["udp"]["server_solve"]
+        row("server QP solve (udp run)", srv_solve)
+    s = res["sessions"]
+    lines.append(f"{s['sessions']} sessions, panda_circle at 500 Hz each, python udp, one process each")
+    row("pooled", s["round_trip"], f"unanswered {s['unanswered']} of {s['answered'] + s['unanswered']}")
+    f = res["flood"]
+    lines.append(f"garbage flood at {f['flood_rate_per_s']:.0f}/s ({f['garbage_sent']} sent), "
+                 "one_level 1 kHz udp")
+    row("quiet", f["quiet"]["round_trip"])
+    row("flooded", f["flooded"]["round_trip"], f"p99 ratio {f['p99_ratio']:.2f}")
+    lines.append("targets:")
+    for what, ok in res["verdicts"].items():
+        lines.append(f"  {'meets ' if ok else 'MISSES'} {what}")
     return "\n".join(lines)
 
 
 def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--_session-driver":
+        address, transport, rate, ticks, out = sys.argv[2:7]
+        return session_driver(address, transport, float(rate), int(ticks), out)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=250)
-    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated: default, realtime")
-    ap.add_argument("--scenarios", default="panda_circle,one_level", help="comma-separated task stacks")
+    ap.add_argument("--skip-cpp", action="store_true", help="leave out the C++ client")
+    ap.add_argument("--flood-rate", type=float, default=20000.0, help="garbage datagrams per second")
+    ap.add_argument("--sessions", type=int, default=8)
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
-    modes = [m for m in args.modes.split(",") if m]
-    names = [n for n in args.scenarios.split(",") if n]
-    stacks = ("panda_circle", "one_level")
-    unknown = [m for m in modes if m not in MODES] + [n for n in names if n not in stacks]
-    if unknown:
-        ap.error(f"unknown mode or scenario: {', '.join(unknown)}")
-    res = run(modes, names, args.ticks, args.warmup)
+    res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions)
     print(report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")

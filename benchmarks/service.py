@@ -22,9 +22,11 @@ reply (packing, the transport both ways, the server's parse, session tick and pa
    out) on ``udp`` and ``uds``, the same target;
 4. **in-process**: ``set_target`` + ``step`` on the same inputs (the QP's own cost).
 
-Then: **sessions**: 8 driver processes (one session each, ``panda_circle`` at 500 Hz, UDP),
-started together, every tick counted (a reply that does not come within 100 ms is
-unanswered); and **flood**: ``one_level`` at 1 kHz over UDP, quiet and then while another
+Then: **sessions**: 8 driver processes (one session each, at 500 Hz, UDP; the ``one_level``
+stack by default, ``--sessions-stack panda_circle`` for the served one, whose QP alone costs
+8 × 500 × ≈ 170 µs ≈ 0.7 of a core, more than one tick thread can serve at a 1 ms p99), started
+together, every tick counted (a reply that does not come within 100 ms is unanswered); and
+**flood**: ``one_level`` at 1 kHz over UDP, quiet and then while another
 process sends garbage datagrams (random bytes, some with the magic, some with a random
 token) at ``--flood-rate`` per second to the same port.
 
@@ -258,10 +260,10 @@ def cpp_client(exe: Path, srv: ServerProcess, transport: str, source: dict[str, 
 
 
 # ---------------------------------------------------------------------- several sessions
-def session_driver(address: str, transport: str, rate: float, ticks: int, out: str) -> int:
+def session_driver(address: str, transport: str, rate: float, ticks: int, out: str, stack: str) -> int:
     """One of the sessions' driver processes (``--_session-driver``): opens its session, says
     ready, waits for "go" on stdin, ticks, writes its round trips (s) and unanswered count."""
-    source = sources()["panda_circle"]
+    source = sources()[stack]
     _, q, T0 = start_pose(source)
     with Client(address, name="robot", transport=transport, tick_timeout=SESSION_TIMEOUT_S, **source) as c:
         c.tick(q)
@@ -284,10 +286,11 @@ def session_driver(address: str, transport: str, rate: float, ticks: int, out: s
     return 0
 
 
-def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup: int) -> dict[str, Any]:
+def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup: int,
+                     stack: str) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="qpkin-sessions-"))
     procs = [subprocess.Popen([sys.executable, __file__, "--_session-driver", srv.address, "udp", str(rate),
-                               str(ticks), str(tmp / f"{i}.json")], stdin=subprocess.PIPE,
+                               str(ticks), str(tmp / f"{i}.json"), stack], stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True) for i in range(n)]
     for p in procs:
         assert p.stdout is not None and p.stdout.readline().strip() == "ready"
@@ -300,7 +303,8 @@ def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup
     results = [json.loads((tmp / f"{i}.json").read_text()) for i in range(n)]
     shutil.rmtree(tmp, ignore_errors=True)
     pooled = [t for r in results for t in r["rtt_s"][warmup:]]
-    return {"sessions": n, "rate_hz": rate, "ticks_each": ticks, "round_trip": percentiles(pooled),
+    return {"sessions": n, "stack": stack, "rate_hz": rate, "ticks_each": ticks,
+            "round_trip": percentiles(pooled),
             "unanswered": sum(r["unanswered"] for r in results),
             "answered": sum(r["echoed"] for r in results),
             "per_session_p99_us": [percentiles(r["rtt_s"][warmup:])["p99_us"] for r in results]}
@@ -342,7 +346,8 @@ def flood(srv: ServerProcess, rate_per_s: float, ticks: int, warmup: int) -> dic
 
 
 # ---------------------------------------------------------------------- the run
-def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int) -> dict[str, Any]:
+def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int,
+        sessions_stack: str) -> dict[str, Any]:
     tmp = tempfile.mkdtemp(prefix="qpkin-bench-")
     res: dict[str, Any] = {"ticks": ticks, "warmup": warmup, "floor": {}, "stacks": {}}
     for kind in ("udp", "uds"):
@@ -366,7 +371,7 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
                     stack["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup)
             stack["in_process"] = in_process(source, qs, rate, warmup)
             res["stacks"][name] = stack
-        res["sessions"] = several_sessions(srv, n_sessions, 500.0, ticks, warmup)
+        res["sessions"] = several_sessions(srv, n_sessions, 500.0, ticks, warmup, sessions_stack)
         res["flood"] = flood(srv, flood_rate, ticks, warmup)
     shutil.rmtree(tmp, ignore_errors=True)
     res["verdicts"] = verdicts(res)
@@ -423,7 +428,7 @@ def report(res: dict[str, Any]) -> str:
         srv_solve = st["python"]["udp"]["server_solve"]
         row("server QP solve (udp run)", srv_solve)
     s = res["sessions"]
-    lines.append(f"{s['sessions']} sessions, panda_circle at 500 Hz each, python udp, one process each")
+    lines.append(f"{s['sessions']} sessions, {s['stack']} at 500 Hz each, python udp, one process each")
     row("pooled", s["round_trip"], f"unanswered {s['unanswered']} of {s['answered'] + s['unanswered']}")
     f = res["flood"]
     lines.append(f"garbage flood at {f['flood_rate_per_s']:.0f}/s ({f['garbage_sent']} sent), "
@@ -438,17 +443,19 @@ def report(res: dict[str, Any]) -> str:
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--_session-driver":
-        address, transport, rate, ticks, out = sys.argv[2:7]
-        return session_driver(address, transport, float(rate), int(ticks), out)
+        address, transport, rate, ticks, out, stack = sys.argv[2:8]
+        return session_driver(address, transport, float(rate), int(ticks), out, stack)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=250)
     ap.add_argument("--skip-cpp", action="store_true", help="leave out the C++ client")
     ap.add_argument("--flood-rate", type=float, default=20000.0, help="garbage datagrams per second")
     ap.add_argument("--sessions", type=int, default=8)
+    ap.add_argument("--sessions-stack", choices=tuple(STACK_RATE_HZ), default="one_level",
+                    help="the task stack of the several-sessions run")
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
-    res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions)
+    res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions, args.sessions_stack)
     print(report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")

@@ -2,7 +2,9 @@
 one run against one ``qpkin serve`` (default mode: no root, no pinning, no real-time tuning).
 
     python benchmarks/service.py [--ticks 5000] [--warmup 250] [--json F] [--skip-cpp]
-                                 [--flood-rate 20000] [--sessions 8]
+                                 [--flood-rate 20000] [--sessions 8] [--render]
+
+``--render`` rewrites the latency table of README.md and docs/service.md from the run.
 
 Task stacks (panda, the tcp target moving on a circle r = 0.1 m at 0.30 m/s, sent with its
 feedforward twist in *every* request, so every tick solves the QP):
@@ -441,6 +443,54 @@ def report(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+MARK_START, MARK_END = "<!-- service-latency:start -->", "<!-- service-latency:end -->"
+DOCS = (ROOT / "README.md", ROOT / "docs" / "service.md")
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """The run as the Markdown table of the README and docs/service.md (µs)."""
+    m = res["machine"]
+    load = ", ".join(f"{x:.1f}" for x in m["load_avg"])
+    out = [f"`python benchmarks/service.py`, {res['date']}, {m['cpus']} CPUs, load average {load}; "
+           f"{res['ticks']} ticks a row, round trip on the client in µs:", "",
+           "| what | rate | p50 | p99 | p99.9 | unanswered |", "|---|---|---|---|---|---|"]
+
+    def line(label: str, rate: str, p: dict[str, float], unanswered: Any = "") -> None:
+        if p:
+            out.append(f"| {label} | {rate} | {p['p50_us']:.0f} | {p['p99_us']:.0f} | {p['p99.9_us']:.0f} | "
+                       f"{unanswered} |")
+
+    for kind, p in res["floor"].items():
+        line(f"floor: bare {kind} echo (300 B)", "1 kHz", p)
+    for name, st in res["stacks"].items():
+        rate = f"{st['rate_hz'] / 1000:g} kHz"
+        for client in ("python", "cpp"):
+            for transport, r in st[client].items():
+                line(f"{name}, {client} {transport}", rate, r["round_trip"], r["unanswered"])
+        line(f"{name}, in-process step", rate, st["in_process"])
+    s = res["sessions"]
+    line(f"{s['sessions']} sessions ({s['stack']}, python udp, pooled)", "500 Hz each", s["round_trip"],
+         f"{s['unanswered']} of {s['answered'] + s['unanswered']}")
+    f = res["flood"]
+    line("one_level, python udp, quiet", "1 kHz", f["quiet"]["round_trip"], f["quiet"]["unanswered"])
+    line(f"… under a {f['flood_rate_per_s']:.0f}/s garbage flood", "1 kHz", f["flooded"]["round_trip"],
+         f["flooded"]["unanswered"])
+    out += ["", "Targets: " + "; ".join(f"{'met' if ok else '**missed**'}: {what}"
+                                        for what, ok in res["verdicts"].items()) + "."]
+    return "\n".join(out)
+
+
+def render(res: dict[str, Any], files: tuple[Path, ...] = DOCS) -> None:
+    """Replace the table between the markers in ``files`` with :func:`markdown`."""
+    table = markdown(res)
+    for path in files:
+        text = path.read_text()
+        a, b = text.find(MARK_START), text.find(MARK_END)
+        if a < 0 or b < a:
+            raise SystemExit(f"{path}: no {MARK_START} ... {MARK_END} block")
+        path.write_text(text[: a + len(MARK_START)] + "\n" + table + "\n" + text[b:])
+
+
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--_session-driver":
         address, transport, rate, ticks, out, stack = sys.argv[2:8]
@@ -454,11 +504,20 @@ def main() -> int:
     ap.add_argument("--sessions-stack", choices=tuple(STACK_RATE_HZ), default="one_level",
                     help="the task stack of the several-sessions run")
     ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--render", action="store_true",
+                    help="re-render the latency tables of README.md and docs/service.md")
+    ap.add_argument("--render-only", type=Path, metavar="JSON",
+                    help="re-render the tables from a results file, without running")
     args = ap.parse_args()
+    if args.render_only is not None:
+        render(json.loads(args.render_only.read_text()))
+        return 0
     res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions, args.sessions_stack)
     print(report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
+    if args.render:
+        render(res)
     return 0
 
 

@@ -40,6 +40,7 @@ flood p99 ≤ 2× quiet. A benchmark, not a timed test: quote the numbers with t
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import platform
@@ -269,6 +270,8 @@ def session_driver(address: str, transport: str, rate: float, ticks: int, out: s
     _, q, T0 = start_pose(source)
     with Client(address, name="robot", transport=transport, tick_timeout=SESSION_TIMEOUT_S, **source) as c:
         c.tick(q)
+        gc.collect()
+        gc.freeze()
         print("ready", flush=True)
         sys.stdin.readline()
         rtt, unanswered, echoed = [], 0, 0
@@ -351,6 +354,8 @@ def flood(srv: ServerProcess, rate_per_s: float, ticks: int, warmup: int) -> dic
 def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int,
         sessions_stack: str) -> dict[str, Any]:
     tmp = tempfile.mkdtemp(prefix="qpkin-bench-")
+    gc.collect()
+    gc.freeze()  # as a driver would after its set-up (the server does the same, see docs)
     res: dict[str, Any] = {"ticks": ticks, "warmup": warmup, "floor": {}, "stacks": {}}
     for kind in ("udp", "uds"):
         res["floor"][kind] = echo_floor(kind, 1000.0, ticks, warmup)

@@ -360,7 +360,8 @@ class Client:
         ``seq`` defaults to the previous + 1 (starting at 1); ``timestamp_s`` to
         ``time.monotonic()``. A reply with ``final`` set (the server is shutting down: a hold,
         echoing the last seq the server processed) ends the stream; further ticks raise
-        :class:`ServiceClosed`.
+        :class:`ServiceClosed`. On a datagram transport, no reply within ``tick_timeout``
+        raises :class:`TickTimeout` (the seq still advances: hold, and tick next period).
         """
         self._seq = self._seq + 1 if seq is None else int(seq)
         req = pb.ControlRequest(

@@ -214,29 +214,42 @@ def test_top_level_help_documents_the_exit_codes() -> None:
 def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[tuple[object, ...]] = []
     fake = types.ModuleType("qpkin.service.commands")
+    from qpkin.service.security import UploadPolicy
 
-    def serve(config: Path | None, host: str, port: int, metrics_port: int, realtime: object) -> int:
-        calls.append(("serve", config, host, port, metrics_port, realtime))
+    def serve(config: Path | None, host: str, port: int, metrics_port: int, realtime: object,
+              **options: object) -> int:
+        calls.append(("serve", config, host, port, metrics_port, realtime, options))
         return 0
 
-    def health(host: str, port: int, timeout: float) -> int:
-        calls.append(("health", host, port, timeout))
+    def health(host: str, port: int, timeout: float, *tls: object) -> int:
+        calls.append(("health", host, port, timeout, tls))
         return 3
 
     fake.serve = serve  # type: ignore[attr-defined]
     fake.health = health  # type: ignore[attr-defined]
     import qpkin.service
-    from qpkin.service.commands import realtime_tuning
+    from qpkin.service.commands import realtime_tuning, server_options
 
     fake.realtime_tuning = realtime_tuning  # type: ignore[attr-defined]
+    fake.server_options = server_options  # type: ignore[attr-defined]
 
     monkeypatch.setitem(sys.modules, "qpkin.service.commands", fake)
     monkeypatch.setattr(qpkin.service, "commands", fake, raising=False)
     res = CLI.invoke(cli.app, ["serve", "--config", "configs/panda_circle.yaml", "--port", "6000"])
     assert res.exit_code == 0, res.output
+    res = CLI.invoke(cli.app, ["serve", "--udp", "7000", "--uds", "/tmp/x.sock", "--allow-config-upload"])
+    assert res.exit_code == 0, res.output
+    res = CLI.invoke(cli.app, ["serve", "--tls-cert", "missing.pem", "--tls-key", "missing.key"])
+    assert res.exit_code == 2 and "--tls-cert missing.pem: no such file" in res.output
+    res = CLI.invoke(cli.app, ["serve", "--tls-client-ca", "ca.pem"])
+    assert res.exit_code == 2 and "needs --tls-cert" in res.output
     res = CLI.invoke(cli.app, ["health", "--host", "10.0.0.1", "--timeout", "0.5"])
     assert res.exit_code == 3
+    default_uploads = UploadPolicy(False, None)
     assert calls == [
-        ("serve", Path("configs/panda_circle.yaml"), "127.0.0.1", 6000, 9100, None),
-        ("health", "10.0.0.1", 50051, 0.5),
+        ("serve", Path("configs/panda_circle.yaml"), "127.0.0.1", 6000, 9100, None,
+         {"udp_port": None, "uds_path": None, "uploads": default_uploads}),
+        ("serve", None, "127.0.0.1", 50051, 9100, None,
+         {"udp_port": 7000, "uds_path": "/tmp/x.sock", "uploads": UploadPolicy(True, None)}),
+        ("health", "10.0.0.1", 50051, 0.5, (None, None, None)),
     ]

@@ -420,7 +420,7 @@ def test_realtime_tuning_from_the_serve_options() -> None:
 def no_serve(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, ...]]:
     calls: list[tuple[Any, ...]] = []
 
-    def fake_serve(*args: Any) -> int:
+    def fake_serve(*args: Any, **server_options: Any) -> int:  # options: --udp, --tls-*, ...
         calls.append(args)
         return 0
 

@@ -210,7 +210,7 @@ def test_oversized_truncated_garbage_and_replayed_datagrams(server: ServerProces
 @settings(max_examples=300, derandomize=True, deadline=None, database=None)
 @given(junk=st.binary(max_size=600), prefix=st.sampled_from(["none", "magic", "magic+token"]))
 def test_random_bytes_never_crash_the_tick_thread(server: ServerProcess, junk: bytes, prefix: str) -> None:
-    c = _garbage_client(server)
+    c = kept_client(server, "garbage")
     assert c.datagram is not None
     data = {"none": junk, "magic": framing.MAGIC + junk,
             "magic+token": framing.pack_request(c.session_token, junk)}[prefix]
@@ -223,19 +223,21 @@ def test_random_bytes_never_crash_the_tick_thread(server: ServerProcess, junk: b
         assert no_reply(c.datagram.sock, 0.02)
 
 
-_GARBAGE: dict[str, Client] = {}
+#: UDP writers that live across the examples of one property test (name → client).
+_KEPT: dict[str, Client] = {}
 
 
-def _garbage_client(srv: ServerProcess) -> Client:
-    if "c" not in _GARBAGE:
-        _GARBAGE["c"] = Client(srv.address, config_name=CONFIG, transport="udp", name="garbage",
-                                tick_timeout=TICK_TIMEOUT_S)
-        _GARBAGE["c"].tick(Q)
-    return _GARBAGE["c"]
+def kept_client(srv: ServerProcess, name: str) -> Client:
+    """The UDP writer ``name``, opened (and ticked once) by the first example that asks."""
+    if name not in _KEPT:
+        _KEPT[name] = Client(srv.address, config_name=CONFIG, transport="udp", name=name,
+                             tick_timeout=TICK_TIMEOUT_S)
+        _KEPT[name].tick(Q)
+    return _KEPT[name]
 
 
 def test_after_the_random_bytes_the_session_serves_normally(server: ServerProcess) -> None:
-    c = _GARBAGE.pop("c")
+    c = _KEPT.pop("garbage")
     with c:
         assert_serves_normally(c)
     assert server.alive()
@@ -248,7 +250,7 @@ def test_field_faults_over_udp_get_invalid_input_naming_the_field(
     server: ServerProcess, mutation: tuple[str, str, Mutation]
 ) -> None:
     _kind, fld, mutate = mutation
-    c = _fuzz_client(server)
+    c = kept_client(server, "fuzz")
     _SEQ["seq"] += 1
     bad = pb.ControlRequest(seq=_SEQ["seq"], timestamp_s=time.monotonic(), q=Q.tolist())
     bad.targets.append(convert.target_to_proto("tcp", "frame", {"pose": _POSE}))
@@ -263,21 +265,12 @@ def test_field_faults_over_udp_get_invalid_input_naming_the_field(
     assert r.status in (Status.OK, Status.CONSTRAINED, Status.STALE_STATE), r.message
 
 
-_FUZZ: dict[str, Client] = {}
 _SEQ = {"seq": 1}
 _POSE = qpkin.Robot.builtin("panda").fk(Q, "tcp").copy()
 
 
-def _fuzz_client(srv: ServerProcess) -> Client:
-    if "c" not in _FUZZ:
-        _FUZZ["c"] = Client(srv.address, config_name=CONFIG, transport="udp", name="fuzz",
-                             tick_timeout=TICK_TIMEOUT_S)
-        _FUZZ["c"].tick(Q)
-    return _FUZZ["c"]
-
-
 def test_after_the_field_faults_the_session_serves_normally(server: ServerProcess) -> None:
-    c = _FUZZ.pop("c")
+    c = _KEPT.pop("fuzz")
     with c:
         assert_serves_normally(c)
         assert c.status().streaming
@@ -505,3 +498,20 @@ def test_eight_driver_processes_at_500_hz_are_all_answered(server: ServerProcess
     outs = [json.loads(p.communicate(timeout=300)[0].strip().splitlines()[-1]) for p in procs]
     assert all(p.returncode == 0 for p in procs)
     assert outs == [{"echoed": ticks, "timeouts": 0}] * 8, outs
+
+
+def test_telemetry_of_datagram_ticks_reaches_an_observer(server: ServerProcess) -> None:
+    with Client(server.address, config_name=CONFIG, transport="udp", tick_timeout=TICK_TIMEOUT_S) as w, \
+            Client(server.address, session_id=w.session_id, role="observer") as obs:
+        frames: list[Any] = []
+        reader = threading.Thread(target=lambda: frames.extend(obs.telemetry(decimation=5, max_frames=4)))
+        reader.start()
+        time.sleep(0.5)  # the subscription is in place
+        ticks = [w.tick(Q) for _ in range(40)]
+        reader.join(10)
+        assert not reader.is_alive()
+        assert len(frames) == 4
+        assert all(f.tick % 5 == 0 for f in frames)
+        by_tick = {r.tick: r for r in ticks}
+        for f in frames:  # the frame is the tick the writer got
+            np.testing.assert_array_equal(np.array(f.qdot), by_tick[f.tick].qdot)

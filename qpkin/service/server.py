@@ -532,7 +532,8 @@ class Server:
         self.requested_metrics_port = metrics_port
         self.config = config
         self.requested_udp_port = udp_port
-        self.uds_path = str(uds_path) if uds_path is not None else None
+        #: absolute, so that a client in another working directory finds it
+        self.uds_path = str(Path(uds_path).absolute()) if uds_path is not None else None
         self.tls = tls
         self.auth_token = auth_token
         self.uploads = uploads or UploadPolicy()

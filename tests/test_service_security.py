@@ -14,14 +14,18 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import grpc
 import pytest
+import yaml
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 from grpc_health.v1 import health_pb2, health_pb2_grpc
+from hypothesis import given, seed, settings
+from hypothesis import strategies as st
 
 import qpkin
 import qpkin.config
@@ -29,6 +33,8 @@ from qpkin import Status
 from qpkin.client import Client
 from qpkin.robot import builtin_model_path
 from qpkin.service.process import ServerProcess
+from qpkin.service.security import UploadPolicy
+from qpkin.service.session import PermissionDenied
 from qpkin.transport import ChannelSecurity
 
 CONFIG = "panda_circle"
@@ -235,3 +241,41 @@ def test_an_upload_with_a_builtin_or_a_model_dir_file_opens(upload_server: Serve
         assert c.info.joint_names == qpkin.Robot.builtin("panda").joint_names
         assert c.tick(Q).status is Status.OK
     assert upload_server.alive()
+
+
+# ---------------------------------------------------------------------- the policy, as a property
+segment = st.sampled_from(["..", ".", "a", "b", "arm.xml", ""])
+
+
+@seed(20261216)
+@settings(max_examples=400, derandomize=True, deadline=None, database=None)
+@given(parts=st.lists(segment, min_size=1, max_size=6), absolute=st.booleans(),
+       key=st.sampled_from([("robot", "model"), ("tasks", 0, "trajectory", "path")]))
+def test_the_upload_policy_admits_exactly_the_paths_inside_the_model_dir(
+    tmp_path_factory: pytest.TempPathFactory, parts: list[str], absolute: bool, key: tuple[object, ...]
+) -> None:
+    root = (tmp_path_factory.getbasetemp() / "policy-root").resolve()
+    root.mkdir(exist_ok=True)
+    value = "/".join(parts)
+    if absolute:
+        value = str(root) + "/" + value
+    doc: dict[str, Any] = {"robot": {"builtin": "panda"}, "tasks": [{"name": "t", "trajectory": {}}]}
+    node: Any = doc
+    for k in key[:-1]:
+        node = node[k]
+    node[key[-1]] = value
+    text = yaml.safe_dump(doc)
+    # the independent truth: lexical normalisation (no symlinks under this root)
+    target = os.path.normpath(os.path.join(root, value))
+    inside = os.path.commonpath([target, str(root)]) == str(root)
+    policy = UploadPolicy(True, root)
+    if inside:
+        assert policy.check(text) == root
+    else:
+        with pytest.raises(PermissionDenied) as exc:
+            policy.check(text)
+        assert ".".join(map(str, key)) in str(exc.value)
+    with pytest.raises(PermissionDenied):  # uploads off: refused whatever it names
+        UploadPolicy(False, root).check(text)
+    with pytest.raises(PermissionDenied):  # no model dir: no file at all
+        UploadPolicy(True, None).check(text)

@@ -362,10 +362,7 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
     exe = cpp_driver(skip_cpp)
     res["cpp_built"] = exe is not None
     with ServerProcess(metrics_port=-1, udp=0, uds=Path(tmp) / "tick.sock",
-                       args=["--allow-config-upload"]) as srv:
-        deadline = time.monotonic() + 120
-        while not srv.events("kernels_ready") and time.monotonic() < deadline:
-            time.sleep(0.1)
+                       args=["--allow-config-upload"]) as srv:  # serving: the tick path is warm
         for name, source in sources().items():
             rate = STACK_RATE_HZ[name]
             stack: dict[str, Any] = {"rate_hz": rate, "python": {}, "cpp": {}}

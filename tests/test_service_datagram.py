@@ -51,20 +51,11 @@ TICK_TIMEOUT_S = 2.0
 @pytest.fixture(scope="module")
 def server() -> Iterator[ServerProcess]:
     with tempfile.TemporaryDirectory() as tmp, \
-            ServerProcess(udp=0, uds=Path(tmp) / "tick.sock") as srv:
-        wait_warm(srv)
+            ServerProcess(udp=0, uds=Path(tmp) / "tick.sock") as srv:  # serving means warm
         yield srv
         assert srv.alive()
     assert not [e for e in srv.logs if e.get("level") == "error"], srv.raw_stderr[-20:]
     assert not any("Traceback" in line for line in srv.raw_stderr)
-
-
-def wait_warm(srv: ServerProcess, timeout: float = 120.0) -> None:
-    """Wait for the tick kernels' warm-up (it competes with the tick thread for the GIL)."""
-    deadline = time.monotonic() + timeout
-    while not (srv.events("kernels_ready") or srv.events("kernels_warmup_failed")):
-        assert time.monotonic() < deadline, "no kernels_ready event"
-        time.sleep(0.05)
 
 
 def endpoint(srv: ServerProcess, transport: str) -> Any:

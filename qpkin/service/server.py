@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import gc
 import threading
 import time
 from pathlib import Path
@@ -486,14 +485,6 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 await asyncio.wait_for(self._handlers_done.wait(), timeout)
 
 
-def freeze_heap() -> None:
-    """Move everything allocated at start-up (MuJoCo, numba, the configs, the warm-up) out of the
-    garbage collector's view (``gc.freeze``): a full collection then walks only what ticks
-    allocate, so it no longer costs milliseconds in the middle of a tick."""
-    gc.collect()
-    gc.freeze()
-
-
 class Server:
     """A serving process: gRPC (service, health, reflection) and the metrics endpoint.
 
@@ -596,7 +587,6 @@ class Server:
             )
         self.log.info("listening", host=self.host, port=self.port, metrics_port=self.metrics_port)
         await self._warm(cfg)
-        freeze_heap()
         for name in ("", SERVICE_NAME):
             await self.health.set(name, health_pb2.HealthCheckResponse.SERVING)
         self._sweeper = asyncio.create_task(self._sweep_forever())

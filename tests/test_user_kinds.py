@@ -352,7 +352,8 @@ def test_the_new_kinds_through_qpkin_serve_and_the_client(tmp_path: Path) -> Non
     path_env = os.pathsep.join([str(ROOT), str(HERE), str(_entry_point_dir(tmp_path))])
     local = qc.loads(text).build_controller()
     robot = local.robot
-    with ServerProcess(env={"PYTHONPATH": path_env}) as server, Client(
+    uploads = ["--allow-config-upload"]  # the test sends its config as YAML text
+    with ServerProcess(env={"PYTHONPATH": path_env}, args=uploads) as server, Client(
         server.address, config_yaml=text, name="user-kinds"
     ) as client:
         info = client.info
@@ -394,7 +395,8 @@ def test_a_server_without_the_entry_point_does_not_know_the_kinds() -> None:
     from qpkin.service.process import ServerProcess
 
     env = {"PYTHONPATH": os.pathsep.join([str(ROOT), str(HERE)])}  # this module importable, not named
-    with ServerProcess(env=env) as server, pytest.raises(grpc.RpcError) as info:
+    uploads = ["--allow-config-upload"]
+    with ServerProcess(env=env, args=uploads) as server, pytest.raises(grpc.RpcError) as info:
         Client(server.address, config_yaml=_yaml(0.5, 0.6), name="no-plugin")
     assert info.value.code() is grpc.StatusCode.INVALID_ARGUMENT
     assert "unknown kind 'frame_height'" in str(info.value.details())

@@ -123,7 +123,7 @@ class RayPool:
             ray.init(num_cpus=n, **kw)
             self._started = True
         connect = time.perf_counter() - t0
-        resources: dict[str, float] = ray.cluster_resources()  # type: ignore[no-untyped-call]
+        resources: dict[str, float] = ray.cluster_resources()
         n_workers = self.requested or max(1, int(resources.get("CPU", 1)))
         cls = ray.remote(num_cpus=1, max_restarts=MAX_RESTARTS, max_task_retries=MAX_TASK_RETRIES)(
             BatchWorker

@@ -84,9 +84,11 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
     """The summary of a run as rich tables (the same numbers as metrics.json)."""
     run = metrics["run"]
     tables: list[Table] = []
+    t_tr = run.get("transient_s") or 0.0
+    after = f"after {t_tr:.3g} s"
     t = Table(title="Task error (norm over controlled axes)", title_justify="left")
-    for col in ("task", "kind", "quantity", "RMS", "max", "unit"):
-        t.add_column(col, justify="right" if col in ("RMS", "max") else "left")
+    for col in ("task", "kind", "quantity", "RMS", "max", f"RMS {after}", f"max {after}", "unit"):
+        t.add_column(col, justify="left" if col in ("task", "kind", "quantity", "unit") else "right")
     for name, entry in metrics["tasks"].items():
         for key in entry:
             if key.endswith("_rms_mm") or key.endswith("_rms_mrad"):
@@ -97,6 +99,8 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
                     quantity,
                     _fmt(entry[key]),
                     _fmt(entry[f"{quantity}_max_{unit}"]),
+                    _fmt(entry.get(f"{quantity}_rms_after_transient_{unit}")),
+                    _fmt(entry.get(f"{quantity}_max_after_transient_{unit}")),
                     unit,
                 )
     tables.append(t)
@@ -150,6 +154,23 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
     return tables
 
 
+def summary_notes(result: Any) -> list[str]:
+    """The lines under the summary tables: the transient, null-space preferences, the docs."""
+    from .run.runner import SETTLED_FACTOR, null_space_preferences
+
+    t_tr = result.metrics["run"].get("transient_s") or 0.0
+    lines = [
+        f"start transient: the first {t_tr:.3g} s, until the top-priority errors stay within "
+        f"{SETTLED_FACTOR:g}× their p95 over the second half"
+    ]
+    for posture, above in null_space_preferences(result.config):
+        lines.append(
+            f"{posture}: a preference in the null space of {above} — its error is by design, not a failure"
+        )
+    lines.append("how to read this summary and report.png: docs/cli.md")
+    return lines
+
+
 _RUN_HELP = """Run a configuration in closed loop and write report.png, metrics.json and trajectory.csv.
 
 CONFIG is a YAML file or the name of a packaged configuration (default: panda_circle).
@@ -185,6 +206,24 @@ def run_cmd(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("qpkin-run"),
     plant: Annotated[PlantKind | None, typer.Option("--plant", help="Override the plant.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    view: Annotated[
+        bool, typer.Option("--view", help="Serve a live 3-D view while it runs (needs qpkin[view]).")
+    ] = False,
+    record: Annotated[
+        Path | None, typer.Option("--record", help="Save a recording (.rrd) the viewer plays back.")
+    ] = None,
+    view_port: Annotated[
+        int, typer.Option("--view-port", min=0, max=65535, help="Port of the view's page (0: a free one).")
+    ] = 9090,
+    view_rate: Annotated[
+        float, typer.Option("--view-rate", min=1e-3, help="Frames per simulated second drawn.")
+    ] = 30.0,
+    pace: Annotated[
+        float | None,
+        typer.Option(
+            "--pace", min=0.0, help="Simulated s per wall s (default: 1 with --view, else 0 = flat out)."
+        ),
+    ] = None,
 ) -> None:
     from rich.progress import (
         BarColumn,
@@ -196,7 +235,7 @@ def run_cmd(
     )
 
     from . import config as cfgmod
-    from .run.report import write_outputs
+    from .run.report import BackgroundReport, write_outputs
     from .run.runner import plant_spec, resolved_servo, run
 
     console = _console()
@@ -204,6 +243,7 @@ def run_cmd(
         console.print("qpkin run writes report.png with matplotlib, which is not installed: "
                       "python -m pip install 'qpkin\\[report]'", highlight=False)
         raise typer.Exit(EXIT_FAILED)
+    report = BackgroundReport().start()  # loads matplotlib on the other core while the run goes
     try:
         try:
             path = _resolve_config(config)
@@ -219,6 +259,7 @@ def run_cmd(
             f"{pspec.kind}{servo}, solver {cfg.controller.solver}",
             highlight=False,
         )
+        publisher = _start_view(cfg, view, record, view_port, view_rate, console)
         with Progress(
             TextColumn("[progress.description]{task.description}"),
             BarColumn(),
@@ -235,7 +276,14 @@ def run_cmd(
                 bar.update(task, completed=k, total=total)
 
             try:
-                result = run(cfg, duration=dur, plant=plant.value if plant else None, progress=progress)
+                result = run(
+                    cfg,
+                    duration=dur,
+                    plant=plant.value if plant else None,
+                    progress=progress,
+                    observer=publisher,
+                    pace=(1.0 if view else 0.0) if pace is None else pace,
+                )
             except ConfigError as exc:
                 _fail_config(exc)
                 raise typer.Exit(EXIT_INVALID) from None
@@ -246,13 +294,18 @@ def run_cmd(
                     raise
                 console.print(f"[bold red]run failed before the first tick:[/] {exc}", highlight=False)
                 raise typer.Exit(EXIT_FAILED) from None
+        report.submit(result, out / "report.png")
         for table in summary_tables(result.metrics):
             console.print(table)
+        for line in summary_notes(result):
+            console.print(line, highlight=False)
         try:
-            paths = write_outputs(result, out)
+            paths = write_outputs(result, out, report)
         except KeyboardInterrupt:
             raise
         console.print("wrote " + ", ".join(str(p) for p in paths.values()), highlight=False)
+        if publisher is not None:
+            _finish_view(publisher, view, record, console)
         if result.interrupted:
             console.print(f"[yellow]interrupted after {result.log.ticks} ticks[/]; wrote what was computed")
             raise typer.Exit(EXIT_INTERRUPTED)
@@ -262,6 +315,56 @@ def run_cmd(
     except KeyboardInterrupt:
         _console(stderr=True).print("interrupted")
         raise typer.Exit(EXIT_INTERRUPTED) from None
+
+
+def _no_view(console: Console, exc: ImportError) -> typer.Exit:
+    """The exit of a view command when rerun is not installed."""
+    console.print(f"[bold red]the view needs rerun:[/] pip install 'qpkin[view]' ({exc})", highlight=False)
+    return typer.Exit(EXIT_FAILED)
+
+
+def _wait_for_ctrl_c() -> None:
+    """Block until Ctrl-C (which returns normally)."""
+    import time
+
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+
+
+def _start_view(
+    cfg: Any, view: bool, record: Path | None, port: int, rate: float, console: Console
+) -> Any:
+    """The view's publisher of ``qpkin run --view/--record`` (started), or None."""
+    if not view and record is None:
+        return None
+    try:
+        from .view.publisher import ViewPublisher, spec_for_config
+    except ImportError as exc:
+        raise _no_view(console, exc) from None
+    spec = spec_for_config(cfg, serve=(port, 0) if view else None, record=str(record) if record else None)
+    publisher = ViewPublisher(spec, cfg.controller.dt, rate)
+    publisher.start()
+    if publisher.url:
+        console.print(f"view: {publisher.url}", highlight=False, soft_wrap=True)
+    return publisher
+
+
+def _finish_view(publisher: Any, view: bool, record: Path | None, console: Console) -> None:
+    """Flush the view; with --view keep serving until Ctrl-C (which then exits 0)."""
+    publisher.finish()
+    if record is not None:
+        console.print(f"recorded {publisher.sent} frames to {record} (play: rerun {record})", highlight=False)
+    if not view:
+        publisher.stop()
+        return
+    console.print(f"the view stays up at {publisher.url} — Ctrl-C to stop", highlight=False, soft_wrap=True)
+    try:
+        _wait_for_ctrl_c()
+    finally:
+        publisher.stop()
 
 
 _VALIDATE_HELP = """Check configuration files: exit 0 if all are valid, else 2 with one message per problem.
@@ -448,6 +551,77 @@ def robots_cmd(
         _console(stderr=True).print(f"cannot load {inspect}: {exc}", highlight=False)
         raise typer.Exit(EXIT_INVALID) from None
     _print_summary(console, robot.summary())
+
+
+_VIEW_HELP = """Serve the 3-D view of a served session (live) or of a recording (.rrd, with a time scrubber).
+
+\b
+Examples:
+  qpkin view --address 127.0.0.1:50051 --session 3f2a9c0d1e4b5a69   # watch a session's telemetry
+  qpkin view run.rrd                                                 # play a `qpkin run --record`
+Open the printed address in a browser; Ctrl-C stops (exit 0). Needs qpkin[view].
+"""
+
+
+@app.command("view", help=_VIEW_HELP)
+def view_cmd(
+    recording: Annotated[
+        Path | None, typer.Argument(help="A .rrd recording to play.", show_default=False)
+    ] = None,
+    address: Annotated[str | None, typer.Option("--address", help="host:port of a qpkin service.")] = None,
+    session: Annotated[str | None, typer.Option("--session", help="The session id to watch.")] = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", help="The robot's model file when it is not a builtin.")
+    ] = None,
+    port: Annotated[
+        int, typer.Option("--port", min=0, max=65535, help="Port of the view's page (0: a free one).")
+    ] = 9090,
+    decimation: Annotated[
+        int, typer.Option("--decimation", min=0, help="One frame every N ticks (0: the session's).")
+    ] = 0,
+) -> None:
+    console = _console()
+    if (recording is None) == (address is None or session is None):
+        raise typer.BadParameter("give a RECORDING, or both --address and --session")
+    try:
+        from .view import recording as rec_mod
+        from .view import session as session_mod
+        from .view.publisher import free_port
+    except ImportError as exc:
+        raise _no_view(console, exc) from None
+    from .errors import InvalidInput
+
+    if recording is not None:
+        web, grpc_port = port or free_port(), free_port()
+        try:
+            proc = rec_mod.serve_recording(recording, web, grpc_port)
+        except InvalidInput as exc:
+            raise typer.BadParameter(str(exc)) from None
+        console.print(f"view: {rec_mod.recording_url(web, grpc_port)}", highlight=False, soft_wrap=True)
+        try:
+            raise typer.Exit(proc.wait())
+        except KeyboardInterrupt:
+            proc.terminate()
+            proc.wait(10)
+            raise typer.Exit(EXIT_OK) from None
+    import grpc
+
+    def ready(url: str) -> None:
+        console.print(f"view: {url}", highlight=False, soft_wrap=True)
+
+    try:
+        frames = session_mod.watch(str(address), str(session), port, model, decimation, on_ready=ready)
+        console.print(f"the session's telemetry ended after {frames} frames; the view stays up — Ctrl-C",
+                      highlight=False)
+        _wait_for_ctrl_c()
+    except KeyboardInterrupt:
+        raise typer.Exit(EXIT_OK) from None
+    except InvalidInput as exc:
+        raise typer.BadParameter(str(exc)) from None
+    except grpc.RpcError as exc:
+        console.print(f"[bold red]the service refused:[/] {exc.code().name}: {exc.details()}",
+                      highlight=False)
+        raise typer.Exit(EXIT_FAILED) from None
 
 
 def _service_commands() -> Any:

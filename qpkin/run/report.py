@@ -26,20 +26,59 @@ from .runner import RunResult, channel_values, write_csv
 ERROR_FLOOR = 1e-6
 
 
-def _figure(n_joints: int) -> tuple[Any, Any, Any, list[Any], list[Any]]:
+def _figure(n_joints: int) -> tuple[Any, Any, Any, Any, list[Any], list[Any]]:
+    """The figure and its axes, laid out by hand (a fixed grid: no layout engine to solve)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols = max(n_joints, 3)
-    fig = plt.figure(figsize=(max(14.0, 2.3 * cols), 11.0), layout="constrained")
-    subs: Any = fig.subfigures(3, 1, height_ratios=[1.35, 1.0, 1.0])
-    top, mid, bot = subs[0], subs[1], subs[2]
-    ax_err, ax_hist = top.subplots(1, 2, width_ratios=[2.2, 1.0])
-    ax_q = list(np.atleast_1d(mid.subplots(1, n_joints, sharex=True)))
-    ax_v = list(np.atleast_1d(bot.subplots(1, n_joints, sharex=True)))
-    return fig, ax_err, ax_hist, ax_q, ax_v
+    fig = plt.figure(figsize=(max(16.0, 2.3 * cols), 12.0))
+    top = fig.add_gridspec(1, 4, width_ratios=[2.3, 1.3, 1.0, 1.0], left=0.05, right=0.985,
+                           top=0.92, bottom=0.66, wspace=0.3)
+    ax_err = fig.add_subplot(top[0, 0])
+    ax_hist = fig.add_subplot(top[0, 1])
+    ax_path = [fig.add_subplot(top[0, 2]), fig.add_subplot(top[0, 3])]
+    mid = fig.add_gridspec(1, n_joints, left=0.05, right=0.985, top=0.59, bottom=0.37, wspace=0.35)
+    bot = fig.add_gridspec(1, n_joints, left=0.05, right=0.985, top=0.29, bottom=0.06, wspace=0.35)
+    ax_q = [fig.add_subplot(mid[0, i]) for i in range(n_joints)]
+    ax_v = [fig.add_subplot(bot[0, i]) for i in range(n_joints)]
+    return fig, ax_err, ax_hist, ax_path, ax_q, ax_v
+
+
+def _few_ticks(ax: Any) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(4))
+    ax.yaxis.set_major_locator(MaxNLocator(5))
+
+
+def _paths(result: RunResult, axes: list[Any], t_tr: float) -> None:
+    """Desired vs actual path of each Cartesian task: top view (x, y) and side view (x, z), mm."""
+    log = result.log
+    k_tr = round(t_tr / log.dt) if log.dt > 0 else 0
+    for ax, (i, j, title) in zip(axes, ((0, 1, "top view"), (0, 2, "side view")), strict=True):
+        for n, (task, actual) in enumerate(log.path.items()):
+            desired = log.target_path[task]
+            a, d = 1e3 * actual, 1e3 * desired
+            ax.plot(d[:, i], d[:, j], color="C1", lw=2.2, alpha=0.8,
+                    label=f"{task} desired" if not n else None)
+            ax.plot(a[k_tr:, i], a[k_tr:, j], color="C0", lw=0.9, label=f"{task} actual" if not n else None)
+            if k_tr:
+                ax.plot(a[: k_tr + 1, i], a[: k_tr + 1, j], color="C3", lw=1.2,
+                        label="actual, start transient" if not n else None)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(f"Path, {title} [mm]", fontsize=10)
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.grid(True, alpha=0.3)
+        _few_ticks(ax)
+    if log.path:
+        axes[0].legend(loc="best", fontsize=8)
+    else:
+        for ax in axes:
+            ax.text(0.5, 0.5, "no Cartesian task", ha="center", va="center", transform=ax.transAxes)
 
 
 def write_report(result: RunResult, path: Path) -> None:
@@ -47,9 +86,10 @@ def write_report(result: RunResult, path: Path) -> None:
     log = result.log
     names = log.joint_names
     n = len(names)
-    fig, ax_err, ax_hist, ax_q, ax_v = _figure(n)
+    fig, ax_err, ax_hist, ax_path, ax_q, ax_v = _figure(n)
     t = log.t
     cfg = result.config
+    t_tr = float(result.metrics.get("run", {}).get("transient_s") or 0.0)
     counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
     state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
     fig.suptitle(
@@ -72,6 +112,8 @@ def write_report(result: RunResult, path: Path) -> None:
         )
     if lows:
         ax_err.set_ylim(bottom=max(ERROR_FLOOR, 0.3 * min(lows)))
+    if t_tr > 0:
+        ax_err.axvspan(0.0, t_tr, color="grey", alpha=0.18, label=f"start transient (0–{t_tr:.3g} s)")
     ax_err.set_title("Task error (norm over the controlled axes, log scale)")
     ax_err.set_xlabel("time t [s]")
     ax_err.set_ylabel("error [mm] (position), [mrad] (orientation, posture)")
@@ -85,8 +127,9 @@ def write_report(result: RunResult, path: Path) -> None:
     if log.ticks:
         hi = float(np.percentile(tick, 99.5)) * 1.2
         bins = np.linspace(0.0, max(hi, 1.0), 60)
-        ax_hist.hist(np.clip(tick, 0, bins[-1]), bins=bins, alpha=0.55, label="whole tick (step)")
-        ax_hist.hist(np.clip(solve, 0, bins[-1]), bins=bins, alpha=0.75, label="QP solve")
+        for data, label, alpha in ((tick, "whole tick (step)", 0.55), (solve, "QP solve", 0.75)):
+            counts_k, _ = np.histogram(np.clip(data, 0, bins[-1]), bins=bins)
+            ax_hist.stairs(counts_k, bins, fill=True, alpha=alpha, label=label)
         for x, style in ((np.percentile(solve, 50), "-"), (np.percentile(solve, 99), "--")):
             ax_hist.axvline(float(x), color="k", ls=style, lw=1)
         ax_hist.text(
@@ -105,6 +148,7 @@ def write_report(result: RunResult, path: Path) -> None:
     ax_hist.set_xlabel("time [µs] (the last bin collects everything beyond it)")
     ax_hist.set_ylabel("ticks")
     ax_hist.legend(loc="center right", fontsize=9)
+    _paths(result, ax_path, t_tr)
 
     # 2. joint positions with limits
     bd = result.bounds
@@ -122,6 +166,7 @@ def write_report(result: RunResult, path: Path) -> None:
         ax.set_title(names[i], fontsize=10)
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
+        _few_ticks(ax)
     ax_q[0].set_ylabel(r"joint position $\theta$ [rad]")
     ax_q[0].legend(loc="lower left", fontsize=8)
 
@@ -139,6 +184,7 @@ def write_report(result: RunResult, path: Path) -> None:
         ax.set_title(names[i], fontsize=10)
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
+        _few_ticks(ax)
     ax_v[0].set_ylabel(r"joint velocity $\dot\theta$ [rad/s]")
     ax_v[0].legend(loc="lower left", fontsize=8)
 
@@ -148,15 +194,120 @@ def write_report(result: RunResult, path: Path) -> None:
     plt.close(fig)
 
 
-def write_outputs(result: RunResult, out: Path) -> dict[str, Path]:
-    """Write report.png, metrics.json and trajectory.csv into ``out`` (created if needed)."""
+def write_outputs(result: RunResult, out: Path, report: BackgroundReport | None = None) -> dict[str, Path]:
+    """Write report.png, metrics.json and trajectory.csv into ``out`` (created if needed).
+
+    ``report`` is a started :class:`BackgroundReport` that draws report.png while the other files
+    are written (``report.submit`` may have been called already); without it the report is
+    drawn here.
+    """
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "metrics": out / "metrics.json",
         "trajectory": out / "trajectory.csv",
         "report": out / "report.png",
     }
+    drawer = report if report is not None else BackgroundReport()
+    if not drawer.submitted:
+        drawer.submit(result, paths["report"])
     paths["metrics"].write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
     write_csv(result, paths["trajectory"])
-    write_report(result, paths["report"])
+    drawer.wait()
     return paths
+
+
+class BackgroundReport:
+    """Draws report.png in a forked process that loads matplotlib while the run goes.
+
+    Started before the run (:meth:`start`), it imports matplotlib and warms its font and
+    renderer caches on the other core; :meth:`submit` hands it the finished run, and
+    :meth:`wait` returns once the PNG is written (the caller writes the other files meanwhile).
+    Where ``fork`` is not available the report is drawn in the calling process instead.
+    """
+
+    def __init__(self) -> None:
+        self._conn: Any = None
+        self._proc: Any = None
+        self._inline: tuple[RunResult, Path] | None = None
+        #: True once a run was handed over (:meth:`submit`).
+        self.submitted = False
+
+    def start(self) -> BackgroundReport:
+        import multiprocessing as mp
+
+        if "fork" not in mp.get_all_start_methods():
+            return self
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_report_worker, args=(child,), daemon=True, name="qpkin-report")
+        self._proc.start()
+        child.close()
+        return self
+
+    def submit(self, result: RunResult, path: Path) -> None:
+        """Start drawing ``result`` into ``path``."""
+        self.submitted = True
+        if self._conn is None:
+            self._inline = (result, path)
+            return
+        self._conn.send((result, Path(path)))
+
+    def wait(self, timeout: float = 300.0) -> None:
+        """Block until the submitted report is written; re-raises a drawing error."""
+        if self._inline is not None:
+            write_report(*self._inline)
+            self._inline = None
+            return
+        if self._conn is None:
+            return
+        if not self._conn.poll(timeout):
+            self.close()
+            raise TimeoutError(f"report.png was not drawn within {timeout:g} s")
+        error = self._conn.recv()
+        self.close()
+        if error:
+            raise RuntimeError(f"drawing report.png failed: {error}")
+
+    def close(self) -> None:
+        """End the worker (nothing submitted: it just exits)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._proc is not None:
+            self._proc.join(5)
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._proc = None
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw a small figure with text once (font and renderer caches)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.semilogy([0.0, 1.0], [1.0, 10.0], label="θ̇ µs")
+    ax.set_title("warm up")
+    ax.legend()
+    fig.canvas.draw()
+    plt.close(fig)
+
+
+def _report_worker(conn: Any) -> None:  # pragma: no cover - runs in the forked child
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    _warm_up()
+    try:
+        job = conn.recv()
+    except EOFError:
+        return
+    try:
+        write_report(*job)
+        conn.send("")
+    except Exception as exc:  # reported to the parent, which raises it
+        conn.send(f"{type(exc).__name__}: {exc}")
+    finally:
+        conn.close()

@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +47,13 @@ Progress = Callable[[int, int], None]
 
 #: Display unit and scale of each SI unit a task's error part declares.
 DISPLAY_UNITS = {"m": ("mm", 1e3), "rad": ("mrad", 1e3)}
+
+
+class TickObserver(Protocol):
+    """Something that watches the run (e.g. the view's publisher), called after every tick,
+    outside the timed ``step``: ``tick(k, t, q, cmd, tasks, last)``. It must return quickly."""
+
+    def tick(self, k: int, t: float, q: Array, cmd: Any, tasks: Any, last: bool = False) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,10 @@ class RunLog:
     errors: dict[str, Array]
     active_limits: NDArray[np.int64]
     ticks: int = 0
+    #: Per Cartesian task: the frame's world position at the measured θ (m), one row per tick.
+    path: dict[str, Array] = field(default_factory=dict)
+    #: Per Cartesian task: the target's world position at that tick (m; NaN before a target).
+    target_path: dict[str, Array] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, ctrl: Controller, n_ticks: int) -> RunLog:
@@ -101,6 +112,8 @@ class RunLog:
             status=[],
             errors={name: np.zeros((n_ticks, t.dim)) for name, t in ctrl.tasks.items()},
             active_limits=np.zeros(n_ticks, dtype=np.int64),
+            path={name: np.zeros((n_ticks, 3)) for name in world_tasks(ctrl)},
+            target_path={name: np.full((n_ticks, 3), np.nan) for name in world_tasks(ctrl)},
         )
 
     def trimmed(self) -> RunLog:
@@ -119,7 +132,28 @@ class RunLog:
             {name: e[:k].copy() for name, e in self.errors.items()},
             self.active_limits[:k].copy(),
             k,
+            {name: p[:k].copy() for name, p in self.path.items()},
+            {name: p[:k].copy() for name, p in self.target_path.items()},
         )
+
+
+def world_tasks(ctrl: Controller) -> dict[str, tuple[int, int]]:
+    """The tasks whose target is a world position (frame and position tasks, not relative ones),
+    with the frame id of the frame they drive."""
+    out: dict[str, tuple[int, int]] = {}
+    for name, task in ctrl.tasks.items():
+        targeted = hasattr(task, "target_pose") or hasattr(task, "target_position")
+        if targeted and getattr(task, "root", None) is None and isinstance(getattr(task, "frame", None), str):
+            out[name] = ctrl.robot.frame_id(task.frame)  # type: ignore[attr-defined]
+    return out
+
+
+def _target_position(task: Any) -> Array | None:
+    pose = getattr(task, "target_pose", None)
+    if pose is not None:
+        return np.asarray(pose[:3, 3])
+    p = getattr(task, "target_position", None)
+    return None if p is None else np.asarray(p)
 
 
 @dataclass(frozen=True)
@@ -221,6 +255,8 @@ def run(
     plant: str | None = None,
     progress: Progress | None = None,
     progress_every: int = 50,
+    observer: TickObserver | None = None,
+    pace: float = 0.0,
 ) -> RunResult:
     """Run the configuration's closed loop for ``duration`` s (default: ``run.duration``).
 
@@ -240,12 +276,18 @@ def run(
     the_plant = build_plant(cfg, pspec, q0)
     reference = cfg.build_reference(cfg.build_robot(), q0)
     log = RunLog.empty(ctrl, n_ticks)
+    paths = [(log.path[name], log.target_path[name], fid, ctrl.tasks[name])
+             for name, fid in world_tasks(ctrl).items()]
     interrupted = False
     failure: str | None = None
     wall0 = time.perf_counter()
     try:
         for k in range(n_ticks):
             t = k * dt
+            if pace > 0:
+                ahead = wall0 + t / pace - time.perf_counter()
+                if ahead > 0:
+                    time.sleep(ahead)
             q = the_plant.q
             if reference is not None:
                 reference.apply(ctrl, t)
@@ -262,8 +304,15 @@ def run(
             log.active_limits[k] = len(cmd.active_limits)
             for name, e in cmd.errors.items():
                 log.errors[name][k] = e
+            for actual, desired, fid, task in paths:  # the robot holds the FK of θ from the step
+                actual[k] = ctrl.robot.pose(fid)[:3, 3]
+                target = _target_position(task)
+                if target is not None:
+                    desired[k] = target
             log.ticks = k + 1
             the_plant.apply(cmd.qdot, cmd.q_next, dt)
+            if observer is not None:
+                observer.tick(k, t, q, cmd, ctrl.tasks, k == n_ticks - 1)
             if progress is not None and (k + 1) % progress_every == 0:
                 progress(k + 1, n_ticks)
     except KeyboardInterrupt:
@@ -323,16 +372,71 @@ def qddot(log: RunLog) -> Array:
     return np.asarray((log.qdot_cmd - prev) / log.dt, dtype=np.float64)
 
 
+#: The settled band of a channel: this many times its 95th percentile over the run's second half.
+SETTLED_FACTOR = 2.0
+
+
+def transient_end(result: RunResult) -> float:
+    """When the start transient ends, s: the earliest t after which every error channel of the
+    top-priority tracked tasks stays within its settled band for the rest of the run.
+
+    A channel's settled band is :data:`SETTLED_FACTOR` × the 95th percentile of its error over
+    the second half of the run; the transient is at most the first half. 0 for a run without
+    top-priority channels or with fewer than 4 ticks.
+    """
+    log = result.log
+    prio = {t.name: t.priority for t in result.config.tasks}
+    chans = [c for c in result.channels if c.quantity != "joint"]
+    if log.ticks < 4 or not chans:
+        return 0.0
+    top = min(prio[c.task] for c in chans)
+    half = log.ticks // 2
+    end = 0
+    for ch in (c for c in chans if prio[c.task] == top):
+        e = channel_values(log, ch)
+        band = SETTLED_FACTOR * float(np.percentile(e[half:], 95))
+        above = np.flatnonzero(e[:half] > band)
+        if above.size:
+            end = max(end, int(above[-1]) + 1)
+    return float(end * log.dt)
+
+
+#: Task kinds that drive a frame (a posture below one of them only gets its null space).
+CARTESIAN_KINDS = ("frame", "relative_frame", "position", "orientation")
+
+
+def null_space_preferences(cfg: QpkinConfig) -> list[tuple[str, str]]:
+    """(posture task, the tasks above it) for every posture task below a Cartesian task."""
+    cartesian = [t for t in cfg.tasks if t.kind in CARTESIAN_KINDS]
+    out = []
+    for t in cfg.tasks:
+        if t.kind == "posture":
+            above = [c.name for c in cartesian if c.priority < t.priority]
+            if above:
+                out.append((t.name, ", ".join(above)))
+    return out
+
+
 def metrics(result: RunResult) -> dict[str, Any]:
-    """The numbers of the summary table (also written to metrics.json); NaN becomes null."""
+    """The numbers of the summary table (also written to metrics.json); NaN becomes null.
+
+    Each error channel has its RMS and max over the whole run and, after the start transient
+    (:func:`transient_end`, ``run.transient_s``), its RMS and max over t ≥ transient.
+    """
     log = result.log
     cfg = result.config
+    t_tr = transient_end(result)
+    k_tr = min(round(t_tr / log.dt), max(log.ticks - 1, 0))
     tasks: dict[str, Any] = {}
     for ch in result.channels:
-        rms, mx = _stats(channel_values(log, ch))
+        e = channel_values(log, ch)
+        rms, mx = _stats(e)
+        rms_after, mx_after = _stats(e[k_tr:])
         entry = tasks.setdefault(ch.task, {"kind": next(t.kind for t in cfg.tasks if t.name == ch.task)})
         entry[f"{ch.quantity}_rms_{ch.unit}"] = _none_if_nan(rms)
         entry[f"{ch.quantity}_max_{ch.unit}"] = _none_if_nan(mx)
+        entry[f"{ch.quantity}_rms_after_transient_{ch.unit}"] = _none_if_nan(rms_after)
+        entry[f"{ch.quantity}_max_after_transient_{ch.unit}"] = _none_if_nan(mx_after)
     bd = result.bounds
     acc = qddot(log) if log.ticks else np.zeros((0, len(log.joint_names)))
     joints: dict[str, Any] = {}
@@ -373,6 +477,7 @@ def metrics(result: RunResult) -> dict[str, Any]:
             "simulated_s": log.ticks * log.dt,
             "ticks": log.ticks,
             "wall_time_s": result.wall_time_s,
+            "transient_s": t_tr,
             "solver": cfg.controller.solver,
             "interrupted": result.interrupted,
             "failure": result.failure,

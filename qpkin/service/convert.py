@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from .. import wire
 from ..controller import Controller
 from ..errors import InvalidInput, UnknownTask
 from ..proto.qpkin.v1 import controller_pb2 as pb
@@ -152,6 +153,22 @@ def telemetry(r: TickResult, session: Session, now: float) -> pb.Telemetry:
     out.qdot.extend(r.qdot.tolist())
     out.q_next.extend(r.q_next.tolist())
     _fill_errors(out.errors, r.errors)
+    out.targets.extend(current_targets(session.ctrl))
+    out.active_limits.extend(r.active_limits)
+    return out
+
+
+def current_targets(ctrl: Controller) -> list[pb.TaskTarget]:
+    """The targets the Cartesian tasks hold now (frame: pose; position; orientation: rotation),
+    for viewers; tasks without such a target yet are left out."""
+    held = {"frame": ("pose", "target_pose"), "position": ("position", "target_position"),
+            "orientation": ("rotation", "target_rotation")}
+    out = []
+    for name, task in ctrl.tasks.items():
+        key_attr = held.get(task.target_wire)
+        value = getattr(task, key_attr[1], None) if key_attr else None
+        if key_attr is not None and value is not None:
+            out.append(wire.target_to_proto(name, task.target_wire, {key_attr[0]: value}))
     return out
 
 

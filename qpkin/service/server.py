@@ -173,6 +173,7 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         out.joint_names.extend(robot.joint_names)
         out.task_names.extend(ctrl.tasks)
         for t in ctrl.tasks.values():
+            frame, root = getattr(t, "frame", ""), getattr(t, "root", "")
             out.tasks.add(
                 name=t.name,
                 kind=t.kind,
@@ -180,6 +181,8 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
                 axes=list(t.axes),
                 target_kind=t.target_wire,
                 target_keys=list(t.target_keys),
+                frame=frame if isinstance(frame, str) else "",
+                root=root if isinstance(root, str) else "",
             )
         lim = out.limits
         lim.q_min.extend(robot.q_min.tolist())

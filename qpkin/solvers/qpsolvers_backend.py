@@ -26,6 +26,7 @@ is a programming error and propagates.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 from qpkin.qp import QP, Solution, SolveStatus
@@ -55,10 +56,13 @@ def solver_names() -> list[str]:
 
 #: Accuracy settings applied unless the caller overrides them: the controller checks feasibility
 #: of every answer, but only the backend can make it optimal. ProxQP in particular stops on
-#: primal/dual residuals alone unless asked to close the duality gap too.
+#: primal/dual residuals alone unless asked to close the duality gap too. OSQP 1.x's
+#: ``solve(raise_error=...)`` has a default that is announced to change (a
+#: PendingDeprecationWarning on every call that leaves it out): qpsolvers forwards it, and the
+#: adapter says ``False`` (a failed solve is a status here, never an exception).
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "check_duality_gap": True},
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000, "raise_error": False},
 }
 
 
@@ -117,7 +121,12 @@ class QpsolversSolver:
         A, b = (qp.C, qp.d) if qp.n_eq else (None, None)
         problem = self._problem(qp.H, qp.g, G, h, A, b, qp.lb, qp.ub)
         try:
-            sol = self._solve_problem(problem, solver=self._solver, **options)
+            # qpsolvers reports an unsolved problem twice: ``sol.found`` and a UserWarning
+            # ("<solver> exited with status ..."). The adapter turns ``found`` into the
+            # Solution's status, so the warning is consumed here rather than shown per tick.
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=r".* exited with status", category=UserWarning)
+                sol = self._solve_problem(problem, solver=self._solver, **options)
         except self._solver_error:
             return False, None, None
         except self._problem_error as err:

@@ -176,20 +176,24 @@ class JointLimits(_message.Message):
     def __init__(self, q_min: _Optional[_Iterable[float]] = ..., q_max: _Optional[_Iterable[float]] = ..., v_max: _Optional[_Iterable[float]] = ..., a_max: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class TaskInfo(_message.Message):
-    __slots__ = ("name", "kind", "priority", "axes", "target_kind", "target_keys")
+    __slots__ = ("name", "kind", "priority", "axes", "target_kind", "target_keys", "frame", "root")
     NAME_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     PRIORITY_FIELD_NUMBER: _ClassVar[int]
     AXES_FIELD_NUMBER: _ClassVar[int]
     TARGET_KIND_FIELD_NUMBER: _ClassVar[int]
     TARGET_KEYS_FIELD_NUMBER: _ClassVar[int]
+    FRAME_FIELD_NUMBER: _ClassVar[int]
+    ROOT_FIELD_NUMBER: _ClassVar[int]
     name: str
     kind: str
     priority: int
     axes: _containers.RepeatedScalarFieldContainer[str]
     target_kind: str
     target_keys: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ..., target_kind: _Optional[str] = ..., target_keys: _Optional[_Iterable[str]] = ...) -> None: ...
+    frame: str
+    root: str
+    def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ..., target_kind: _Optional[str] = ..., target_keys: _Optional[_Iterable[str]] = ..., frame: _Optional[str] = ..., root: _Optional[str] = ...) -> None: ...
 
 class OpenSessionResponse(_message.Message):
     __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation", "session_token", "udp_port", "uds_path")
@@ -380,7 +384,7 @@ class WatchTelemetryRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., decimation: _Optional[int] = ...) -> None: ...
 
 class Telemetry(_message.Message):
-    __slots__ = ("tick", "seq", "server_time_s", "q", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "target_age_s", "writer")
+    __slots__ = ("tick", "seq", "server_time_s", "q", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "target_age_s", "writer", "targets", "active_limits")
     TICK_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     SERVER_TIME_S_FIELD_NUMBER: _ClassVar[int]
@@ -393,6 +397,8 @@ class Telemetry(_message.Message):
     SOLVE_TIME_US_FIELD_NUMBER: _ClassVar[int]
     TARGET_AGE_S_FIELD_NUMBER: _ClassVar[int]
     WRITER_FIELD_NUMBER: _ClassVar[int]
+    TARGETS_FIELD_NUMBER: _ClassVar[int]
+    ACTIVE_LIMITS_FIELD_NUMBER: _ClassVar[int]
     tick: int
     seq: int
     server_time_s: float
@@ -405,4 +411,6 @@ class Telemetry(_message.Message):
     solve_time_us: float
     target_age_s: float
     writer: str
-    def __init__(self, tick: _Optional[int] = ..., seq: _Optional[int] = ..., server_time_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., target_age_s: _Optional[float] = ..., writer: _Optional[str] = ...) -> None: ...
+    targets: _containers.RepeatedCompositeFieldContainer[TaskTarget]
+    active_limits: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, tick: _Optional[int] = ..., seq: _Optional[int] = ..., server_time_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., target_age_s: _Optional[float] = ..., writer: _Optional[str] = ..., targets: _Optional[_Iterable[_Union[TaskTarget, _Mapping]]] = ..., active_limits: _Optional[_Iterable[str]] = ...) -> None: ...

@@ -13,6 +13,7 @@ Layout, top to bottom:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -216,6 +217,14 @@ def write_outputs(result: RunResult, out: Path, report: BackgroundReport | None 
     return paths
 
 
+@dataclasses.dataclass(frozen=True)
+class ConfigLabel:
+    """What the report shows of a configuration: its name and source."""
+
+    name: str | None
+    source: str | None
+
+
 class BackgroundReport:
     """Draws report.png in a forked process that loads matplotlib while the run goes.
 
@@ -245,12 +254,17 @@ class BackgroundReport:
         return self
 
     def submit(self, result: RunResult, path: Path) -> None:
-        """Start drawing ``result`` into ``path``."""
+        """Start drawing ``result`` into ``path``.
+
+        The configuration travels as its name and source only (all the report shows of it): the
+        config model is rebuilt whenever a kind registers, so it does not pickle by class.
+        """
         self.submitted = True
         if self._conn is None:
             self._inline = (result, path)
             return
-        self._conn.send((result, Path(path)))
+        label = ConfigLabel(result.config.name, result.config.source)
+        self._conn.send((dataclasses.replace(result, config=label), Path(path)))  # type: ignore[arg-type]
 
     def wait(self, timeout: float = 300.0) -> None:
         """Block until the submitted report is written; re-raises a drawing error."""

@@ -105,13 +105,7 @@ def _vector_check(n: int, what: str) -> Callable[[Any], list[float]]:
     def check(v: Any) -> list[float]:
         if not isinstance(v, list) or len(v) != n:
             raise ValueError(f"must be a list of {n} numbers ({what}), got {v!r}")
-        out = []
-        for i, item in enumerate(v):
-            y = _number(item)
-            if y is None:
-                raise ValueError(f"entry {i} must be a finite number, got {item!r}")
-            out.append(y)
-        return out
+        return _finite_list(v)
 
     return check
 

@@ -146,6 +146,9 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
     s.add_row("whole tick p50 / p99 [µs]", f"{_fmt(tk['p50'])} / {_fmt(tk['p99'])}")
     for k, v in metrics["status"].items():
         s.add_row(f"status {k} [ticks]", str(v))
+    for name, reasons in metrics.get("stalled", {}).items():
+        for why, v in reasons.items():
+            s.add_row(f"no progress: {name} {why} [ticks]", str(v))
     s.add_row(
         "ticks / simulated / wall",
         f"{run['ticks']} / {run['simulated_s']:.2f} s / {run['wall_time_s']:.2f} s",

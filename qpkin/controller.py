@@ -32,7 +32,7 @@ import numpy as np
 
 from . import linalg
 from .errors import InvalidInput, UnknownTask
-from .hierarchy import HierarchyResult, Level, TickProblem
+from .hierarchy import NULL_SPACE_GAP, HierarchyResult, Level, TickProblem
 from .limits import Bounds, Limit, LimitSet
 from .limits import kernels as limit_kernels
 from .qp import ACTIVE_TOL, Array, Solution
@@ -41,6 +41,7 @@ from .solvers import DEFAULT as DEFAULT_SOLVER
 from .solvers import Solver, make
 from .status import Status
 from .tasks import PoseReferenced, Task
+from .tasks import kernels as task_kernels
 from .validation import positive
 
 IntegrateFrom = Literal["measured", "reference"]
@@ -48,6 +49,11 @@ IntegrateFrom = Literal["measured", "reference"]
 FALLBACK_DAMPING = 1e-3
 #: Largest constraint violation of a backend's answer that still counts as solved (as solve_levels).
 RESIDUAL_TOL = 1e-6
+#: A Cartesian task (curved map) is *stalled* when its weighted residual ‖w ⊙ (A θ̇ − b)‖ exceeds
+#: this fraction of ‖w ⊙ b‖ (it achieves less than half of the velocity it asks for) ...
+STALL_RATIO = 0.5
+#: ... and ‖w ⊙ b‖ is above this floor (task units/s), so that a met target is never stalled.
+STALL_FLOOR = 1e-6
 _new_command = object.__new__
 
 
@@ -58,6 +64,9 @@ class Command:
     ``qdot`` (rad/s) and ``q_next`` (rad) are always finite and within the limits. ``errors``
     maps each task to its full error vector at the measured state (m, rad). ``active_limits``
     names each bound that holds with equality (e.g. ``"joint_velocity:joint3:upper"``).
+    ``stalled`` maps each Cartesian task that cannot make progress this tick to why: ``"unreachable"``
+    (its rows are not met and no limit is active: the target is out of reach or at a
+    singularity) or ``"held by <active limits>"`` (:data:`STALL_RATIO`).
     """
 
     qdot: Array
@@ -68,6 +77,7 @@ class Command:
     solve_time_s: float = 0.0
     message: str = ""
     relaxed_limits: tuple[str, ...] = field(default=())
+    stalled: dict[str, str] = field(default_factory=dict)
 
 
 class Controller:
@@ -87,6 +97,11 @@ class Controller:
         shortcut: take a level's unconstrained minimiser when it is feasible (exact: it is then
             the QP optimum) and call the backend only otherwise. ``False`` calls the backend on
             every level of every tick.
+        null_space_fade: lower levels never gain the directions a singularity of the levels
+            above them frees (the largest rank seen is a floor), and fade out as the levels
+            above approach a singularity (ρ = |R_rr|/|R_00| of their pivoted QR below
+            ``NULL_SPACE_GAP``; :func:`qpkin.linalg.lower_level`, docs/derivations.md §9).
+            ``False``: the plain numerical null space.
     """
 
     def __init__(
@@ -100,6 +115,7 @@ class Controller:
         integrate_from: IntegrateFrom = "measured",
         singular_threshold: float = 1e-3,
         shortcut: bool = True,
+        null_space_fade: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = positive(dt, "dt")
@@ -122,6 +138,9 @@ class Controller:
             lim.bind(robot, self.limits)
         self.solver_name = solver
         self.shortcut = bool(shortcut)
+        if not isinstance(null_space_fade, (bool, np.bool_)):
+            raise InvalidInput("null_space_fade", f"must be true or false, got {null_space_fade!r}")
+        self.null_space_fade = bool(null_space_fade)
         n_levels = len({t.priority for t in tasks})
         self._solvers: list[Solver] = [make(solver) for _ in range(n_levels)]
         top = min(t.priority for t in tasks)
@@ -154,14 +173,22 @@ class Controller:
         order = sorted(by_level)
         self._limit_set = LimitSet(self.limits, n)
         self._problem = prob = TickProblem(
-            n, [sum(t.n_rows for t in by_level[p]) for p in order], order, self.damping
+            n, [sum(t.n_rows for t in by_level[p]) for p in order], order, self.damping,
+            NULL_SPACE_GAP if self.null_space_fade else 0.0,
         )
         self._task_slots: list[tuple[Task, Array, Array, Array, Array]] = []
         self._top_cartesian: list[Array] = []
+        #: residual damping (qpkin.tasks.base): (level, task, Aw, bw) of each task with a curved
+        #: map (damped, or damped by default: watched for stalls), and the norms of their
+        #: weighted residuals at the previous tick
+        self._damped: list[tuple[int, Task, Array, Array]] = []
+        self._residual = [0.0] * len(self.tasks)
         for k, p in enumerate(order):
             r = prob.spans[k][0]
             for t in by_level[p]:
                 e = r + t.n_rows
+                if t.residual_damping > 0.0 or type(t).RESIDUAL_DAMPING > 0.0:
+                    self._damped.append((k, t, prob.Aw[r:e], prob.bw[r:e]))
                 self._task_slots.append((t, prob.A[r:e], prob.b[r:e], prob.Aw[r:e], prob.bw[r:e]))
                 if t.name in self._top_cartesian_names:
                     self._top_cartesian.append(prob.A[r:e])
@@ -213,6 +240,10 @@ class Controller:
         """Forget the previous command and the integration reference (re-sync θ_ref to q)."""
         self.qdot_prev = np.zeros(self.robot.n)
         self.q_ref = None if q is None else self.robot.check_q(q, "q")
+        self._residual = [0.0] * len(self._residual)
+        floor = self._problem.min_rank_above
+        for lv in range(len(floor)):
+            floor[lv] = 0
         for s in self._solvers:
             s.reset()
 
@@ -241,15 +272,25 @@ class Controller:
         clock = time.perf_counter
         t0 = clock()
         errors = {t.name: t.write_rows(robot, q, A, b, Aw, bw) for t, A, b, Aw, bw in self._task_slots}
+        prob = self._problem
+        extra = prob.extra_damping  # residual damping of each level (qpkin.tasks.base)
+        for lv in range(len(extra)):
+            extra[lv] = 0.0
+        for i, (lv, t, _, _) in enumerate(self._damped):
+            extra[lv] += t.damping_from_residual(self._residual[i], dt)
         t1 = clock()
         limits = self._limit_set
         limits.write(robot, q, q_base, self.qdot_prev, dt)
         lb, ub = limits.lb, limits.ub
         G, h = limits.G_tick, limits.h_tick
         t2 = clock()
-        prob = self._problem
         failed = prob.solve(lb, ub, G, h, self._solvers, self.shortcut, RESIDUAL_TOL)
         x = prob.x
+        if self.null_space_fade:  # the largest rank of the levels above each level, so far
+            floor, seen = prob.min_rank_above, prob.ranks_above
+            for lv in range(1, len(floor)):
+                if seen[lv] > floor[lv]:
+                    floor[lv] = seen[lv]
         t3 = clock()
         status, message = Status.OK, ""
         if failed == 0:
@@ -279,6 +320,9 @@ class Controller:
                 status = Status.CONSTRAINED
             elif self._near_singular():
                 status = Status.NEAR_SINGULAR
+        stalled = self._stalled(qdot, active)
+        if stalled and not message:
+            message = "no progress: " + "; ".join(f"{k} ({v})" for k, v in stalled.items())
         self.qdot_prev = qdot
         self.q_ref = q_next
         self.ticks += 1
@@ -294,6 +338,7 @@ class Controller:
         fields["solve_time_s"] = t3 - t2
         fields["message"] = message
         fields["relaxed_limits"] = relaxed
+        fields["stalled"] = stalled
         self.last_command = cmd
         return cmd
 
@@ -314,6 +359,18 @@ class Controller:
         if h.shape[0] and np.any(G @ x > h + 1e-9):
             x = np.clip(np.zeros(self.robot.n), lb, ub)
         return np.asarray(x)
+
+    def _stalled(self, qdot: Array, active: tuple[str, ...]) -> dict[str, str]:
+        """Store each curved task's weighted residual ‖w ⊙ (A θ̇ − b)‖ at this tick's command (for
+        the next tick's residual damping) and name the stalled ones (:data:`STALL_RATIO`)."""
+        out: dict[str, str] = {}
+        residual = self._residual
+        for i, (_, t, Aw, bw) in enumerate(self._damped):
+            r, demand = task_kernels.residual_norm(Aw, bw, qdot)
+            residual[i] = r
+            if demand > STALL_FLOOR and r > STALL_RATIO * demand:
+                out[t.name] = "held by " + ", ".join(active) if active else "unreachable"
+        return out
 
     def _near_singular(self) -> bool:
         """σ_min(A) < s for a top-level Cartesian task's rows A (s = ``singular_threshold``):

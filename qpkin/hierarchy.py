@@ -35,6 +35,9 @@ from .tasks import TaskRows
 
 #: Relative rank tolerance of the null-space basis: σ ≤ tol · σ_max counts as zero.
 NULL_SPACE_RTOL = 1e-9
+#: Conditioning ratio ρ = |R_{r−1,r−1}|/|R_00| of the levels above (pivoted QR) below which a
+#: lower level's use of their null space fades out (:func:`qpkin.linalg.lower_level`).
+NULL_SPACE_GAP = 1e-2
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,10 @@ class Level:
     Aw: Array
     bw: Array
     A: Array
+    #: Damping added to this level's λ (rad/s regulariser weight), e.g. from its tasks' residual.
+    extra_damping: float = 0.0
+    #: The levels above count as having at least this rank (a rank floor, TickProblem).
+    min_rank_above: int = 0
 
 
 def stack_levels(rows: Sequence[TaskRows]) -> list[Level]:
@@ -110,9 +117,14 @@ class TickProblem:
     the value types (copies) from the buffers.
     """
 
-    def __init__(self, n: int, sizes: Sequence[int], priorities: Sequence[int], damping: float) -> None:
+    def __init__(
+        self, n: int, sizes: Sequence[int], priorities: Sequence[int], damping: float,
+        null_space_gap: float = NULL_SPACE_GAP,
+    ) -> None:  # fmt: skip
         self.n = n
         self.damping = float(damping)
+        #: The fade of a lower level near a singularity of the levels above (0: none).
+        self.null_space_gap = float(null_space_gap)
         self.priorities = tuple(int(p) for p in priorities)
         m = int(sum(sizes))
         self.A, self.b = np.zeros((m, n)), np.zeros(m)
@@ -122,6 +134,14 @@ class TickProblem:
         for size in sizes:
             self.spans.append((r, r + int(size)))
             r += int(size)
+        #: Damping added to each level's λ for the next :meth:`solve` (residual damping,
+        #: qpkin.tasks.base); the caller writes it in place, 0 leaves the level's λ = ``damping``.
+        self.extra_damping: list[float] = [0.0] * len(self.spans)
+        #: Per level, the rank floor of the levels above it for the next :meth:`solve` (the
+        #: null space never gains the direction a singularity frees), and the rank of the levels
+        #: above it found by the last solve (0 for level 0 and the levels not reached).
+        self.min_rank_above: list[int] = [0] * len(self.spans)
+        self.ranks_above: list[int] = [0] * len(self.spans)
         self.x = np.zeros(n)
         self._x_top = np.zeros(n)  # level 0's answer (x moves on in the lower levels)
         self.H, self.g, self.L = np.zeros((n, n)), np.zeros(n), np.zeros((n, n))
@@ -157,7 +177,8 @@ class TickProblem:
     def level(self, k: int) -> Level:
         """Level k's stacked rows (views of the buffers)."""
         r0, r1 = self.spans[k]
-        return Level(self.priorities[k], self.Aw[r0:r1], self.bw[r0:r1], self.A[r0:r1])
+        return Level(self.priorities[k], self.Aw[r0:r1], self.bw[r0:r1], self.A[r0:r1],
+                     self.extra_damping[k], self.min_rank_above[k])
 
     # ------------------------------------------------------------------ the solve
     def solve(
@@ -178,8 +199,13 @@ class TickProblem:
         self.failed_level = None
         self._bounds = (lb, ub, G, h)
         x, n = self.x, self.n
+        ranks = self.ranks_above
+        for lv in range(len(ranks)):
+            ranks[lv] = 0
         Aw0, bw0 = self._top_rows
-        it = linalg.solve_top(Aw0, bw0, self.damping, lb, ub, G, h, shortcut, ACTIVE_SET_MAX_ITER,
+        extra = self.extra_damping
+        lam0 = self.damping + extra[0] if self._levels else self.damping
+        it = linalg.solve_top(Aw0, bw0, lam0, lb, ub, G, h, shortcut, ACTIVE_SET_MAX_ITER,
                               self.H, self.g, self.L, x, self._x_top)
         if it >= 0:
             solutions.append(_UNCONSTRAINED_0 if it == 0 else _marker(it))
@@ -198,11 +224,13 @@ class TickProblem:
         for lv in range(1, self._levels):
             buf = self._lower[lv - 1]
             s0, s1 = self.spans[lv]
-            k, rows, it = linalg.lower_level(
-                self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1], self.damping, x, lb, ub, G, h,
-                NULL_SPACE_RTOL, shortcut, ACTIVE_SET_MAX_ITER, buf["Z"], buf["H"], buf["g"],
-                buf["G"], buf["h"], buf["L"], buf["z"],
+            k, rows, it, rank = linalg.lower_level(
+                self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1], self.damping + extra[lv], x, lb, ub,
+                G, h, NULL_SPACE_RTOL, self.min_rank_above[lv], self.null_space_gap, shortcut,
+                ACTIVE_SET_MAX_ITER, buf["Z"], buf["H"], buf["g"], buf["G"], buf["h"], buf["L"],
+                buf["z"],
             )  # fmt: skip
+            self.ranks_above[lv] = rank
             if k == 0:
                 break  # no freedom left: the levels below have nothing to act on
             self.shapes.append((k, rows))
@@ -266,6 +294,7 @@ def solve_levels(
     solvers: Sequence[Solver],
     residual_tol: float = 1e-6,
     shortcut: bool = True,
+    null_space_gap: float = NULL_SPACE_GAP,
 ) -> HierarchyResult:
     """Solve the levels in order (one persistent solver per level, warm-started).
 
@@ -273,10 +302,13 @@ def solve_levels(
     (:meth:`TickProblem.solve`: the shortcut, the backend, when a level fails).
     """
     n = bounds.lb.shape[0]
-    prob = TickProblem(n, [lv.Aw.shape[0] for lv in levels], [lv.priority for lv in levels], damping)
+    prob = TickProblem(n, [lv.Aw.shape[0] for lv in levels], [lv.priority for lv in levels], damping,
+                       null_space_gap)
     for k, lv in enumerate(levels):
         r0, r1 = prob.spans[k]
         prob.A[r0:r1], prob.Aw[r0:r1], prob.bw[r0:r1] = lv.A, lv.Aw, lv.bw
+        prob.extra_damping[k] = float(lv.extra_damping)
+        prob.min_rank_above[k] = int(lv.min_rank_above)
     G = bounds.G if bounds.h.shape[0] else np.zeros((0, n))
     prob.solve(bounds.lb, bounds.ub, G, bounds.h, solvers, shortcut, residual_tol)
     return prob.result()

@@ -228,12 +228,26 @@ def all_finite(a: Any) -> bool:
 
 @kernel
 def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
-    """Z[:, :k] = an orthonormal basis of null(A) (A Z = 0, ZᵀZ = I); returns k.
+    """Z[:, :k] = an orthonormal basis of null(A) (A Z = 0, ZᵀZ = I); returns k
+    (:func:`ranked_null_space_basis` with no rank floor)."""
+    k, _ = ranked_null_space_basis(A, rtol, 0, Z)
+    return k
+
+
+@kernel
+def ranked_null_space_basis(A: Any, rtol: float, min_rank: int, Z: Any) -> tuple[int, float]:
+    """Z[:, :k] = an orthonormal basis of null(A) (A Z = 0, ZᵀZ = I); returns k and the
+    conditioning ratio ρ = |R_{r−1,r−1}| / |R_00| of the rank kept (1 when r = 0).
 
     Householder QR of Aᵀ with column pivoting, Aᵀ P = Q R (a rank-revealing factorisation:
     |R_00| ≥ |R_11| ≥ …, |R_00| the largest row norm of A): the rank r counts the pivots
     |R_jj| > rtol·|R_00|, and Z = the last n − r columns of Q. A with no rows (or zero): Z = I,
     k = n. Z is (n, ≥k), C-ordered.
+
+    ``min_rank``: the rank counts as at least min(min_rank, n) — the factorisation goes on past
+    the numerical rank (pivots ≤ rtol·|R_00|, down to an exactly zero residual) and Z leaves out
+    those columns too, so the direction a singularity frees (the pivot that fell to zero) is not
+    added to Z. Every column of Z is still in the numerical null(A); ρ is then about 0.
     """
     m, n = A.shape
     W = np.empty((n, m))  # Aᵀ, reduced in place
@@ -244,6 +258,7 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
     beta = np.zeros(n)
     r = 0
     r00 = 0.0
+    r_last = 0.0
     for j in range(min(m, n)):
         best, best_c = -1.0, j
         for c in range(j, m):
@@ -255,7 +270,7 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
         norm = math.sqrt(best)
         if j == 0:
             r00 = norm
-        if not norm > rtol * r00 or norm == 0.0:
+        if norm == 0.0 or (not norm > rtol * r00 and j >= min_rank):
             break
         if best_c != j:
             for i in range(n):
@@ -271,15 +286,18 @@ def null_space_basis(A: Any, rtol: float, Z: Any) -> int:
             beta[j] = 2.0 / vv
             reflect(V, j, beta[j], W, j + 1, m)
         W[j, j] = alpha
+        r_last = norm
         r += 1
-    k = n - r
-    for i in range(n):  # Z = H_0 ⋯ H_{r−1} [0; I]
+    kept = min(max(r, min_rank), n)  # columns r..kept−1 of Q: left out (a rank floor)
+    rho = 1.0 if kept == 0 else (r_last / r00 if kept == r and r00 > 0.0 else 0.0)
+    k = n - kept
+    for i in range(n):  # Z = H_0 ⋯ H_{r−1} [0; I], its last k columns
         for c in range(k):
-            Z[i, c] = 1.0 if i == r + c else 0.0
+            Z[i, c] = 1.0 if i == kept + c else 0.0
     for j in range(r - 1, -1, -1):
         if beta[j] != 0.0:
             reflect(V, j, beta[j], Z, 0, k)
-    return int(k)
+    return int(k), rho
 
 
 @kernel
@@ -347,26 +365,34 @@ ACTIVE_SET_TOL = 1e-12
 @kernel
 def lower_level(
     above: Any, Aw: Any, bw: Any, damping: float, x: Any, lb: Any, ub: Any, G: Any, h: Any,
-    rtol: float, shortcut: bool, max_iter: int,
+    rtol: float, min_rank: int, gap: float, shortcut: bool, max_iter: int,
     Zf: Any, Hf: Any, g: Any, Gzf: Any, hz: Any, Lf: Any, z: Any,
-) -> tuple[int, int, int]:  # fmt: skip
+) -> tuple[int, int, int, int]:  # fmt: skip
     """A lower level in place (qpkin.hierarchy): basis, projected QP, and its compiled solve.
 
-    Z = :func:`null_space_basis` of the rows ``above`` (the weighted rows of every higher
-    level), k its width; then :func:`null_space_terms` writes the QP in z (H, g, Gz z ≤ hz,
+    Z = φ · :func:`ranked_null_space_basis` of the rows ``above`` (the weighted rows of every
+    higher level; rank at least ``min_rank``), k its width, with the fade
+    φ = clip(2ρ/gap − 1, 0, 1) (φ = 1 when gap = 0; ρ = |R_{r−1,r−1}|/|R_00|): near a
+    singularity of the levels above the split into rank and null space is ill-conditioned, so
+    the lower level loses its freedom continuously (A Z = 0 still holds exactly); φ = 0 counts
+    as k = 0. Then :func:`null_space_terms` writes the QP in z (H, g, Gz z ≤ hz,
     ``rows`` rows) into the flat buffers Zf, Hf, Gzf (read as (n, k), (k, k), (rows, k)).
     With ``shortcut``, :func:`solve_qp` solves it and θ̇ ← clip(θ̇ + Z z, lb, ub). Returns
-    (k, rows, iterations): iterations as :func:`solve_qp` (−1: not solved here).
+    (k, rows, iterations, rank): iterations as :func:`solve_qp` (−1: not solved here), rank
+    n − k of the basis before the fade.
     """
     n = x.shape[0]
     Zn = Zf[: n * n].reshape((n, n))
-    k = null_space_basis(above, rtol, Zn)
-    if k == 0:
-        return 0, 0, -1
+    k, rho = ranked_null_space_basis(above, rtol, min_rank, Zn)
+    phi = 1.0
+    if gap > 0.0 and k < n:
+        phi = min(max(2.0 * rho / gap - 1.0, 0.0), 1.0)
+    if k == 0 or phi == 0.0:
+        return 0, 0, -1, n - k
     Z = np.empty((n, k))
     for i in range(n):
         for j in range(k):
-            Z[i, j] = Zn[i, j]
+            Z[i, j] = phi * Zn[i, j]
     Zk = Zf[: n * k].reshape((n, k))
     for i in range(n):
         for j in range(k):
@@ -377,12 +403,12 @@ def lower_level(
     gk, zk = g[:k], z[:k]
     rows = null_space_terms(Aw, bw, Zk, x, lb, ub, G, h, damping, H, gk, Gz, hz)
     if not shortcut:
-        return k, rows, -1
+        return k, rows, -1, n - k
     free = np.full(k, np.inf)
     it = solve_qp(H, gk, -free, free, Gz[:rows], hz[:rows], Lf[: k * k].reshape((k, k)), zk, max_iter)
     if it >= 0:
         add_null_space_step(Zk, zk, lb, ub, x)
-    return k, rows, it
+    return k, rows, it, n - k
 
 
 @kernel

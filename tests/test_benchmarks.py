@@ -236,3 +236,16 @@ def test_tick_paths_writes_json_and_renders(tmp_path: Path) -> None:
     text = doc.read_text()
     assert "old" not in text and text.startswith("intro") and text.rstrip().endswith("tail")
     assert "| served/one_level |" in text and "`panda_circle` as served" in text
+
+
+def test_unreachable_benchmark_runs_qpkin_and_mink(tmp_path: Path) -> None:
+    from benchmarks import unreachable
+
+    out = tmp_path / "unreachable.json"
+    assert unreachable.main(["--robots", "planar3r", "--seconds", "3", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    runs = {(r["target"], r["stack"]): r for r in data["runs"]}
+    assert {s for _, s in runs} == set(unreachable.STACKS)
+    assert runs[("out", "qpkin")]["residual_speed_rad_s"] < 1e-2
+    assert runs[("out", "qpkin")]["sign_changes"] == 0
+    assert runs[("out", "mink-lm0")]["residual_speed_rad_s"] > 1.0  # swings at v_max (2 rad/s)

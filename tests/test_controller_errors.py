@@ -362,6 +362,7 @@ def test_controller_recovers_after_a_fallback() -> None:
     bad = ctrl.step(q)
     assert bad.status is qpkin.Status.FALLBACK
     ctrl._solvers = [qpkin.solvers.make("daqp") for _ in ctrl._solvers]
-    twin.qdot_prev = bad.qdot.copy()  # same history as the controller that fell back
+    twin.qdot_prev = bad.qdot.copy()  # same history as the controller that fell back: its
+    twin._residual = list(ctrl._residual)  # command, and its tasks' residuals (residual damping)
     q = bad.q_next
     _assert_same(ctrl.step(q), twin.step(q))

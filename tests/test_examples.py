@@ -6,6 +6,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -20,15 +21,18 @@ KEY_LINES = {
     "rrmc_drift.py": r"^open-loop drift after 5 revolutions: [0-9.]+ mm; closed loop: [0-9.]+ mm$",
     "position_only_robot.py": r"^integrate_from=reference: tcp RMS +[0-9.]+ mm",
     "strict_vs_weighted.py": r"^strict \(tcp level 0, posture level 1\): tcp +[0-9.]+ mm",
+    "unreachable_target.py": r"^after \(defaults\): max \|qdot\| over the last 2 s [0-9.e+-]+ rad/s",
 }
 
 
-def _run(name: str) -> str:
+def _run(name: str, *args: str) -> str:
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
     env.pop("DISPLAY", None)
-    proc = subprocess.run(
-        [sys.executable, str(EXAMPLES / name)], capture_output=True, text=True, env=env, timeout=120
-    )
+    with tempfile.TemporaryDirectory() as cwd:  # examples that write files write them there
+        proc = subprocess.run(
+            [sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True, env=env,
+            timeout=120, cwd=cwd,
+        )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
 
@@ -70,3 +74,13 @@ def test_the_examples_show_what_they_claim() -> None:
     ref = _number(out, r"^integrate_from=reference: tcp RMS +([0-9.]+) mm")
     meas = _number(out, r"^integrate_from=measured: +tcp RMS +([0-9.]+) mm")
     assert ref < 1.0 and meas > 10 * ref
+
+
+def test_unreachable_target_example_shows_the_arm_at_rest(tmp_path: Path) -> None:
+    png = tmp_path / "plot.png"
+    out = _run("unreachable_target.py", "--out", str(png))
+    before = _number(out, r"^before \(round-1 options\): max \|qdot\| over the last 2 s ([0-9.e+-]+) rad/s")
+    after = _number(out, r"^after \(defaults\): max \|qdot\| over the last 2 s ([0-9.e+-]+) rad/s")
+    assert before > 1.0 and after < 1e-2, out
+    assert "stalled {'tcp': 'unreachable'}" in out
+    assert png.stat().st_size > 10_000

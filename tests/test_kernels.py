@@ -29,7 +29,7 @@ import os
 import subprocess
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -179,9 +179,19 @@ def test_task_law_is_the_masked_weighted_numpy_law() -> None:
         np.testing.assert_array_equal(bw, weight[idx] * b0)
 
 
+def test_residual_norm_matches_numpy() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        m, n = int(rng.integers(1, 8)), int(rng.integers(1, 9))
+        Aw, bw, x = rng.normal(size=(m, n)), rng.normal(size=m), rng.normal(size=n)
+        r, b = task_kernels.residual_norm(Aw, bw, x)
+        assert r == pytest.approx(float(np.linalg.norm(Aw @ x - bw)), rel=1e-14, abs=1e-15)
+        assert b == pytest.approx(float(np.linalg.norm(bw)), rel=1e-14, abs=1e-15)
+
+
 def _old_position_boxes(lim: limits.JointPositionLimit, q_base: Array, dt: float
                         ) -> tuple[Array, Array, Array, Array]:
-    """The pre-optimisation JointPositionLimit.constraints (numpy)."""
+    """JointPositionLimit.constraints written in numpy (the module docstring's formulas)."""
     n = q_base.shape[0]
     sign = np.concatenate((np.ones(n), -np.ones(n)))
     hi_lo = np.concatenate((lim._q_max, -lim._q_min))
@@ -191,18 +201,25 @@ def _old_position_boxes(lim: limits.JointPositionLimit, q_base: Array, dt: float
         brake = np.concatenate((lim.a_brake, lim.a_brake))
         adt = brake * dt
         hard = np.minimum(hard, -adt + np.sqrt(adt * adt + 2.0 * brake * np.maximum(d, 0.0)))
-    damp = (lim.gain / dt) * (d - lim.margin)
+    x = d - lim.margin
+    damp = (lim.gain / dt) * x
+    if lim.a_brake is not None and lim.braking_damper:  # sign(x) min(γ|x|/Δt, braking(|x|))
+        adt = brake * dt
+        cap = -adt + np.sqrt(adt * adt + 2.0 * brake * np.abs(x))
+        damp = np.sign(x) * np.minimum(np.abs(damp), cap)
     hard_ub, hard_lb = hard[:n], -hard[n:]
     damp_ub, damp_lb = damp[:n], -damp[n:]
     return hard_lb, np.maximum(hard_ub, hard_lb), damp_lb, np.maximum(damp_ub, damp_lb)
 
 
 @pytest.mark.parametrize("accel", [False, True])
+@pytest.mark.parametrize("braking_damper", [True, False])
 @pytest.mark.parametrize("margin,gain", [(0.0, 0.5), (0.1, 1.0), (0.05, 0.2)])
-def test_position_boxes_match_numpy(accel: bool, margin: float, gain: float) -> None:
+def test_position_boxes_match_numpy(accel: bool, braking_damper: bool, margin: float,
+                                    gain: float) -> None:
     robot = qpkin.Robot.builtin("panda")
     rng = np.random.default_rng(4)
-    lim = limits.JointPositionLimit(margin=margin, gain=gain)
+    lim = limits.JointPositionLimit(margin=margin, gain=gain, braking_damper=braking_damper)
     sib: tuple[limits.Limit, ...] = (lim,)
     if accel:
         sib = (lim, limits.JointAccelerationLimit(rng.uniform(5, 30, robot.n)))
@@ -369,6 +386,8 @@ class _Ref:
 
     ctrl: qpkin.Controller
     solver: Any
+    #: ‖w ⊙ (A θ̇ − b)‖ of each task at the previous tick (residual damping, qpkin.tasks.base)
+    residual: dict[str, float] = field(default_factory=dict)
 
     def rows(self, robot: qpkin.Robot, q: Array) -> list[tuple[str, int, Array, Array, Array, Array]]:
         out = []
@@ -417,7 +436,9 @@ class _Ref:
         b = np.concatenate([r[3] for r in rows])
         w = np.concatenate([r[4] for r in rows])
         Aw, bw = w[:, None] * A, w * b
-        H = Aw.T @ Aw + ctrl.damping * np.eye(robot.n)
+        lam = ctrl.damping + sum(2.0 * ctrl.dt * ctrl.tasks[r[0]].residual_damping
+                                 * self.residual.get(r[0], 0.0) for r in rows)
+        H = Aw.T @ Aw + lam * np.eye(robot.n)
         g = -(Aw.T @ bw)
         _, x, info = lapack.dposv(H, -g)
         if info != 0 or (x < lb).any() or (x > ub).any() or not math.isfinite(float(x @ x)):
@@ -426,6 +447,7 @@ class _Ref:
             x = sol.x
         qdot = np.minimum(np.maximum(x, lb), ub)
         q_next = np.minimum(np.maximum(q_base + qdot * ctrl.dt, robot.q_min), robot.q_max)
+        self.residual = {r[0]: float(np.linalg.norm(r[4] * (r[2] @ qdot - r[3]))) for r in rows}
         # active bounds, named by the box that set them (Bounds.sources)
         lo_src, hi_src = [""] * robot.n, [""] * robot.n
         cl, cu = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
@@ -552,12 +574,14 @@ def test_tick_matches_the_pre_optimisation_tick(case: _Case) -> None:
 
 
 # =============================================================================== 3. the one path
-def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float) -> tuple[Array, list[Array]]:
+def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float,
+                         extra: dict[int, float] | None = None) -> tuple[Array, list[Array]]:
     """θ̇ of the strict hierarchy, from the rows and bounds alone, by another formulation and
     another solver: level k minimises ½‖W_k(A_k θ̇ − b_k)‖² + ½λ‖θ̇‖² subject to the box, G θ̇ ≤ h
     and the equalities W_j A_j θ̇ = W_j A_j θ̇*_{k−1} of every level above (design notes §3),
     solved by quadprog through qpsolvers (where quadprog rejects a degenerate vertex: the
-    null-space form with scipy's basis and daqp). Returns θ̇ and the weighted rows of each level."""
+    null-space form with scipy's basis and daqp). ``extra`` adds to λ per priority (residual
+    damping). Returns θ̇ and the weighted rows of each level."""
     import qpsolvers
 
     levels: list[tuple[Array, Array]] = []
@@ -565,16 +589,17 @@ def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float) -> tu
         mine = [r for r in rows if r.priority == p]
         A = np.vstack([r.A for r in mine])
         w = np.concatenate([r.w for r in mine])
-        levels.append((w[:, None] * A, w * np.concatenate([r.b for r in mine])))
+        levels.append((w[:, None] * A, w * np.concatenate([r.b for r in mine]),
+                       damping + (extra or {}).get(p, 0.0)))
     n = bounds.lb.shape[0]
     x = np.zeros(n)
     above = np.zeros((0, n))
     G = bounds.G if bounds.h.shape[0] else None
     h = bounds.h if bounds.h.shape[0] else None
-    for Aw, bw in levels:
+    for Aw, bw, lam in levels:
         if above.shape[0] and np.linalg.matrix_rank(above) >= n:
             break
-        P = Aw.T @ Aw + damping * np.eye(n)
+        P = Aw.T @ Aw + lam * np.eye(n)
         qv = -(Aw.T @ bw)
         A_eq = above if above.shape[0] else None
         b_eq = above @ x if above.shape[0] else None
@@ -591,8 +616,8 @@ def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float) -> tu
                                  + ([bounds.h - bounds.G @ x] if h is not None else []))
             keep = np.isfinite(h_z)
             for solver in ("daqp", "proxqp"):
-                z = qpsolvers.solve_qp(AZ.T @ AZ + damping * np.eye(Z.shape[1]),
-                                       Z.T @ (Aw.T @ (Aw @ x - bw) + damping * x),
+                z = qpsolvers.solve_qp(AZ.T @ AZ + lam * np.eye(Z.shape[1]),
+                                       Z.T @ (Aw.T @ (Aw @ x - bw) + lam * x),
                                        G_z[keep], np.maximum(h_z[keep], 0.0), solver=solver)
                 if z is not None:
                     sol = x + Z @ z
@@ -600,7 +625,7 @@ def _reference_hierarchy(rows: Sequence[Any], bounds: Any, damping: float) -> tu
         assert sol is not None
         x = np.minimum(np.maximum(sol, bounds.lb), bounds.ub)
         above = np.vstack([above, Aw])
-    return x, [Aw for Aw, _ in levels]
+    return x, [Aw for Aw, _, _ in levels]
 
 
 _TASK_SETS: dict[str, Callable[[], list[tasks.Task]]] = {
@@ -676,6 +701,8 @@ def test_the_tick_is_the_strict_hierarchy_of_its_rows(task_set: str, limit_set: 
             targets[t.name] = lambda k, qd=qd: {"q": qd}
     n_active = n_compiled = 0
     worst = 0.0
+    #: ‖w ⊙ (A θ̇ − b)‖ of each task at the previous tick (residual damping, qpkin.tasks.base)
+    residual: dict[str, float] = {}
     for k in range(60):
         for name, f in targets.items():
             ctrl.set_target(name, **f(k))
@@ -691,7 +718,12 @@ def test_the_tick_is_the_strict_hierarchy_of_its_rows(task_set: str, limit_set: 
         for fld in ("lb", "ub", "G", "h"):
             np.testing.assert_array_equal(getattr(got_bounds, fld), getattr(bounds, fld), err_msg=fld)
         assert got_bounds.ineq_names == bounds.ineq_names
-        want, weighted = _reference_hierarchy(rows, bounds, ctrl.damping)
+        extra: dict[int, float] = {}
+        for r in rows:  # λ_task = 2 Δt κ ‖r‖ of the previous tick, per level
+            lam = 2.0 * ctrl.dt * ctrl.tasks[r.name].residual_damping * residual.get(r.name, 0.0)
+            extra[r.priority] = extra.get(r.priority, 0.0) + lam
+        want, weighted = _reference_hierarchy(rows, bounds, ctrl.damping, extra)
+        residual = {r.name: float(np.linalg.norm(r.w * (r.A @ cmd.qdot - r.b))) for r in rows}
         np.testing.assert_allclose(cmd.qdot, want, rtol=0, atol=HIERARCHY_TOL)
         worst = max(worst, float(np.abs(cmd.qdot - want).max()))
         for r in rows:
@@ -705,7 +737,8 @@ def test_the_tick_is_the_strict_hierarchy_of_its_rows(task_set: str, limit_set: 
                                    atol=STRICT_TOL)
         if len(weighted) == 1 and not cmd.active_limits:
             Aw, bw = weighted[0], np.concatenate([r.w * r.b for r in rows])
-            law = qpkin.laws.damped_least_squares(Aw, bw, ctrl.damping)
+            # the law with the level's λ: damping + its residual damping (qpkin.tasks.base)
+            law = qpkin.laws.damped_least_squares(Aw, bw, ctrl.damping + sum(extra.values()))
             np.testing.assert_allclose(cmd.qdot, law, rtol=0, atol=HIERARCHY_TOL)
         n_active += bool(cmd.active_limits)
         solvers = {s.solver for s in res.solutions}

@@ -49,6 +49,10 @@ def _reference_box(robot, q, qdot_prev, dt, v_max, a_max, margin, gamma):
     if a_max is not None:  # rank 2: acceleration
         boxes.append((qdot_prev - a_max * dt, qdot_prev + a_max * dt))
     dlb, dub = -gamma * (down - margin) / dt, gamma * (up - margin) / dt  # rank 3: damper
+    if a_max is not None:  # capped by the braking speed to the margin edge, on both sides of it
+        x_up, x_down = up - margin, down - margin
+        dub = np.sign(x_up) * np.minimum(np.abs(dub), _braking(np.abs(x_up), a_max, dt))
+        dlb = -np.sign(x_down) * np.minimum(np.abs(dlb), _braking(np.abs(x_down), a_max, dt))
     boxes.append((dlb, np.maximum(dub, dlb)))
     lb, ub = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
     for blb, bub in boxes:

@@ -175,6 +175,7 @@ def build_controller(cfg: m.ConfigBase, robot: Robot | None = None) -> Controlle
         damping=c.damping,
         integrate_from=c.integrate_from,
         singular_threshold=c.singular_threshold,
+        null_space_fade=c.null_space_fade,
     )
     q0 = initial_q(cfg, robot)
     for spec in cfg.tasks:

@@ -358,6 +358,11 @@ class ControllerSpec(_Model):
         description="Smallest singular value (≥ 0; m/rad or 1) of a top-level Cartesian "
         "Jacobian below which the status is near_singular; 0 disables the check.",
     )
+    null_space_fade: bool = Field(
+        default=_CTRL["null_space_fade"].default,
+        description="Lower levels do not gain the directions a singularity of the levels above "
+        "frees, and fade out near it (docs/derivations.md §9); false: the plain null space.",
+    )
 
     @field_validator("solver")
     @classmethod

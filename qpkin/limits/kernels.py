@@ -31,12 +31,16 @@ def braking_speed(distance: Any, a_max: Any, dt: float, out: Any) -> None:
 
 @kernel
 def position_boxes(
-    q_base: Any, hi_lo: Any, brake: Any, dt: float, gain: float, margin: float, out: Any
-) -> None:
+    q_base: Any, hi_lo: Any, brake: Any, dt: float, gain: float, margin: float,
+    damper_brakes: bool, out: Any,
+) -> None:  # fmt: skip
     """The joint position limit's two boxes on θ̇ (qpkin.limits.position).
 
     With d = (θ_max − θ, θ − θ_min) (``hi_lo`` = (θ_max, −θ_min)): hard = d/Δt, capped by the
-    braking speed when ``brake`` (= (θ̈_max, θ̈_max)) is not empty; damper = γ (d − m)/Δt.
+    braking speed when ``brake`` (= (θ̈_max, θ̈_max)) is not empty; damper = γ x/Δt with
+    x = d − m, and, when ``damper_brakes`` and ``brake`` is not empty,
+    sign(x) min(γ|x|/Δt, braking(|x|, θ̈_max, Δt)) (the margin edge is approached, and
+    returned to from inside the band, no faster than the joint can stop there).
     out[0] = (lb, ub) of the hard box, out[1] of the damper, each with ub ≥ lb.
     """
     n = q_base.shape[0]
@@ -53,9 +57,16 @@ def position_boxes(
         lb = -h_lo
         out[0, 0, i] = lb
         out[0, 1, i] = max(h_hi, lb)
-        lb = -(k * (d_lo - margin))
+        x_hi = d_hi - margin
+        x_lo = d_lo - margin
+        u_hi = k * x_hi
+        u_lo = k * x_lo
+        if brakes and damper_brakes:
+            u_hi = math.copysign(min(abs(u_hi), braking(abs(x_hi), brake[i], dt)), x_hi)
+            u_lo = math.copysign(min(abs(u_lo), braking(abs(x_lo), brake[n + i], dt)), x_lo)
+        lb = -u_lo
         out[1, 0, i] = lb
-        out[1, 1, i] = max(k * (d_hi - margin), lb)
+        out[1, 1, i] = max(u_hi, lb)
 
 
 @kernel

@@ -10,11 +10,19 @@ Two boxes, resolved at different ranks (qpkin.limits.combine):
 
    (and symmetrically at θ_min). Decelerating by θ̈_max Δt per tick keeps this true at every
    later tick, so a state that satisfies it never becomes infeasible.
-2. **damper** (soft, the margin band): the velocity damper of the design notes,
+2. **damper** (soft, the margin band): the velocity damper of the design notes. With
+   x = θ_max − m − θ_base (the distance to the margin edge, negative inside the band),
 
-       −γ (θ_base − θ_min − m) / Δt ≤ θ̇ ≤ γ (θ_max − m − θ_base) / Δt,   0 < γ ≤ 1,
+       θ̇ ≤ u(x),   u(x) = γ x / Δt                                        (no θ̈_max)
+                   u(x) = sign(x) min(γ |x| / Δt, braking(|x|))             (with θ̈_max)
 
-   so the arm slows down before it reaches θ_max − m instead of arriving at full speed.
+   and symmetrically at θ_min, 0 < γ ≤ 1, so the arm slows down before it reaches θ_max − m
+   instead of arriving at full speed. Under an acceleration bound the braking cap makes the
+   damper a curve the joint can follow: it never asks for more deceleration than θ̈_max, so
+   the acceleration bound never has to relax it, and a joint driven into the limit comes to
+   rest at θ_max − m without a limit cycle (docs/derivations.md §10). ``braking_damper=False``
+   restores the plain γ x/Δt (which, combined with the acceleration bound, can oscillate
+   between the two at ±θ̈_max Δt).
 """
 
 from __future__ import annotations
@@ -47,18 +55,25 @@ class JointPositionLimit(BoxLimit):
     Args:
         margin: Band inside each limit where the damper acts, rad (≥ 0).
         gain: Velocity-damper gain γ in (0, 1]: θ̇ ≤ γ(θ_max − m − θ)/Δt.
+        braking_damper: Under an acceleration limit, cap the damper by the braking speed to the
+            margin edge, so that a joint driven into its limit comes to rest without a limit
+            cycle (docs/derivations.md §10); false: the plain γ(θ_max − m − θ)/Δt.
     """
 
     name = "joint_position"
     kind = "joint_position"
 
-    def __init__(self, margin: float = 0.0, gain: float = 0.5) -> None:
+    def __init__(self, margin: float = 0.0, gain: float = 0.5, braking_damper: bool = True) -> None:
         if not (np.isfinite(margin) and margin >= 0.0):
             raise InvalidInput("joint_position.margin", f"must be ≥ 0 rad, got {margin!r}")
         if not (np.isfinite(gain) and 0.0 < gain <= 1.0):
             raise InvalidInput("joint_position.gain", f"must be in (0, 1], got {gain!r}")
+        if not isinstance(braking_damper, (bool, np.bool_)):
+            raise InvalidInput("joint_position.braking_damper",
+                               f"must be true or false, got {braking_damper!r}")
         self.margin = float(margin)
         self.gain = float(gain)
+        self.braking_damper = bool(braking_damper)
         self.a_brake: Array | None = None
         self._brake: Array = np.zeros(0)
         self._q_min: Array = np.zeros(0)
@@ -88,4 +103,6 @@ class JointPositionLimit(BoxLimit):
         """Hard box (range + braking) and damper box (module docstring), each with ub ≥ lb so
         that outside the range (or inside the margin band) the box still points back inside
         (:func:`qpkin.limits.kernels.position_boxes`)."""
-        kernels.position_boxes(q_base, self._hi_lo, self._brake, dt, self.gain, self.margin, out)
+        kernels.position_boxes(
+            q_base, self._hi_lo, self._brake, dt, self.gain, self.margin, self.braking_damper, out
+        )

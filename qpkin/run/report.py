@@ -92,6 +92,9 @@ def write_report(result: RunResult, path: Path) -> None:
     cfg = result.config
     t_tr = float(result.metrics.get("run", {}).get("transient_s") or 0.0)
     counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
+    stalled = result.metrics.get("stalled", {})
+    if stalled:  # per reason in metrics.json and the summary table; here the total per task
+        counts += "; no progress: " + ", ".join(f"{k} {sum(v.values())}" for k, v in stalled.items())
     state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
     fig.suptitle(
         f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"

@@ -96,6 +96,9 @@ class RunLog:
     path: dict[str, Array] = field(default_factory=dict)
     #: Per Cartesian task: the target's world position at that tick (m; NaN before a target).
     target_path: dict[str, Array] = field(default_factory=dict)
+    #: Per task, the ticks at which it made no progress (Command.stalled), by reason:
+    #: "unreachable" or "held by a limit".
+    stalled: dict[str, dict[str, int]] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, ctrl: Controller, n_ticks: int) -> RunLog:
@@ -134,6 +137,7 @@ class RunLog:
             k,
             {name: p[:k].copy() for name, p in self.path.items()},
             {name: p[:k].copy() for name, p in self.target_path.items()},
+            {name: dict(c) for name, c in self.stalled.items()},
         )
 
 
@@ -302,6 +306,10 @@ def run(
             log.tick_time_s[k] = t1 - t0
             log.status.append(cmd.status.value)
             log.active_limits[k] = len(cmd.active_limits)
+            for name, why in cmd.stalled.items():
+                reason = "unreachable" if why == "unreachable" else "held by a limit"
+                c = log.stalled.setdefault(name, {})
+                c[reason] = c.get(reason, 0) + 1
             for name, e in cmd.errors.items():
                 log.errors[name][k] = e
             for actual, desired, fid, task in paths:  # the robot holds the FK of θ from the step
@@ -494,6 +502,7 @@ def metrics(result: RunResult) -> dict[str, Any]:
             "p99": _none_if_nan(_pct(log.tick_time_s, 99) * us),
         },
         "status": {k: v for k, v in statuses.items() if v or k in ("ok", "constrained")},
+        "stalled": {name: dict(c) for name, c in log.stalled.items()},
     }
 
 

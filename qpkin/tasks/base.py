@@ -11,10 +11,23 @@ axes are controlled; the error is always reported on every axis. A subclass only
 Each concrete task class declares its kind (``kind``, ``target_keys``, ``target_wire``,
 ``error_parts``) and joins the registry :data:`KINDS` with :func:`register`; the YAML schema,
 the builder, the service and the client derive everything from that (:mod:`qpkin.kinds`).
+
+**Residual damping** (docs/derivations.md §9). A task whose map q ↦ x is curved (every
+Cartesian task) adds to its level's damping λ
+
+    λ_task = 2 Δt κ ‖r‖,     r = w ⊙ (A θ̇ − b) of the previous tick (m/s for position rows)
+
+with κ (m) a bound on the task map's curvature ‖∂²x/∂q²[v, v]‖, ‖v‖ = 1. r is zero when the
+previous command met the rows (a reachable target, no limit in the way), so then λ_task = 0 and
+the rows are solved exactly as the closed-form laws; it is the unachieved task velocity when the
+target is out of reach or a limit holds the task, and then it makes the discrete-time loop
+converge without oscillating (at rest r = −K w ⊙ e, and λ_task ≥ 2 K Δt κ‖w ⊙ e‖ bounds the
+second-order term of the tick map). ``residual_damping=0`` turns it off (the plain law).
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -70,7 +83,13 @@ class Task(ABC):
         priority: level, 0 is the highest. A lower level acts only in the null space of the
             levels above it.
         mask: which axes are controlled (default all). Masked-out axes add no rows.
+        residual_damping: κ in m (≥ 0), the curvature bound of the residual damping (module
+            docstring); ``None`` takes the kind's ``RESIDUAL_DAMPING`` (1 m for Cartesian tasks,
+            0 for joint-space tasks, whose map is linear); 0 disables it.
     """
+
+    #: Default κ (m) of the residual damping: 0 for a linear task map (joint-space tasks).
+    RESIDUAL_DAMPING: float = 0.0
 
     #: Names of the axes, e.g. ("x", "y", "z", "rx", "ry", "rz"); set by subclasses/bind.
     axes: tuple[str, ...] = ()
@@ -92,6 +111,7 @@ class Task(ABC):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
+        residual_damping: float | None = None,
     ) -> None:
         if not isinstance(name, str) or not name:
             raise InvalidInput("name", "a task needs a non-empty name")
@@ -99,6 +119,13 @@ class Task(ABC):
             raise InvalidInput(f"{name}.priority", f"must be an integer ≥ 0, got {priority!r}")
         self.name = name
         self.priority = int(priority)
+        kappa = self.RESIDUAL_DAMPING if residual_damping is None else residual_damping
+        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not (
+            math.isfinite(kappa) and kappa >= 0.0
+        ):
+            raise InvalidInput(f"{name}.residual_damping", f"must be a number ≥ 0 (m), got {kappa!r}")
+        #: κ (m) of the residual damping; 0: off.
+        self.residual_damping = float(kappa)
         self._gain_spec = gain
         self._weight_spec = weight
         self._mask_spec = mask
@@ -176,6 +203,11 @@ class Task(ABC):
         e, J, ff = self.error_jacobian_feedforward(robot, q)
         kernels.task_law(e, J, ff, self.gain, self.weight, self._rows_idx, A, b, Aw, bw)
         return e
+
+    def damping_from_residual(self, residual_norm: float, dt: float) -> float:
+        """λ_task = 2 Δt κ ‖r‖ (module docstring): the damping this task adds to its level, from
+        the norm ‖r‖ of its weighted residual w ⊙ (A θ̇ − b) at the previous tick (task units/s)."""
+        return 2.0 * dt * self.residual_damping * residual_norm
 
     # ------------------------------------------------------------------ targets
     def set_target(self, **target: Any) -> None:

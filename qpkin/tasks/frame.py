@@ -47,6 +47,8 @@ class _FrameBound(Task):
         frame: The controlled frame (site or body; `qpkin robots` lists them).
     """
 
+    RESIDUAL_DAMPING = 1.0  # m: the curvature bound of a point on an arm of reach ≲ 1 m
+
     def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
         super().__init__(name, **kw)
         if not isinstance(frame, str):
@@ -90,8 +92,10 @@ class FrameTask(_FrameBound, PoseReferenced):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
+        residual_damping: float | None = None,
     ) -> None:
-        super().__init__(name, frame=frame, gain=gain, weight=weight, priority=priority, mask=mask)
+        super().__init__(name, frame=frame, gain=gain, weight=weight, priority=priority, mask=mask,
+                         residual_damping=residual_damping)
         if error not in ("body", "space"):
             raise InvalidInput(f"{name}.error", f"must be 'body' or 'space', got {error!r}")
         self.error_frame: ErrorFrame = error
@@ -171,8 +175,10 @@ class PositionTask(_FrameBound, PoseReferenced):
     target_wire = "position"
     error_parts = (ErrorPart("position", "m"),)
 
-    def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
-        super().__init__(name, frame=frame, **kw)
+    def __init__(
+        self, name: str, *, frame: str, residual_damping: float | None = None, **kw: Any
+    ) -> None:
+        super().__init__(name, frame=frame, residual_damping=residual_damping, **kw)
         self.target_position: Array | None = None
         self.target_velocity: Array = _ZERO3.copy()
 
@@ -218,8 +224,10 @@ class OrientationTask(_FrameBound, PoseReferenced):
     target_wire = "orientation"
     error_parts = (ErrorPart("orientation", "rad"),)
 
-    def __init__(self, name: str, *, frame: str, **kw: Any) -> None:
-        super().__init__(name, frame=frame, **kw)
+    def __init__(
+        self, name: str, *, frame: str, residual_damping: float | None = None, **kw: Any
+    ) -> None:
+        super().__init__(name, frame=frame, residual_damping=residual_damping, **kw)
         self.target_rotation: Array | None = None
         self.target_angular_velocity: Array = _ZERO3.copy()
 

@@ -6,6 +6,7 @@ Conventions: twists (v, ω); Jacobians 6×n with rows (v, ω); units m, rad, s.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -159,3 +160,20 @@ def joint_task_rows(
     """:func:`joint_error` then :func:`task_law` with J = S (rows of I): a posture task's rows."""
     joint_error(target, q, joints, e)
     task_law(e, S, ff, gain, weight, idx, A, b, Aw, bw)
+
+
+@kernel
+def residual_norm(Aw: Any, bw: Any, x: Any) -> tuple[float, float]:
+    """(‖Aw x − bw‖, ‖bw‖): a task's weighted residual at the command x and what it asked for
+    (task units/s; qpkin.tasks.base, residual damping)."""
+    m, n = Aw.shape
+    rr = 0.0
+    bb = 0.0
+    for r in range(m):
+        b = bw[r]
+        s = -b
+        for j in range(n):
+            s += Aw[r, j] * x[j]
+        rr += s * s
+        bb += b * b
+    return math.sqrt(rr), math.sqrt(bb)

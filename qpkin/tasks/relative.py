@@ -41,6 +41,7 @@ class RelativeFrameTask(Task, PoseReferenced):
     target_keys = ("pose", "twist")
     target_wire = "frame"
     error_parts = _POSE_PARTS
+    RESIDUAL_DAMPING = 1.0  # m, as the frame tasks
 
     def __init__(
         self,
@@ -52,8 +53,10 @@ class RelativeFrameTask(Task, PoseReferenced):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
+        residual_damping: float | None = None,
     ) -> None:
-        super().__init__(name, gain=gain, weight=weight, priority=priority, mask=mask)
+        super().__init__(name, gain=gain, weight=weight, priority=priority, mask=mask,
+                         residual_damping=residual_damping)
         if frame == root:
             raise InvalidInput(f"{name}.root", "frame and root must differ")
         self.frame = frame

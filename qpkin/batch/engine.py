@@ -28,6 +28,7 @@ from typing import Any
 
 from .execute import JobOutcome, run_job
 from .jobs import Job, job_config_text
+from .warm import WarmParts
 
 __all__ = ["BatchWorker", "PoolStats", "RayPool"]
 
@@ -39,38 +40,57 @@ WARMUP_TICKS = 20
 
 
 class BatchWorker:
-    """The body of a worker actor: warm state once, then jobs and reachability chunks on demand."""
+    """The body of a worker actor: warm state once, then jobs and reachability chunks on demand.
+
+    ``parts`` keeps the built controller, plant and robot of every configuration (grid point)
+    this worker has run, reused for its next files (:mod:`.warm`).
+    """
 
     def __init__(self, warm_job: Job | None) -> None:
         t0 = time.perf_counter()
         self.pid = os.getpid()
+        self.parts = WarmParts()
         self.warm_error: str | None = None
         if warm_job is not None:
-            self.warm_error = _warm(warm_job)
+            self.warm_error = _warm(warm_job, self.parts)
         self.startup_s = time.perf_counter() - t0
 
     def info(self) -> dict[str, Any]:
-        """pid, the warm-up time in s (imports + a short run), and a warm-up error if any."""
-        return {"pid": self.pid, "startup_s": self.startup_s, "warm_error": self.warm_error}
+        """pid, the warm-up time in s (imports, build, a short run), a warm-up error if any, and
+        the kept parts: configurations kept, files run on kept / fresh parts, refused ones."""
+        return {
+            "pid": self.pid,
+            "startup_s": self.startup_s,
+            "warm_error": self.warm_error,
+            "configs_kept": len(self.parts),
+            "reused": self.parts.hits,
+            "built": self.parts.builds,
+            "refused": list(self.parts.refused),
+        }
 
     def run(self, job: Job) -> JobOutcome:
         """Run one job (never raises for a bad input: the outcome carries the error)."""
-        return run_job(job)
+        return run_job(job, self.parts)
+
+    def run_many(self, *jobs: Job) -> list[JobOutcome]:
+        """Run several jobs in order, in one call (one Ray task for the lot)."""
+        return [run_job(job, self.parts) for job in jobs]
 
     def call(self, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` here (the reachability map sends its chunks this way)."""
         return fn(*args)
 
 
-def _warm(job: Job) -> str | None:
-    """A few ticks of the job's configuration; the error text if that fails (the job reports it)."""
+def _warm(job: Job, parts: WarmParts) -> str | None:
+    """Build (and keep) the parts of the job's configuration and run a few ticks on them; the
+    error text if that fails (the job itself then reports it)."""
     from .. import config as cfgmod
     from ..errors import QpkinError
     from ..run.runner import run
 
     try:
         cfg = cfgmod.loads(job_config_text(job), job.input, Path(job.base_dir))
-        run(cfg, duration=WARMUP_TICKS * cfg.controller.dt)
+        run(cfg, duration=WARMUP_TICKS * cfg.controller.dt, parts=parts.get(cfg)[0])
     except (QpkinError, OSError, ValueError) as exc:
         return f"{type(exc).__name__}: {exc}"
     return None
@@ -142,11 +162,15 @@ class RayPool:
         )
         return self
 
-    def worker_pids(self) -> list[int]:
-        """The current pid of every worker actor (asks them: a restarted actor has a new pid)."""
+    def worker_infos(self) -> list[dict[str, Any]]:
+        """:meth:`BatchWorker.info` of every worker actor now (a restarted actor has a new pid)."""
         import ray
 
-        return [int(i["pid"]) for i in ray.get([a.info.remote() for a in self.actors])]
+        return [dict(i) for i in ray.get([a.info.remote() for a in self.actors])]
+
+    def worker_pids(self) -> list[int]:
+        """The current pid of every worker actor."""
+        return [int(i["pid"]) for i in self.worker_infos()]
 
     def map(
         self,

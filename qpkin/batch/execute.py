@@ -16,7 +16,7 @@ last, so its presence with the job's key means the job is complete):
 - ``config.yaml``: the configuration that ran;
 - ``metrics.json``: ``qpkin run``'s metrics plus a ``batch`` section (key, input, grid point,
   limit-active share, the job's wall and CPU time in s (load and run, before the files are
-  written), worker pid and host).
+  written), whether it ran on a worker's kept parts (``warm``), worker pid and host).
 
 A failure (a malformed, unreadable or non-finite input, a configuration the input breaks, a
 simulation that goes unstable) is returned as a :class:`JobOutcome` with ``error`` set and
@@ -38,13 +38,15 @@ from typing import Any
 import numpy as np
 
 from .jobs import Job, job_config_text
+from .warm import WarmParts
 
 __all__ = ["JobOutcome", "is_done", "run_job", "trajectory_table"]
 
 
 @dataclass(frozen=True)
 class JobOutcome:
-    """What a job produced: its metrics (None on failure), the error, the wall time (s)."""
+    """What a job produced: its metrics (None on failure), the error, the wall time (s) of its
+    load and run, and the time its files took to write."""
 
     name: str
     input: str
@@ -55,6 +57,8 @@ class JobOutcome:
     wall_time_s: float
     worker: dict[str, Any] = field(default_factory=dict)
     skipped: bool = False
+    #: s spent writing the job's files (after ``wall_time_s``)
+    write_time_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -141,8 +145,12 @@ def _fail(job: Job, out: Path, error: str, t0: float) -> JobOutcome:
     return JobOutcome(job.name, job.input, job.point.label, job.key, None, error, wall, _worker_info())
 
 
-def run_job(job: Job) -> JobOutcome:
-    """Run one job through :func:`qpkin.run.runner.run` and write its files (module docstring)."""
+def run_job(job: Job, warm: WarmParts | None = None) -> JobOutcome:
+    """Run one job through :func:`qpkin.run.runner.run` and write its files (module docstring).
+
+    ``warm``: the worker's kept parts (:mod:`.warm`); the job runs on them, restored to their
+    as-built state, instead of on a fresh build (the trajectory is the same, bit for bit).
+    """
     from .. import config as cfgmod
     from ..errors import ConfigError, QpkinError
     from ..run.runner import run
@@ -153,7 +161,8 @@ def run_job(job: Job) -> JobOutcome:
     try:
         text = job_config_text(job)
         cfg = cfgmod.loads(text, f"{job.input} ({job.point.label})", Path(job.base_dir))
-        result = run(cfg)
+        parts, reused = warm.get(cfg) if warm is not None else (None, False)
+        result = run(cfg, parts=parts)
     except ConfigError as exc:
         return _fail(job, out, "input rejected: " + "; ".join(exc.problems), t0)
     except QpkinError as exc:
@@ -178,8 +187,10 @@ def run_job(job: Job) -> JobOutcome:
         "limit_active_share": share if math.isfinite(share) else None,
         "wall_time_s": wall,
         "cpu_time_s": cpu,
+        "warm": reused,
         "worker": _worker_info(),
     }
+    t_write = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     (out / "error.json").unlink(missing_ok=True)
     _atomic_write(out / "config.yaml", text.encode("utf-8"))
@@ -187,4 +198,8 @@ def run_job(job: Job) -> JobOutcome:
     pq.write_table(trajectory_table(result, job.key), tmp)
     os.replace(tmp, out / "trajectory.parquet")
     _atomic_write(out / "metrics.json", (json.dumps(metrics, indent=2, allow_nan=False) + "\n").encode())
-    return JobOutcome(job.name, job.input, job.point.label, job.key, metrics, None, wall, _worker_info())
+    written = time.perf_counter() - t_write
+    return JobOutcome(
+        job.name, job.input, job.point.label, job.key, metrics, None, wall, _worker_info(),
+        write_time_s=written,
+    )

@@ -35,7 +35,17 @@ from .execute import JobOutcome, is_done, read_outcome
 from .jobs import Job, expand_inputs, grid, load_document, make_jobs, parse_override
 from .summary import rows, write_figure, write_tables
 
-__all__ = ["BatchResult", "run"]
+__all__ = ["BatchResult", "auto_chunk", "run"]
+
+#: Most files per Ray call chosen by :func:`auto_chunk`.
+MAX_CHUNK = 8
+
+
+def auto_chunk(jobs: int, workers: int) -> int:
+    """Files per Ray call: 1 up to 8 calls per worker, then more files per call (at most
+    :data:`MAX_CHUNK`), so a large batch pays Ray's per-call cost on a few files at a time
+    while the work still spreads over ≥ 8 calls per worker."""
+    return max(1, min(MAX_CHUNK, jobs // (8 * max(1, workers))))
 
 
 @dataclass
@@ -98,6 +108,7 @@ def run(
     on_start: Callable[[int, int], None] | None = None,
     ray_init: dict[str, Any] | None = None,
     figure: bool = True,
+    chunk: int | None = None,
 ) -> BatchResult:
     """Run ``config`` over every input (files or globs) and every grid point of ``sets``.
 
@@ -108,6 +119,8 @@ def run(
     ``force``: redo inputs whose outputs exist for the same key. ``on_start(total, todo)`` is
     called before the first job, ``on_progress(outcome)`` after each one (skipped ones too).
     ``ray_init``: extra keyword arguments for ``ray.init`` (e.g. ``runtime_env``).
+    ``chunk``: files per Ray call (default :func:`auto_chunk`); a call's outcomes arrive
+    together, and a call lost with its worker is retried whole.
 
     Raises :class:`~qpkin.ConfigError` for an invalid configuration or sweep (before Ray
     starts) and :class:`~qpkin.errors.InvalidInput` for an input pattern that matches no file;
@@ -115,6 +128,8 @@ def run(
     """
     if workers is not None and workers < 1:
         raise InvalidInput("workers", f"must be ≥ 1, got {workers}")
+    if chunk is not None and chunk < 1:
+        raise InvalidInput("chunk", f"must be ≥ 1 file per call, got {chunk}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise InvalidInput("duration", f"must be a finite number of seconds > 0, got {duration!r}")
     t_start = time.perf_counter()
@@ -156,20 +171,29 @@ def run(
                 "pids": pool.stats.pids,
             }
 
-            def done(k: int, value: Any) -> None:
-                outcomes[todo[k]] = value
+            size = chunk or auto_chunk(len(todo), pool.stats.workers)
+            calls = [todo[i : i + size] for i in range(0, len(todo), size)]
+            info["files_per_call"] = size
+
+            def done_one(i: int, value: JobOutcome) -> None:
+                outcomes[i] = value
                 if on_progress is not None:
                     on_progress(value)
 
+            def done(k: int, values: Any) -> None:
+                for i, value in zip(calls[k], values, strict=True):
+                    done_one(i, value)
+
             def error(k: int, exc: BaseException) -> None:
-                job = jobs[todo[k]]
                 msg = f"worker lost: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-                o = JobOutcome(job.name, job.input, job.point.label, job.key, None, msg, math.nan)
-                done(k, o)
+                for i in calls[k]:
+                    j = jobs[i]
+                    done_one(i, JobOutcome(j.name, j.input, j.point.label, j.key, None, msg, math.nan))
 
             t_run = time.perf_counter()
-            pool.map("run", [(jobs[i],) for i in todo], done, error)
+            pool.map("run_many", [tuple(jobs[i] for i in c) for c in calls], done, error)
             info["run_wall_s"] = time.perf_counter() - t_run
+            info["workers_after"] = pool.worker_infos()
     ordered = [outcomes[i] for i in range(len(jobs))]
     records = rows(ordered)
     labels = [p.label for p in points]

@@ -39,6 +39,7 @@ from ..config import models as m
 from ..controller import Controller
 from ..errors import QpkinError
 from ..limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from ..robot import Robot
 from ..status import Status
 from .sim import IdealPlant, MujocoPlant, make_plant
 
@@ -253,6 +254,26 @@ def build_plant(cfg: QpkinConfig, spec: Any, q0: Array) -> IdealPlant | MujocoPl
     return make_plant("mujoco", robot, q0, **params)
 
 
+@dataclass
+class RunParts:
+    """What a run is built from before its first tick: the controller, the plant (at q0) and
+    the robot instance the reference is built on. :func:`build_parts` makes fresh ones; a
+    batch worker keeps them and puts them back to this as-built state between files
+    (:mod:`qpkin.batch.warm`)."""
+
+    controller: Controller
+    plant: IdealPlant | MujocoPlant
+    reference_robot: Robot
+
+
+def build_parts(cfg: QpkinConfig, plant: str | None = None) -> RunParts:
+    """Fresh parts of a run of ``cfg`` (``plant`` overrides the configured plant kind)."""
+    ctrl = cfg.build_controller()
+    q0 = cfg.initial_q(ctrl.robot)
+    pspec = plant_spec(cfg, plant)
+    return RunParts(ctrl, build_plant(cfg, pspec, q0), cfg.build_robot())
+
+
 def run(
     cfg: QpkinConfig,
     duration: float | None = None,
@@ -261,24 +282,29 @@ def run(
     progress_every: int = 50,
     observer: TickObserver | None = None,
     pace: float = 0.0,
+    parts: RunParts | None = None,
 ) -> RunResult:
     """Run the configuration's closed loop for ``duration`` s (default: ``run.duration``).
 
     ``plant`` overrides the configured plant kind. ``progress(k, n_ticks)`` is called every
-    ``progress_every`` ticks and at the end. Never raises for a failure inside the loop: a
-    :class:`~qpkin.QpkinError` (e.g. an unstable simulation) ends the run with ``failure`` set,
-    a KeyboardInterrupt with ``interrupted`` set; the log holds every completed tick.
+    ``progress_every`` ticks and at the end. ``parts``: the controller, plant and reference
+    robot to run on, in their as-built state (default: :func:`build_parts`). Never raises for a
+    failure inside the loop: a :class:`~qpkin.QpkinError` (e.g. an unstable simulation) ends the
+    run with ``failure`` set, a KeyboardInterrupt with ``interrupted`` set; the log holds every
+    completed tick.
     """
     dur = cfg.run.duration if duration is None else float(duration)
     if not (math.isfinite(dur) and dur > 0):
         raise ValueError(f"duration must be a finite number of seconds > 0, got {duration!r}")
-    ctrl = cfg.build_controller()
+    if parts is None:
+        parts = build_parts(cfg, plant)
+    ctrl = parts.controller
     dt = ctrl.dt
     n_ticks = max(1, round(dur / dt))
     q0 = cfg.initial_q(ctrl.robot)
     pspec = plant_spec(cfg, plant)
-    the_plant = build_plant(cfg, pspec, q0)
-    reference = cfg.build_reference(cfg.build_robot(), q0)
+    the_plant = parts.plant
+    reference = cfg.build_reference(parts.reference_robot, q0)
     log = RunLog.empty(ctrl, n_ticks)
     paths = [(log.path[name], log.target_path[name], fid, ctrl.tasks[name])
              for name, fid in world_tasks(ctrl).items()]

@@ -4,10 +4,13 @@
   without it a local Ray is started with ``workers`` CPUs and shut down at the end. When Ray is
   already initialised in this process (a notebook, a test), that session is used and left up.
 - **Workers**: one :class:`BatchWorker` actor per worker (1 CPU each). Its constructor imports
-  qpkin and runs a few ticks of the batch's configuration, so numba's compiled kernels, the
-  solver backend and the model are loaded once per worker process, not once per file.
-- **Feeding**: each actor has at most ``depth`` jobs in flight (2: the next file is already
-  queued while one runs); a finished job frees its actor for the next file.
+  qpkin, builds the parts of the batch's first configuration and runs a few ticks on them, so
+  numba's compiled kernels, the solver backend and the models are loaded once per worker
+  process, not once per file; the actor keeps the built parts of each configuration and
+  reuses them for its next files (:mod:`.warm`).
+- **Feeding**: each actor has at most ``depth`` calls in flight (2: the next call is already
+  queued while one runs); a call carries one or more files (``run_many``); a finished call
+  frees its actor for the next.
 - **Faults**: a job that fails returns an outcome with its error (see :mod:`.execute`); it never
   stops the batch. An actor whose process dies (killed, out of memory, node lost) is restarted by
   Ray (``max_restarts``) and its unfinished jobs are retried there (``max_task_retries``); a job

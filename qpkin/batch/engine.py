@@ -212,6 +212,45 @@ class RayPool:
                     on_result(i, value)
                 submit(actor)
 
+    def map_batched(
+        self,
+        method: str,
+        items: Sequence[Any],
+        size: Callable[[int], int],
+        on_result: Callable[[int, Any], None],
+        on_error: Callable[[int, BaseException], None],
+    ) -> None:
+        """Like :meth:`map`, several items per call: ``actor.<method>(*items[i:i+k])`` returns
+        one value per item, ``k = size(items still unsent)``; the callbacks get each item's
+        index. A call that fails gives ``on_error`` for each of its items."""
+        import ray
+
+        queue = deque(range(len(items)))
+        pending: dict[Any, tuple[list[int], Any]] = {}
+
+        def submit(actor: Any) -> None:
+            if queue:
+                take = [queue.popleft() for _ in range(min(len(queue), max(1, size(len(queue)))))]
+                ref = getattr(actor, method).remote(*(items[i] for i in take))
+                pending[ref] = (take, actor)
+
+        for _ in range(self.depth):
+            for a in self.actors:
+                submit(a)
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                take, actor = pending.pop(ref)
+                try:
+                    values = ray.get(ref)
+                except (ray.exceptions.RayError, OSError) as exc:
+                    for i in take:
+                        on_error(i, exc)
+                else:
+                    for i, value in zip(take, values, strict=True):
+                        on_result(i, value)
+                submit(actor)
+
     def __exit__(self, *exc: object) -> None:
         import ray
 

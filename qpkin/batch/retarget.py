@@ -35,17 +35,18 @@ from .execute import JobOutcome, is_done, read_outcome
 from .jobs import Job, expand_inputs, grid, load_document, make_jobs, parse_override
 from .summary import rows, write_figure, write_tables
 
-__all__ = ["BatchResult", "auto_chunk", "run"]
+__all__ = ["BatchResult", "guided_chunk", "run"]
 
-#: Most files per Ray call chosen by :func:`auto_chunk`.
+#: Most files per Ray call chosen by :func:`guided_chunk`.
 MAX_CHUNK = 8
 
 
-def auto_chunk(jobs: int, workers: int) -> int:
-    """Files per Ray call: 1 up to 8 calls per worker, then more files per call (at most
-    :data:`MAX_CHUNK`), so a large batch pays Ray's per-call cost on a few files at a time
-    while the work still spreads over ≥ 8 calls per worker."""
-    return max(1, min(MAX_CHUNK, jobs // (8 * max(1, workers))))
+def guided_chunk(remaining: int, workers: int) -> int:
+    """Files in the next Ray call when ``remaining`` files are unsent: ⌊remaining / (4 ·
+    workers)⌋, between 1 and :data:`MAX_CHUNK`. Large calls while there is much left share
+    Ray's per-call cost; single files at the end keep the workers finishing together (a
+    fixed large chunk would leave one worker idle while another runs its last call)."""
+    return max(1, min(MAX_CHUNK, remaining // (4 * max(1, workers))))
 
 
 @dataclass
@@ -119,8 +120,8 @@ def run(
     ``force``: redo inputs whose outputs exist for the same key. ``on_start(total, todo)`` is
     called before the first job, ``on_progress(outcome)`` after each one (skipped ones too).
     ``ray_init``: extra keyword arguments for ``ray.init`` (e.g. ``runtime_env``).
-    ``chunk``: files per Ray call (default :func:`auto_chunk`); a call's outcomes arrive
-    together, and a call lost with its worker is retried whole.
+    ``chunk``: files per Ray call (default: :func:`guided_chunk`, 8 down to 1 as the batch
+    ends); a call's outcomes arrive together, and a call lost with its worker is retried whole.
 
     Raises :class:`~qpkin.ConfigError` for an invalid configuration or sweep (before Ray
     starts) and :class:`~qpkin.errors.InvalidInput` for an input pattern that matches no file;
@@ -171,27 +172,24 @@ def run(
                 "pids": pool.stats.pids,
             }
 
-            size = chunk or auto_chunk(len(todo), pool.stats.workers)
-            calls = [todo[i : i + size] for i in range(0, len(todo), size)]
-            info["files_per_call"] = size
+            n_workers = pool.stats.workers
+            info["files_per_call"] = chunk if chunk is not None else f"guided (1..{MAX_CHUNK})"
 
-            def done_one(i: int, value: JobOutcome) -> None:
-                outcomes[i] = value
+            def size(remaining: int) -> int:
+                return chunk if chunk is not None else guided_chunk(remaining, n_workers)
+
+            def done(k: int, value: JobOutcome) -> None:
+                outcomes[todo[k]] = value
                 if on_progress is not None:
                     on_progress(value)
 
-            def done(k: int, values: Any) -> None:
-                for i, value in zip(calls[k], values, strict=True):
-                    done_one(i, value)
-
             def error(k: int, exc: BaseException) -> None:
                 msg = f"worker lost: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-                for i in calls[k]:
-                    j = jobs[i]
-                    done_one(i, JobOutcome(j.name, j.input, j.point.label, j.key, None, msg, math.nan))
+                j = jobs[todo[k]]
+                done(k, JobOutcome(j.name, j.input, j.point.label, j.key, None, msg, math.nan))
 
             t_run = time.perf_counter()
-            pool.map("run_many", [tuple(jobs[i] for i in c) for c in calls], done, error)
+            pool.map_batched("run_many", [jobs[i] for i in todo], size, done, error)
             info["run_wall_s"] = time.perf_counter() - t_run
             info["workers_after"] = pool.worker_infos()
     ordered = [outcomes[i] for i in range(len(jobs))]

@@ -94,6 +94,7 @@ def one(config: Path, files: list[Path], out: Path, workers: int, chunk: int | N
         "pool_ready_s": ray_info["pool_ready_s"],
         "worker_warmup_s": ray_info["worker_startup_s"],
         "files_on_kept_parts": warm,
+        "worker_niceness": [w.get("niceness") for w in info.get("workers_after", [])],
         "job_wall_median_s": _median(job),
         "job_cpu_median_s": _median(cpu),
         "cpu_throughput_traj_s_per_cpu_s": sim / sum(cpu),

@@ -1,7 +1,8 @@
 """Ray underneath a batch: a pool of long-lived worker actors and a driver loop that feeds them.
 
 - **Where**: ``address`` (``"auto"``, ``"ray://head:10001"``, ...) joins an existing cluster;
-  without it a local Ray is started with ``workers`` CPUs and shut down at the end. When Ray is
+  without it a local Ray is started with ``workers`` CPUs (no dashboard, workers at
+  :data:`LOCAL_WORKER_NICENESS`) and shut down at the end. When Ray is
   already initialised in this process (a notebook, a test), that session is used and left up.
 - **Workers**: one :class:`BatchWorker` actor per worker (1 CPU each). Its constructor imports
   qpkin, builds the parts of the batch's first configuration and runs a few ticks on them, so
@@ -40,6 +41,12 @@ MAX_RESTARTS = 4
 MAX_TASK_RETRIES = 4
 #: Ticks of the warm-up run a worker does at start.
 WARMUP_TICKS = 20
+#: Niceness of the worker processes of a local Ray this module starts. Ray's default (15)
+#: keeps its own daemons responsive on a busy node, but in a batch the workers are the work:
+#: niced, they lose every core to anything else on the machine (measured on a shared 2-core
+#: machine at a load average of 9-10: a niced worker got a core 26-39 % of its wall time). A
+#: cluster keeps its own setting.
+LOCAL_WORKER_NICENESS = 0
 
 
 class BatchWorker:
@@ -59,10 +66,11 @@ class BatchWorker:
         self.startup_s = time.perf_counter() - t0
 
     def info(self) -> dict[str, Any]:
-        """pid, the warm-up time in s (imports, build, a short run), a warm-up error if any, and
+        """pid, niceness, the warm-up time in s (imports, build, a short run), a warm-up error, and
         the kept parts: configurations kept, files run on kept / fresh parts, refused ones."""
         return {
             "pid": self.pid,
+            "niceness": os.nice(0),
             "startup_s": self.startup_s,
             "warm_error": self.warm_error,
             "configs_kept": len(self.parts),
@@ -142,7 +150,12 @@ class RayPool:
             self._started = True
         else:
             n = self.requested or os.cpu_count() or 1
-            kw = {"include_dashboard": False, "log_to_driver": False, **self.init_kwargs}
+            kw = {
+                "include_dashboard": False,
+                "log_to_driver": False,
+                "_system_config": {"worker_niceness": LOCAL_WORKER_NICENESS},
+                **self.init_kwargs,
+            }
             ray.init(num_cpus=n, **kw)
             self._started = True
         connect = time.perf_counter() - t0

@@ -12,11 +12,12 @@ Measured, per worker count w (a fresh local Ray with ``num_cpus = w`` each time)
 - **throughput**: trajectory seconds simulated per wall second of the batch's run phase
   (from the first call submitted to the last result: Ray's start, the actors' start-up and the
   summary excluded), and the same over the whole pool's life (Ray connect + actors ready + run
-  phase: start-up included); **scaling efficiency** = throughput(w) / (w · throughput(1)), for
-  both windows;
-- **worker start-up**: Ray connect time, and the time from creating the actors to all of them
-  answering (process spawn, imports, building and checking the first configuration's parts,
-  the warm-up ticks that load numba's compiled kernels), with each actor's own part of it;
+  phase, ``startup_and_run_wall_s``: start-up included); **scaling efficiency** =
+  throughput(w) / (w · throughput(1)), for both windows;
+- **worker start-up**: Ray connect time (``ray_connect_s``), and the time from creating the
+  actors to all of them answering (``actors_ready_s``; ``pool_ready_s`` is the sum): process
+  spawn, imports, building and checking the first configuration's parts, the warm-up ticks
+  that load numba's compiled kernels; with each actor's own part of it;
 - **CPU**: the job's CPU time (``time.process_time`` in the worker), trajectory seconds per CPU
   second, and the share of the workers' wall time they got a CPU for (Σ job CPU / (w · run
   wall)): on a machine shared with other work this is what separates Ray's overhead from a
@@ -79,7 +80,7 @@ def one(config: Path, files: list[Path], out: Path, workers: int, chunk: int | N
     sim = sum(float(o.metrics["run"]["simulated_s"]) for o in ok if o.metrics)
     run_wall = float(info["run_wall_s"])
     ray_info = info["ray"]
-    life = float(ray_info["connect_s"]) + float(ray_info["pool_ready_s"]) + run_wall
+    life = float(ray_info["pool_ready_s"]) + run_wall  # pool_ready_s includes Ray's connect
     return {
         "workers": workers,
         "files": len(files),
@@ -91,7 +92,8 @@ def one(config: Path, files: list[Path], out: Path, workers: int, chunk: int | N
         "throughput_with_startup_traj_s_per_s": sim / life,
         "files_per_s": len(files) / run_wall,
         "ray_connect_s": ray_info["connect_s"],
-        "pool_ready_s": ray_info["pool_ready_s"],
+        "pool_ready_s": ray_info["pool_ready_s"],  # Ray connect + actors ready
+        "actors_ready_s": float(ray_info["pool_ready_s"]) - float(ray_info["connect_s"]),
         "worker_warmup_s": ray_info["worker_startup_s"],
         "files_on_kept_parts": warm,
         "worker_niceness": [w.get("niceness") for w in info.get("workers_after", [])],
@@ -230,7 +232,7 @@ def main() -> None:
                 print(
                     f"workers {w}: {r['throughput_traj_s_per_s']:.2f} traj-s/s "
                     f"({r['throughput_with_startup_traj_s_per_s']:.2f} with start-up), "
-                    f"{r['files_per_s']:.2f} files/s, pool ready {r['pool_ready_s']:.1f} s "
+                    f"{r['files_per_s']:.2f} files/s, actors ready {r['actors_ready_s']:.1f} s "
                     f"(Ray connect {r['ray_connect_s']:.1f} s), "
                     f"per-file overhead {r['per_file_overhead_median_s'] * 1e3:.1f} ms "
                     f"+ write {r['write_median_s'] * 1e3:.1f} ms, "

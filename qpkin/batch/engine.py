@@ -179,14 +179,17 @@ class RayPool:
         return self
 
     def worker_infos(self) -> list[dict[str, Any]]:
-        """:meth:`BatchWorker.info` of every worker actor now (a restarted actor has a new pid)."""
+        """:meth:`BatchWorker.info` of every worker actor now (a restarted actor has a new pid);
+        ``{"error": ...}`` for an actor that is gone for good."""
         import ray
 
-        return [dict(i) for i in ray.get([a.info.remote() for a in self.actors])]
-
-    def worker_pids(self) -> list[int]:
-        """The current pid of every worker actor."""
-        return [int(i["pid"]) for i in self.worker_infos()]
+        out: list[dict[str, Any]] = []
+        for ref in [a.info.remote() for a in self.actors]:
+            try:
+                out.append(dict(ray.get(ref)))
+            except ray.exceptions.RayError as exc:
+                out.append({"error": f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"})
+        return out
 
     def map(
         self,

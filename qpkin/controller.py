@@ -156,9 +156,7 @@ class Controller:
         self._last_bounds: Bounds | None = None
         self._lazy_result = False  # last_result / last_bounds still to be built from the buffers
         self._lazy_bounds = False
-        #: Seconds spent in the parts of the last tick: tasks (kinematics, errors, rows),
-        #: limits (bounds and stacking), solve (all levels), post (checks, status).
-        self.last_timing: dict[str, float] = {}
+        self._timing: tuple[float, float, float, float, float] | None = None  # clock at 5 points
         self._bind_buffers()
 
     # ------------------------------------------------------------------ buffers (bind time)
@@ -177,22 +175,46 @@ class Controller:
             NULL_SPACE_GAP if self.null_space_fade else 0.0,
         )
         self._task_slots: list[tuple[Task, Array, Array, Array, Array]] = []
-        self._top_cartesian: list[Array] = []
-        #: residual damping (qpkin.tasks.base): (level, task, Aw, bw) of each task with a curved
-        #: map (damped, or damped by default: watched for stalls), and the norms of their
-        #: weighted residuals at the previous tick
-        self._damped: list[tuple[int, Task, Array, Array]] = []
-        self._residual = [0.0] * len(self.tasks)
+        #: residual damping (qpkin.tasks.base): each task with a curved map (damped, or damped by
+        #: default: watched for stalls), its rows (first, end, level) in the problem's buffers
+        #: and its κ; the norms of their weighted residuals at the previous tick; the top-level
+        #: Cartesian tasks' rows (first, end), tested for a near singularity. The tick reads
+        #: them in one kernel (qpkin.tasks.kernels.tick_feedback).
+        self._damped: list[Task] = []
+        watched: list[tuple[int, int, int]] = []
+        top: list[tuple[int, int]] = []
         for k, p in enumerate(order):
             r = prob.spans[k][0]
             for t in by_level[p]:
                 e = r + t.n_rows
                 if t.residual_damping > 0.0 or type(t).RESIDUAL_DAMPING > 0.0:
-                    self._damped.append((k, t, prob.Aw[r:e], prob.bw[r:e]))
-                self._task_slots.append((t, prob.A[r:e], prob.b[r:e], prob.Aw[r:e], prob.bw[r:e]))
+                    self._damped.append(t)
+                    watched.append((r, e, k))
                 if t.name in self._top_cartesian_names:
-                    self._top_cartesian.append(prob.A[r:e])
+                    top.append((r, e))
+                self._task_slots.append((t, prob.A[r:e], prob.b[r:e], prob.Aw[r:e], prob.bw[r:e]))
                 r = e
+        self._watched = np.array(watched, dtype=np.int64).reshape(len(watched), 3)
+        self._kappa = np.array([t.residual_damping for t in self._damped], dtype=np.float64)
+        self._top_rows = np.array(top, dtype=np.int64).reshape(len(top), 2)
+        self._residual_norms = np.zeros(len(watched))
+        self._stall_flags = np.zeros(len(watched), dtype=np.bool_)
+        self._feedback = bool(watched or top)
+        #: the rank floor of the lower levels is kept (null_space_fade) and there are lower levels
+        self._rank_floor = self.null_space_fade and len(order) > 1
+
+    @property
+    def _residual(self) -> list[float]:
+        """‖w ⊙ (A θ̇ − b)‖ of each watched task at the last tick (residual damping)."""
+        return [float(r) for r in self._residual_norms]
+
+    @_residual.setter
+    def _residual(self, value: Sequence[float]) -> None:
+        """Set the residual norms and the levels' residual damping of the next tick from them."""
+        self._residual_norms[:] = value
+        if self._damped:
+            task_kernels.level_damping(self._residual_norms, self._kappa, self._watched, self.dt,
+                                       self._problem.extra_damping)
 
     # ------------------------------------------------------------------ results of the last tick
     @property
@@ -222,6 +244,16 @@ class Controller:
         self._last_bounds = value
 
 
+    @property
+    def last_timing(self) -> dict[str, float]:
+        """Seconds spent in the parts of the last tick: tasks (kinematics, errors, rows),
+        limits (bounds and stacking), solve (all levels), post (checks, status); {} before the
+        first tick."""
+        if self._timing is None:
+            return {}
+        t0, t1, t2, t3, t4 = self._timing
+        return {"tasks": t1 - t0, "limits": t2 - t1, "solve": t3 - t2, "post": t4 - t3}
+
     # ------------------------------------------------------------------ targets
     def set_target(self, task_name: str, **target: Any) -> None:
         """Set a task's target (keys per task kind; see each task's ``set_target``)."""
@@ -240,7 +272,7 @@ class Controller:
         """Forget the previous command and the integration reference (re-sync θ_ref to q)."""
         self.qdot_prev = np.zeros(self.robot.n)
         self.q_ref = None if q is None else self.robot.check_q(q, "q")
-        self._residual = [0.0] * len(self._residual)
+        self._residual = [0.0] * len(self._damped)
         floor = self._problem.min_rank_above
         for lv in range(len(floor)):
             floor[lv] = 0
@@ -273,11 +305,6 @@ class Controller:
         t0 = clock()
         errors = {t.name: t.write_rows(robot, q, A, b, Aw, bw) for t, A, b, Aw, bw in self._task_slots}
         prob = self._problem
-        extra = prob.extra_damping  # residual damping of each level (qpkin.tasks.base)
-        for lv in range(len(extra)):
-            extra[lv] = 0.0
-        for i, (lv, t, _, _) in enumerate(self._damped):
-            extra[lv] += t.damping_from_residual(self._residual[i], dt)
         t1 = clock()
         limits = self._limit_set
         limits.write(robot, q, q_base, self.qdot_prev, dt)
@@ -286,7 +313,7 @@ class Controller:
         t2 = clock()
         failed = prob.solve(lb, ub, G, h, self._solvers, self.shortcut, RESIDUAL_TOL)
         x = prob.x
-        if self.null_space_fade:  # the largest rank of the levels above each level, so far
+        if self._rank_floor:  # the largest rank of the levels above each level, so far
             floor, seen = prob.min_rank_above, prob.ranks_above
             for lv in range(1, len(floor)):
                 if seen[lv] > floor[lv]:
@@ -308,21 +335,32 @@ class Controller:
             x, lb, ub, G, h, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
         )
         t4 = clock()
-        self.last_timing = {"tasks": t1 - t0, "limits": t2 - t1, "solve": t3 - t2, "post": t4 - t3}
+        self._timing = (t0, t1, t2, t3, t4)
         self._last_bounds, self._lazy_bounds = None, True
         self._last_result, self._lazy_result = None, True
         active: tuple[str, ...] = ()
         relaxed: tuple[str, ...] = ()
         if any_active:
             active, relaxed = limits.active(qdot, robot.joint_names, ACTIVE_TOL)
+        # the watched tasks' residuals (and from them the next tick's residual damping), stalls,
+        # and the near-singularity test of the top-level Cartesian tasks, in one kernel
+        feedback = 0
+        if self._feedback:
+            feedback = task_kernels.tick_feedback(
+                prob.A, prob.Aw, prob.bw, qdot, self._watched, self._kappa, dt, STALL_RATIO,
+                STALL_FLOOR, self._top_rows, self.singular_threshold, self._residual_norms,
+                prob.extra_damping, self._stall_flags,
+            )  # fmt: skip
         if status is Status.OK:
             if active:
                 status = Status.CONSTRAINED
-            elif self._near_singular():
+            elif feedback & 1:
                 status = Status.NEAR_SINGULAR
-        stalled = self._stalled(qdot, active)
-        if stalled and not message:
-            message = "no progress: " + "; ".join(f"{k} ({v})" for k, v in stalled.items())
+        stalled: dict[str, str] = {}
+        if feedback & 2:
+            stalled = self._stall_reasons(active)
+            if not message:
+                message = "no progress: " + "; ".join(f"{k} ({v})" for k, v in stalled.items())
         self.qdot_prev = qdot
         self.q_ref = q_next
         self.ticks += 1
@@ -360,25 +398,8 @@ class Controller:
             x = np.clip(np.zeros(self.robot.n), lb, ub)
         return np.asarray(x)
 
-    def _stalled(self, qdot: Array, active: tuple[str, ...]) -> dict[str, str]:
-        """Store each curved task's weighted residual ‖w ⊙ (A θ̇ − b)‖ at this tick's command (for
-        the next tick's residual damping) and name the stalled ones (:data:`STALL_RATIO`)."""
-        out: dict[str, str] = {}
-        residual = self._residual
-        for i, (_, t, Aw, bw) in enumerate(self._damped):
-            r, demand = task_kernels.residual_norm(Aw, bw, qdot)
-            residual[i] = r
-            if demand > STALL_FLOOR and r > STALL_RATIO * demand:
-                out[t.name] = "held by " + ", ".join(active) if active else "unreachable"
-        return out
-
-    def _near_singular(self) -> bool:
-        """σ_min(A) < s for a top-level Cartesian task's rows A (s = ``singular_threshold``):
-        A Aᵀ − s² I is then not positive definite (its Cholesky fails)."""
-        s = self.singular_threshold
-        if s <= 0.0:
-            return False
-        for A in self._top_cartesian:  # noqa: SIM110 - a plain loop is cheaper than any(genexpr)
-            if linalg.not_positive_definite_shifted(A, s * s):
-                return True
-        return False
+    def _stall_reasons(self, active: tuple[str, ...]) -> dict[str, str]:
+        """Each stalled task of the last tick and why (:data:`STALL_RATIO`)."""
+        why = "held by " + ", ".join(active) if active else "unreachable"
+        return {t.name: why for t, stuck in zip(self._damped, self._stall_flags.tolist(), strict=True)
+                if stuck}

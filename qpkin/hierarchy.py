@@ -136,7 +136,7 @@ class TickProblem:
             r += int(size)
         #: Damping added to each level's λ for the next :meth:`solve` (residual damping,
         #: qpkin.tasks.base); the caller writes it in place, 0 leaves the level's λ = ``damping``.
-        self.extra_damping: list[float] = [0.0] * len(self.spans)
+        self.extra_damping: Array = np.zeros(len(self.spans))
         #: Per level, the rank floor of the levels above it for the next :meth:`solve` (the
         #: null space never gains the direction a singularity frees), and the rank of the levels
         #: above it found by the last solve (0 for level 0 and the levels not reached).
@@ -152,6 +152,8 @@ class TickProblem:
         self._inf = np.full(n, np.inf)
         r0, r1 = self.spans[0] if self.spans else (0, 0)
         self._top_rows = (self.Aw[r0:r1], self.bw[r0:r1])
+        #: per lower level: the weighted rows of the levels above it, and its own (views)
+        self._lower_rows = [(self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1]) for s0, s1 in self.spans[1:]]
         self._reset_record()
 
     def _size_lower(self, n_ineq: int) -> None:
@@ -178,7 +180,7 @@ class TickProblem:
         """Level k's stacked rows (views of the buffers)."""
         r0, r1 = self.spans[k]
         return Level(self.priorities[k], self.Aw[r0:r1], self.bw[r0:r1], self.A[r0:r1],
-                     self.extra_damping[k], self.min_rank_above[k])
+                     float(self.extra_damping[k]), self.min_rank_above[k])
 
     # ------------------------------------------------------------------ the solve
     def solve(
@@ -199,9 +201,6 @@ class TickProblem:
         self.failed_level = None
         self._bounds = (lb, ub, G, h)
         x, n = self.x, self.n
-        ranks = self.ranks_above
-        for lv in range(len(ranks)):
-            ranks[lv] = 0
         Aw0, bw0 = self._top_rows
         extra = self.extra_damping
         lam0 = self.damping + extra[0] if self._levels else self.damping
@@ -216,6 +215,7 @@ class TickProblem:
             if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
                 x.fill(np.nan)
                 self.failed_level = 0
+                self._not_reached(1)
                 return 0
             self._x_top[:] = sol.x
             np.minimum(np.maximum(sol.x, lb), ub, out=x)
@@ -223,15 +223,16 @@ class TickProblem:
             self._size_lower(int(h.shape[0]))
         for lv in range(1, self._levels):
             buf = self._lower[lv - 1]
-            s0, s1 = self.spans[lv]
+            above, Aw, bw = self._lower_rows[lv - 1]
             k, rows, it, rank = linalg.lower_level(
-                self.Aw[:s0], self.Aw[s0:s1], self.bw[s0:s1], self.damping + extra[lv], x, lb, ub,
+                above, Aw, bw, self.damping + extra[lv], x, lb, ub,
                 G, h, NULL_SPACE_RTOL, self.min_rank_above[lv], self.null_space_gap, shortcut,
                 ACTIVE_SET_MAX_ITER, buf["Z"], buf["H"], buf["g"], buf["G"], buf["h"], buf["L"],
                 buf["z"],
             )  # fmt: skip
             self.ranks_above[lv] = rank
             if k == 0:
+                self._not_reached(lv + 1)
                 break  # no freedom left: the levels below have nothing to act on
             self.shapes.append((k, rows))
             if it >= 0:
@@ -242,9 +243,16 @@ class TickProblem:
             self.solutions.append(sol)
             if not sol.ok or qp.primal_residual(sol.x) > residual_tol:
                 self.failed_level = lv
+                self._not_reached(lv + 1)
                 return lv
             linalg.add_null_space_step(buf["Z"][: n * k].reshape(n, k), sol.x, lb, ub, x)
         return None
+
+    def _not_reached(self, first: int) -> None:
+        """ranks_above = 0 for the levels from ``first`` on, which the last solve did not reach."""
+        ranks = self.ranks_above
+        for lv in range(first, self._levels):
+            ranks[lv] = 0
 
     def _lower_qp(self, lv: int) -> QP:
         """Level lv's QP in z, from its buffers (copies)."""

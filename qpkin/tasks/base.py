@@ -206,8 +206,9 @@ class Task(ABC):
 
     def damping_from_residual(self, residual_norm: float, dt: float) -> float:
         """λ_task = 2 Δt κ ‖r‖ (module docstring): the damping this task adds to its level, from
-        the norm ‖r‖ of its weighted residual w ⊙ (A θ̇ − b) at the previous tick (task units/s)."""
-        return 2.0 * dt * self.residual_damping * residual_norm
+        the norm ‖r‖ of its weighted residual w ⊙ (A θ̇ − b) at the previous tick (task units/s;
+        :func:`qpkin.tasks.kernels.residual_damping`, which the controller's tick runs compiled)."""
+        return float(kernels.residual_damping(self.residual_damping, float(dt), float(residual_norm)))
 
     # ------------------------------------------------------------------ targets
     def set_target(self, **target: Any) -> None:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..jit import kernel
+from ..linalg import not_positive_definite_shifted
 from ..se3_kernels import _log_se3, spatial_twist
 
 
@@ -177,3 +178,56 @@ def residual_norm(Aw: Any, bw: Any, x: Any) -> tuple[float, float]:
         rr += s * s
         bb += b * b
     return math.sqrt(rr), math.sqrt(bb)
+
+
+@kernel
+def residual_damping(kappa: float, dt: float, residual: float) -> float:
+    """λ_task = 2 Δt κ ‖r‖: the damping a task adds to its level from the norm ‖r‖ of its weighted
+    residual at the previous tick (κ in m, Δt in s; qpkin.tasks.base, residual damping)."""
+    return 2.0 * dt * kappa * residual
+
+
+@kernel
+def level_damping(residual: Any, kappa: Any, watched: Any, dt: float, extra: Any) -> None:
+    """extra[lv] = Σ λ_task of the watched tasks of level lv (:func:`residual_damping`, in the
+    tasks' order): row i of ``watched`` is (first row, end row, level) of task i, ``kappa[i]``
+    its κ and ``residual[i]`` its ‖r‖."""
+    for lv in range(extra.shape[0]):
+        extra[lv] = 0.0
+    for i in range(watched.shape[0]):
+        lv = watched[i, 2]
+        extra[lv] += residual_damping(kappa[i], dt, residual[i])
+
+
+@kernel
+def tick_feedback(
+    A: Any, Aw: Any, bw: Any, qdot: Any, watched: Any, kappa: Any, dt: float, stall_ratio: float,
+    stall_floor: float, top: Any, s: float, residual: Any, extra: Any, stalled: Any,
+) -> int:  # fmt: skip
+    """What a tick's command qdot did to its tasks, from the levels' stacked rows A, Aw, bw.
+
+    Per watched task i (rows ``watched[i, 0]:watched[i, 1]`` of level ``watched[i, 2]``):
+    ``residual[i]`` = ‖Aw θ̇ − bw‖ (:func:`residual_norm`), ``stalled[i]`` = ‖bw‖ > stall_floor
+    and ‖Aw θ̇ − bw‖ > stall_ratio ‖bw‖; then ``extra`` = the levels' residual damping for the
+    next tick (:func:`level_damping`). Returns bit 0: σ_min(A_t) < s for some task t of ``top``
+    (rows ``top[j, 0]:top[j, 1]`` of A; never when s ≤ 0;
+    :func:`qpkin.linalg.not_positive_definite_shifted`), bit 1: some watched task stalled.
+    """
+    flags = 0
+    for i in range(watched.shape[0]):
+        r0 = watched[i, 0]
+        r1 = watched[i, 1]
+        r, demand = residual_norm(Aw[r0:r1], bw[r0:r1], qdot)
+        residual[i] = r
+        stuck = demand > stall_floor and r > stall_ratio * demand
+        stalled[i] = stuck
+        if stuck:
+            flags |= 2
+    level_damping(residual, kappa, watched, dt, extra)
+    if s > 0.0:
+        s2 = s * s
+        for j in range(top.shape[0]):
+            if not_positive_definite_shifted(A[top[j, 0] : top[j, 1]], s2):
+                flags |= 1
+                break
+    return flags

@@ -168,6 +168,8 @@ class TickProblem:
              "h": np.zeros(cap), "L": np.zeros(n * n), "z": np.zeros(n)}
             for _ in range(max(self._levels - 1, 0))
         ]
+        #: the same buffers per lower level, in the order the kernel takes them
+        self._lower_bufs = [(b["Z"], b["H"], b["g"], b["G"], b["h"], b["L"], b["z"]) for b in self._lower]
 
     def _reset_record(self) -> None:
         self.solutions: list[Solution | tuple[str, int]] = []
@@ -203,7 +205,7 @@ class TickProblem:
         x, n = self.x, self.n
         Aw0, bw0 = self._top_rows
         extra = self.extra_damping
-        lam0 = self.damping + extra[0] if self._levels else self.damping
+        lam0 = self.damping + extra.item(0) if self._levels else self.damping
         it = linalg.solve_top(Aw0, bw0, lam0, lb, ub, G, h, shortcut, ACTIVE_SET_MAX_ITER,
                               self.H, self.g, self.L, x, self._x_top)
         if it >= 0:
@@ -219,16 +221,15 @@ class TickProblem:
                 return 0
             self._x_top[:] = sol.x
             np.minimum(np.maximum(sol.x, lb), ub, out=x)
-        if self._levels > 1:
+        if self._levels > 1 and 2 * n + h.shape[0] > self._rows_cap:
             self._size_lower(int(h.shape[0]))
         for lv in range(1, self._levels):
-            buf = self._lower[lv - 1]
             above, Aw, bw = self._lower_rows[lv - 1]
+            Z, H, g, Gz, hz, L, z = self._lower_bufs[lv - 1]
             k, rows, it, rank = linalg.lower_level(
-                above, Aw, bw, self.damping + extra[lv], x, lb, ub,
-                G, h, NULL_SPACE_RTOL, self.min_rank_above[lv], self.null_space_gap, shortcut,
-                ACTIVE_SET_MAX_ITER, buf["Z"], buf["H"], buf["g"], buf["G"], buf["h"], buf["L"],
-                buf["z"],
+                above, Aw, bw, self.damping + extra.item(lv), x, lb, ub, G, h, NULL_SPACE_RTOL,
+                self.min_rank_above[lv], self.null_space_gap, shortcut, ACTIVE_SET_MAX_ITER,
+                Z, H, g, Gz, hz, L, z,
             )  # fmt: skip
             self.ranks_above[lv] = rank
             if k == 0:
@@ -245,7 +246,7 @@ class TickProblem:
                 self.failed_level = lv
                 self._not_reached(lv + 1)
                 return lv
-            linalg.add_null_space_step(buf["Z"][: n * k].reshape(n, k), sol.x, lb, ub, x)
+            linalg.add_null_space_step(Z[: n * k].reshape(n, k), sol.x, lb, ub, x)
         return None
 
     def _not_reached(self, first: int) -> None:

@@ -287,6 +287,13 @@ class Robot:
         self._q_key: bytes | None = None
         # Views into MjData, fetched once (each attribute access of MjData builds a new view).
         self._qpos = self.data.qpos
+        # the controlled joints' entries of qpos: a view when their addresses are contiguous
+        # (a slice assignment is cheaper than a scatter), else None (scattered through _qpos_adr)
+        a = self._qpos_adr
+        self._qpos_slice: Array | None = (
+            self._qpos[a[0] : a[0] + self.n]
+            if self.n and bool(np.array_equal(a, np.arange(a[0], a[0] + self.n))) else None
+        )  # fmt: skip
         self._frame_arrays = (
             (self.data.site_xpos, self.data.site_xmat),
             (self.data.xpos, self.data.xmat),
@@ -677,7 +684,11 @@ class Robot:
         key = q.tobytes()
         if key == self._q_key:
             return
-        self._qpos[self._qpos_adr] = q
+        view = self._qpos_slice
+        if view is not None:
+            view[:] = q
+        else:
+            self._qpos[self._qpos_adr] = q
         if self._coupled:
             self._couplings.apply(self._qpos)
         mujoco.mj_kinematics(self.model, self.data)

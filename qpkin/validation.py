@@ -47,7 +47,11 @@ def finite_array(value: Any, shape: tuple[int, ...], field: str) -> Array:
 
 
 def vector(value: Any, n: int, field: str) -> Array:
-    """A finite vector of length n."""
+    """A finite vector of length n (:func:`finite_array`)."""
+    if type(value) is np.ndarray and value.dtype == _F64 and value.shape == (n,):
+        if linalg.all_finite(value):  # the per-tick case, without the calls of finite_array
+            return value
+        raise InvalidInput(field, "contains NaN or Inf")
     return finite_array(value, (n,), field)
 
 
@@ -58,6 +62,12 @@ def _check(T: Array, n_rows: int, field: str) -> None:
     One compiled check (:func:`qpkin.se3_kernels.pose_defect`): it runs on every target update.
     """
     defect = se3_kernels.pose_defect(T, n_rows, ROTATION_TOL)
+    if defect:
+        _defect_error(defect, n_rows, field)
+
+
+def _defect_error(defect: int, n_rows: int, field: str) -> None:
+    """Raise the InvalidInput of a :func:`qpkin.se3_kernels.pose_defect` code (1, 2 or 3)."""
     if defect == 1:
         raise InvalidInput(field, "contains NaN or Inf")
     if defect == 2:
@@ -76,8 +86,11 @@ def rotation(value: Any, field: str) -> Array:
 
 def pose(value: Any, field: str) -> Array:
     """A finite 4×4 homogeneous transform with an orthonormal rotation and last row (0, 0, 0, 1)."""
-    T = _array(value, (4, 4), field)
-    _check(T, 4, field)
+    T = value if type(value) is np.ndarray and value.dtype == _F64 and value.shape == (4, 4) else (
+        _array(value, (4, 4), field))  # fmt: skip
+    defect = se3_kernels.pose_defect(T, 4, ROTATION_TOL)  # _check, without its call per tick
+    if defect:
+        _defect_error(defect, 4, field)
     return T
 
 

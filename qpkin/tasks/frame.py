@@ -58,6 +58,10 @@ class _FrameBound(Task):
 
     def _bind(self, robot: Robot) -> None:
         self._fid = robot.frame_id(self.frame)
+        #: the frame's pose in MuJoCo's data (xpos, xmat, row; valid for the robot's life) and
+        #: the model Jacobian's columns of the controlled joints, read by the tick's kernel
+        self._pose_arrays = robot.frame_arrays(self._fid)
+        self._dof_index = robot.dof_index
 
 
 @register
@@ -102,18 +106,16 @@ class FrameTask(_FrameBound, PoseReferenced):
         self.twist_frame: TwistFrame = _twist_frame(twist_frame, f"{name}.twist_frame")
         self.target_pose: Array | None = None
         self.target_twist: Array = _ZERO6.copy()
+        self._fields = (f"{name}.pose", f"{name}.twist", f"{name}.twist_frame")
 
     def set_target(self, **target: Any) -> None:
         """``pose=``, ``twist=``, ``twist_frame=``; validated before anything is stored."""
         if not target.keys() <= self._KEYS:
             self._unknown_keys(target)
-        T = pose(target["pose"], f"{self.name}.pose") if "pose" in target else None
-        V = vector(target["twist"], 6, f"{self.name}.twist") if "twist" in target else None
-        tf = (
-            _twist_frame(target["twist_frame"], f"{self.name}.twist_frame")
-            if "twist_frame" in target
-            else None
-        )
+        fields = self._fields
+        T = pose(target["pose"], fields[0]) if "pose" in target else None
+        V = vector(target["twist"], 6, fields[1]) if "twist" in target else None
+        tf = _twist_frame(target["twist_frame"], fields[2]) if "twist_frame" in target else None
         if T is not None:
             self.target_pose = T
         if V is not None:
@@ -151,10 +153,10 @@ class FrameTask(_FrameBound, PoseReferenced):
     def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
         """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.frame_task_rows`)."""
         assert self.target_pose is not None
-        xpos, xmat, i = robot.frame_arrays(self._fid)
+        xpos, xmat, i = self._pose_arrays
         e = np.empty(6)
         kernels.frame_task_rows(
-            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index,
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), self._dof_index,
             self.target_pose, self.target_twist, self.twist_frame == "body",
             self.error_frame == "body", self.gain, self.weight, self._rows_idx, e, A, b, Aw, bw,
         )  # fmt: skip

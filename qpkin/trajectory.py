@@ -34,8 +34,6 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
-from scipy.spatial.transform import Rotation, RotationSpline
 
 from . import se3
 from .errors import InvalidInput
@@ -461,6 +459,9 @@ class Waypoints:
         self.times = rows.times.copy()
         self.positions = rows.positions.copy()
         self.quaternions = quats
+        from scipy.interpolate import CubicSpline  # here: scipy only for a trajectory that needs it
+        from scipy.spatial.transform import Rotation, RotationSpline
+
         self._pos = CubicSpline(self.times, self.positions, axis=0, bc_type="clamped")
         self._rot = RotationSpline(self.times, Rotation.from_quat(quats, scalar_first=True))
 
@@ -508,6 +509,8 @@ class Waypoints:
         lo, hi = float(self.times[0]), float(self.times[-1])
         if x <= lo or x >= hi:
             k = 0 if x <= lo else -1
+            from scipy.spatial.transform import Rotation
+
             R = Rotation.from_quat(self.quaternions[k], scalar_first=True).as_matrix()
             return _sample(R, self.positions[k], _ZERO3, _ZERO3)
         p = np.asarray(self._pos(x), dtype=np.float64)

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from .. import se3
 from ..controller import Controller
@@ -94,6 +93,8 @@ def initial_q(cfg: m.ConfigBase, robot: Robot) -> Array:
 
 def rotation_of(spec: m._Rotation, default: Array) -> Array:
     """The rotation of a quaternion (qw, qx, qy, qz) or rpy (rad) spec, or ``default``."""
+    from scipy.spatial.transform import Rotation  # here: scipy only for a config that needs it
+
     if spec.quaternion is not None:
         q = np.asarray(spec.quaternion, dtype=np.float64)
         return np.asarray(
@@ -215,6 +216,8 @@ def build_trajectory(spec: Any, start: Array, base_dir: Path) -> Trajectory:
             p = Path(spec.path)
             return Waypoints.from_csv(p if p.is_absolute() else base_dir / p)
         assert spec.points is not None
+        from scipy.spatial.transform import Rotation
+
         q0 = Rotation.from_matrix(R0).as_quat(scalar_first=True)
         quats = [
             Rotation.from_matrix(rotation_of(pt, R0)).as_quat(scalar_first=True)

@@ -367,10 +367,10 @@ class ControllerSpec(_Model):
     @field_validator("solver")
     @classmethod
     def _installed(cls, v: str) -> str:
-        from ..solvers import available
+        from ..solvers import available, is_available
 
-        names = available()
-        if v not in names:
+        if not is_available(v):  # imports only this backend's library (qpkin.solvers.registry)
+            names = available()
             raise ValueError(f"solver {v!r} is not available; installed: {', '.join(names)}")
         return v
 

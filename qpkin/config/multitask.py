@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from ..controller import Controller
 from ..errors import InvalidInput
@@ -61,6 +60,8 @@ class JointWaypoints:
     def __init__(self, times: Array, q: Array) -> None:
         self.times = np.asarray(times, dtype=np.float64)
         self.q = np.asarray(q, dtype=np.float64)
+        from scipy.interpolate import CubicSpline  # here: scipy only for a config that needs it
+
         self._spline = CubicSpline(self.times, self.q, axis=0, bc_type="clamped")
 
     @property

@@ -15,6 +15,6 @@ is the fastest backend on ``benchmarks/solvers.py``. See :mod:`qpkin.solvers.reg
 from __future__ import annotations
 
 from qpkin.solvers.base import Solver
-from qpkin.solvers.registry import DEFAULT, available, make, register
+from qpkin.solvers.registry import DEFAULT, available, is_available, make, register
 
-__all__ = ["DEFAULT", "Solver", "available", "make", "register"]
+__all__ = ["DEFAULT", "Solver", "available", "is_available", "make", "register"]

@@ -68,6 +68,17 @@ def available() -> list[str]:
     return names
 
 
+def is_available(name: str) -> bool:
+    """True when :func:`available` lists ``name``, importing only that backend's library (a
+    direct backend) or qpsolvers (a ``"qpsolvers:<name>"``): the check of a configured solver."""
+    backend = DIRECT.get(name)
+    if backend is not None:
+        return backend.is_installed()
+    if name.startswith(qpsolvers_backend.PREFIX):
+        return name[len(qpsolvers_backend.PREFIX) :] in qpsolvers_backend.solver_names()
+    return False
+
+
 def make(name: str, **options: Any) -> Solver:
     """Build the backend ``name`` with backend-specific ``options``.
 

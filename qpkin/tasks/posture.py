@@ -69,7 +69,7 @@ class PostureTask(JointSpaceTask, JointReferenced):
     def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
         """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.joint_task_rows`)."""
         assert self.target_q is not None and self.target_qdot is not None
-        e = np.empty(self.dim)
+        e = np.empty(self.joint_index.shape[0])  # dim, without the property call
         kernels.joint_task_rows(
             self.target_q, q, self.joint_index, self._selection, self.target_qdot, self.gain,
             self.weight, self._rows_idx, e, A, b, Aw, bw,

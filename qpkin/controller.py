@@ -30,7 +30,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from . import linalg
 from .errors import InvalidInput, UnknownTask
 from .hierarchy import NULL_SPACE_GAP, HierarchyResult, Level, TickProblem
 from .limits import Bounds, Limit, LimitSet

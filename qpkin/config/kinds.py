@@ -13,7 +13,10 @@ For a class of :data:`qpkin.tasks.KINDS` or :data:`qpkin.limits.KINDS`:
 Parameter annotations map to YAML types: ``float``, ``int``, ``bool``, ``str`` (a name),
 ``Literal[...]``, ``float | Sequence[float]`` (a scalar or one value per axis / joint),
 ``Sequence[str]`` and ``Sequence[float]`` (non-empty lists), ``X | None``, and
-``Annotated[X, pydantic.Field(...)]`` to add bounds. The constructors check the values; what
+``Annotated[X, pydantic.Field(...)]`` or ``Annotated[X, annotated_types.Ge(0)]`` (``Gt``, ``Le``,
+...) to add bounds; the core's constructors use ``annotated_types``, which the schema shows as
+``minimum``, ``exclusiveMinimum``, ``maximum`` (a scalar-or-per-axis parameter with ``Gt(0)``
+becomes :data:`~qpkin.config.models.PerAxisPositive`). The constructors check the values; what
 they reject comes back as a problem at the field's path (:mod:`qpkin.config.validate`).
 """
 
@@ -25,6 +28,7 @@ import types
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal, Union, get_args, get_origin, get_type_hints
 
+import annotated_types
 from pydantic import BaseModel, Field, create_model
 
 from ..errors import InvalidInput
@@ -97,11 +101,19 @@ def _seq_item(ann: Any) -> Any:
     return None
 
 
+def _positive(meta: Any) -> bool:
+    """True for a bound that makes a value > 0 (``annotated_types.Gt(0)``)."""
+    return isinstance(meta, annotated_types.Gt) and meta.gt == 0
+
+
 def yaml_type(ann: Any, where: str) -> Any:
     """The pydantic type of a constructor parameter annotated ``ann`` (see module docstring)."""
     if get_origin(ann) is Annotated:
         base, *meta = get_args(ann)
-        return Annotated[(yaml_type(base, where), *meta)]
+        inner = yaml_type(base, where)
+        if inner is m.PerAxis:  # a scalar or one value per axis: its own check and schema (≥ 0)
+            return m.PerAxisPositive if any(_positive(md) for md in meta) else inner
+        return Annotated[(inner, *meta)]
     if ann is float:
         return float
     if ann is int or ann is bool:

@@ -311,12 +311,6 @@ def _task_problems(cfg: m.ConfigBase, robot: Robot, q0: Any) -> list[Problem]:
         if t.name in first:
             out.append(((*at, "name"), f"task name {t.name!r} is already used by tasks[{first[t.name]}]"))
         first.setdefault(t.name, i)
-        tj = getattr(t, "joints", None)
-        if isinstance(tj, list):
-            dup = sorted({j for j in tj if tj.count(j) > 1})
-            if dup:
-                out.append(((*at, "joints"), f"joint listed twice: {', '.join(dup)}"))
-                continue
         try:
             task: Task = b.build_task(t)
             task.bind(robot)
@@ -326,9 +320,7 @@ def _task_problems(cfg: m.ConfigBase, robot: Robot, q0: Any) -> list[Problem]:
         except UnknownFrame as exc:
             out.append(_unknown_name(at, t, exc))
             continue
-        axes = task.axes
-        for key in _per_axis_fields(t):
-            out += _count(getattr(t, key), len(axes), axes, (*at, key), f"one {key} per axis")
+        axes = task.axes  # the per-axis counts (gain, weight, mask) are the core's (Task.bind)
         tgt = getattr(t, "target", None)
         if isinstance(tgt, m.PostureTarget):
             for key in ("q", "qdot"):

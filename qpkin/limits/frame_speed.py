@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
+from annotated_types import Gt
+
 from ..robot import Robot
 from ..validation import positive
 from . import kernels
@@ -23,7 +27,7 @@ class FrameSpeedLimit(InequalityLimit):
 
     kind = "frame_speed"
 
-    def __init__(self, frame: str, v_max: float) -> None:
+    def __init__(self, frame: str, v_max: Annotated[float, Gt(0)]) -> None:
         self.frame = frame
         self.v_max = positive(v_max, f"frame_speed[{frame}].v_max")
         self.name = f"frame_speed[{frame}]"

@@ -27,7 +27,10 @@ Two boxes, resolved at different ranks (qpkin.limits.combine):
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
+from annotated_types import Ge, Gt, Le
 
 from ..errors import InvalidInput
 from ..robot import Robot
@@ -63,7 +66,10 @@ class JointPositionLimit(BoxLimit):
     name = "joint_position"
     kind = "joint_position"
 
-    def __init__(self, margin: float = 0.0, gain: float = 0.5, braking_damper: bool = True) -> None:
+    def __init__(
+        self, margin: Annotated[float, Ge(0)] = 0.0, gain: Annotated[float, Gt(0), Le(1)] = 0.5,
+        braking_damper: bool = True,
+    ) -> None:  # fmt: skip
         if not (np.isfinite(margin) and margin >= 0.0):
             raise InvalidInput("joint_position.margin", f"must be ≥ 0 rad, got {margin!r}")
         if not (np.isfinite(gain) and 0.0 < gain <= 1.0):

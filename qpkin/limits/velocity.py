@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
+from annotated_types import Gt
 
 from ..errors import InvalidInput
 from ..robot import Robot
@@ -25,7 +27,7 @@ class JointVelocityLimit(BoxLimit):
     name = "joint_velocity"
     kind = "joint_velocity"
 
-    def __init__(self, v_max: float | Sequence[float] | None = None) -> None:
+    def __init__(self, v_max: Annotated[float | Sequence[float], Gt(0)] | None = None) -> None:
         self._spec = v_max
         self.v_max: Array = np.zeros(0)
 
@@ -54,7 +56,7 @@ class JointAccelerationLimit(BoxLimit):
     name = "joint_acceleration"
     kind = "joint_acceleration"
 
-    def __init__(self, a_max: float | Sequence[float]) -> None:
+    def __init__(self, a_max: Annotated[float | Sequence[float], Gt(0)]) -> None:
         if a_max is None:
             raise InvalidInput("joint_acceleration.a_max", "an acceleration bound is required")
         self._spec = a_max

@@ -31,9 +31,10 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from annotated_types import Ge
 from numpy.typing import NDArray
 
 from ..errors import InvalidInput
@@ -111,7 +112,7 @@ class Task(ABC):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
-        residual_damping: float | None = None,
+        residual_damping: Annotated[float, Ge(0)] | None = None,
     ) -> None:
         if not isinstance(name, str) or not name:
             raise InvalidInput("name", "a task needs a non-empty name")
@@ -250,6 +251,9 @@ class JointSpaceTask(Task):
         from ..errors import UnknownFrame
 
         names = self._joint_spec if self._joint_spec is not None else list(robot.joint_names)
+        dup = sorted({j for j in names if names.count(j) > 1})
+        if dup:
+            raise InvalidInput(f"{self.name}.joints", f"joint listed twice: {', '.join(dup)}")
         idx = []
         for j in names:
             if j not in robot.joint_names:

@@ -15,9 +15,10 @@ Units: e in (m, rad), twists in (m/s, rad/s), K in 1/s.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from annotated_types import Ge
 
 from .. import se3
 from ..errors import InvalidInput
@@ -96,7 +97,7 @@ class FrameTask(_FrameBound, PoseReferenced):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
-        residual_damping: float | None = None,
+        residual_damping: Annotated[float, Ge(0)] | None = None,
     ) -> None:
         super().__init__(name, frame=frame, gain=gain, weight=weight, priority=priority, mask=mask,
                          residual_damping=residual_damping)
@@ -178,7 +179,7 @@ class PositionTask(_FrameBound, PoseReferenced):
     error_parts = (ErrorPart("position", "m"),)
 
     def __init__(
-        self, name: str, *, frame: str, residual_damping: float | None = None, **kw: Any
+        self, name: str, *, frame: str, residual_damping: Annotated[float, Ge(0)] | None = None, **kw: Any
     ) -> None:
         super().__init__(name, frame=frame, residual_damping=residual_damping, **kw)
         self.target_position: Array | None = None
@@ -227,7 +228,7 @@ class OrientationTask(_FrameBound, PoseReferenced):
     error_parts = (ErrorPart("orientation", "rad"),)
 
     def __init__(
-        self, name: str, *, frame: str, residual_damping: float | None = None, **kw: Any
+        self, name: str, *, frame: str, residual_damping: Annotated[float, Ge(0)] | None = None, **kw: Any
     ) -> None:
         super().__init__(name, frame=frame, residual_damping=residual_damping, **kw)
         self.target_rotation: Array | None = None

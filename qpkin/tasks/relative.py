@@ -13,9 +13,10 @@ Units: m, rad, m/s, rad/s; K in 1/s.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Ge
 
 from .. import se3
 from ..errors import InvalidInput
@@ -53,7 +54,7 @@ class RelativeFrameTask(Task, PoseReferenced):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
-        residual_damping: float | None = None,
+        residual_damping: Annotated[float, Ge(0)] | None = None,
     ) -> None:
         super().__init__(name, gain=gain, weight=weight, priority=priority, mask=mask,
                          residual_damping=residual_damping)

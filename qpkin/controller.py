@@ -302,7 +302,9 @@ class Controller:
             self._last_result = self._last_bounds = None
         clock = time.perf_counter
         t0 = clock()
-        errors = {t.name: t.write_rows(robot, q, A, b, Aw, bw) for t, A, b, Aw, bw in self._task_slots}
+        errors: dict[str, Array] = {}  # a loop, not a comprehension: no function frame per tick
+        for t, A, b, Aw, bw in self._task_slots:
+            errors[t.name] = t.write_rows(robot, q, A, b, Aw, bw)
         prob = self._problem
         t1 = clock()
         limits = self._limit_set

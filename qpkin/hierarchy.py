@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import linalg
+from .jit import plain
 from .limits import Bounds
 from .qp import QP, Array, Solution, SolveStatus
 from .solvers import Solver
@@ -163,13 +164,15 @@ class TickProblem:
         if cap <= self._rows_cap and self._lower:
             return
         self._rows_cap = cap
+        #: per lower level, one flat workspace (what its kernel takes) and its views by name (the
+        #: plain function: sizing the buffers compiles nothing)
+        self._lower_work = [np.zeros(3 * n * n + 2 * n + cap * (n + 1))
+                            for _ in range(max(self._levels - 1, 0))]
+        views = plain(linalg.lower_level_buffers)
         self._lower = [
-            {"Z": np.zeros(n * n), "H": np.zeros(n * n), "g": np.zeros(n), "G": np.zeros(cap * n),
-             "h": np.zeros(cap), "L": np.zeros(n * n), "z": np.zeros(n)}
-            for _ in range(max(self._levels - 1, 0))
+            dict(zip(("Z", "H", "L", "g", "z", "G", "h"), views(w, n), strict=True))
+            for w in self._lower_work
         ]
-        #: the same buffers per lower level, in the order the kernel takes them
-        self._lower_bufs = [(b["Z"], b["H"], b["g"], b["G"], b["h"], b["L"], b["z"]) for b in self._lower]
 
     def _reset_record(self) -> None:
         self.solutions: list[Solution | tuple[str, int]] = []
@@ -225,11 +228,10 @@ class TickProblem:
             self._size_lower(int(h.shape[0]))
         for lv in range(1, self._levels):
             above, Aw, bw = self._lower_rows[lv - 1]
-            Z, H, g, Gz, hz, L, z = self._lower_bufs[lv - 1]
             k, rows, it, rank = linalg.lower_level(
                 above, Aw, bw, self.damping + extra.item(lv), x, lb, ub, G, h, NULL_SPACE_RTOL,
                 self.min_rank_above[lv], self.null_space_gap, shortcut, ACTIVE_SET_MAX_ITER,
-                Z, H, g, Gz, hz, L, z,
+                self._lower_work[lv - 1],
             )  # fmt: skip
             self.ranks_above[lv] = rank
             if k == 0:
@@ -246,6 +248,7 @@ class TickProblem:
                 self.failed_level = lv
                 self._not_reached(lv + 1)
                 return lv
+            Z = self._lower[lv - 1]["Z"]
             linalg.add_null_space_step(Z[: n * k].reshape(n, k), sol.x, lb, ub, x)
         return None
 

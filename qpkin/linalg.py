@@ -365,8 +365,7 @@ ACTIVE_SET_TOL = 1e-12
 @kernel
 def lower_level(
     above: Any, Aw: Any, bw: Any, damping: float, x: Any, lb: Any, ub: Any, G: Any, h: Any,
-    rtol: float, min_rank: int, gap: float, shortcut: bool, max_iter: int,
-    Zf: Any, Hf: Any, g: Any, Gzf: Any, hz: Any, Lf: Any, z: Any,
+    rtol: float, min_rank: int, gap: float, shortcut: bool, max_iter: int, work: Any,
 ) -> tuple[int, int, int, int]:  # fmt: skip
     """A lower level in place (qpkin.hierarchy): basis, projected QP, and its compiled solve.
 
@@ -376,12 +375,14 @@ def lower_level(
     singularity of the levels above the split into rank and null space is ill-conditioned, so
     the lower level loses its freedom continuously (A Z = 0 still holds exactly); φ = 0 counts
     as k = 0. Then :func:`null_space_terms` writes the QP in z (H, g, Gz z ≤ hz,
-    ``rows`` rows) into the flat buffers Zf, Hf, Gzf (read as (n, k), (k, k), (rows, k)).
+    ``rows`` rows) into the flat buffers of ``work`` (:func:`lower_level_buffers`; Z, H, Gz read
+    as (n, k), (k, k), (rows, k)).
     With ``shortcut``, :func:`solve_qp` solves it and θ̇ ← clip(θ̇ + Z z, lb, ub). Returns
     (k, rows, iterations, rank): iterations as :func:`solve_qp` (−1: not solved here), rank
     n − k of the basis before the fade.
     """
     n = x.shape[0]
+    Zf, Hf, Lf, g, z, Gzf, hz = lower_level_buffers(work, n)
     Zn = Zf[: n * n].reshape((n, n))
     k, rho = ranked_null_space_basis(above, rtol, min_rank, Zn)
     phi = 1.0
@@ -409,6 +410,17 @@ def lower_level(
     if it >= 0:
         add_null_space_step(Zk, zk, lb, ub, x)
     return k, rows, it, n - k
+
+
+@kernel
+def lower_level_buffers(work: Any, n: int) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """The views of a lower level's flat workspace (3n² + 2n + cap (n + 1) entries, cap the
+    rows of its inequalities in z): Z, H, L (n² each), g, z (n each), Gz (cap · n), hz (cap)."""
+    cap = (work.shape[0] - 3 * n * n - 2 * n) // (n + 1)
+    o = 3 * n * n
+    return (work[: n * n], work[n * n : 2 * n * n], work[2 * n * n : o], work[o : o + n],
+            work[o + n : o + 2 * n], work[o + 2 * n : o + 2 * n + cap * n],
+            work[o + 2 * n + cap * n : o + 2 * n + cap * n + cap])
 
 
 @kernel

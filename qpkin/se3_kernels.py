@@ -174,3 +174,16 @@ def pose_defect(T: Any, n_rows: int, tol: float) -> int:
     if n_rows == 4 and not (T[3, 0] == 0.0 and T[3, 1] == 0.0 and T[3, 2] == 0.0 and T[3, 3] == 1.0):
         return 3
     return 0
+
+
+@kernel
+def pose_and_vector_defect(T: Any, v: Any, tol: float) -> int:
+    """:func:`pose_defect` of the 4×4 pose T, then 4 if an entry of the vector v is not finite:
+    a target pose and its twist checked in one call."""
+    d = pose_defect(T, 4, tol)
+    if d != 0:
+        return d
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return 4
+    return 0

@@ -94,6 +94,23 @@ def pose(value: Any, field: str) -> Array:
     return T
 
 
+def pose_and_vector(
+    T_value: Any, v_value: Any, n: int, pose_field: str, vector_field: str
+) -> tuple[Array, Array]:
+    """(:func:`pose` of T_value, :func:`vector` of v_value): the same checks and errors (the
+    pose's first), in one compiled call when both are float64 arrays of their shapes (a target
+    pose and its twist, every tick)."""
+    if (type(T_value) is np.ndarray and T_value.dtype == _F64 and T_value.shape == (4, 4)
+            and type(v_value) is np.ndarray and v_value.dtype == _F64 and v_value.shape == (n,)):
+        defect = se3_kernels.pose_and_vector_defect(T_value, v_value, ROTATION_TOL)
+        if defect == 4:
+            raise InvalidInput(vector_field, "contains NaN or Inf")
+        if defect:
+            _defect_error(defect, 4, pose_field)
+        return T_value, v_value
+    return pose(T_value, pose_field), vector(v_value, n, vector_field)
+
+
 def positive(value: float, field: str, *, allow_zero: bool = False) -> float:
     """A finite scalar > 0 (or ≥ 0 with allow_zero)."""
     try:

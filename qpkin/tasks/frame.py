@@ -23,7 +23,7 @@ from annotated_types import Ge
 from .. import se3
 from ..errors import InvalidInput
 from ..robot import Robot
-from ..validation import pose, rotation, vector
+from ..validation import pose, pose_and_vector, rotation, vector
 from . import kernels
 from .base import Array, ErrorPart, PoseReferenced, Task, register
 
@@ -114,8 +114,13 @@ class FrameTask(_FrameBound, PoseReferenced):
         if not target.keys() <= self._KEYS:
             self._unknown_keys(target)
         fields = self._fields
-        T = pose(target["pose"], fields[0]) if "pose" in target else None
-        V = vector(target["twist"], 6, fields[1]) if "twist" in target else None
+        T: Array | None
+        V: Array | None
+        if "pose" in target and "twist" in target:  # the tracking case: one compiled check
+            T, V = pose_and_vector(target["pose"], target["twist"], 6, fields[0], fields[1])
+        else:
+            T = pose(target["pose"], fields[0]) if "pose" in target else None
+            V = vector(target["twist"], 6, fields[1]) if "twist" in target else None
         tf = _twist_frame(target["twist_frame"], fields[2]) if "twist_frame" in target else None
         if T is not None:
             self.target_pose = T

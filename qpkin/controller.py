@@ -271,7 +271,8 @@ class Controller:
         """Forget the previous command and the integration reference (re-sync θ_ref to q)."""
         self.qdot_prev = np.zeros(self.robot.n)
         self.q_ref = None if q is None else self.robot.check_q(q, "q")
-        self._residual = [0.0] * len(self._damped)
+        self._residual_norms.fill(0.0)  # and so no residual damping (no kernel call: reset
+        self._problem.extra_damping.fill(0.0)  # compiles nothing)
         floor = self._problem.min_rank_above
         for lv in range(len(floor)):
             floor[lv] = 0

@@ -27,6 +27,7 @@ from .status import Status
 if TYPE_CHECKING:
     from . import laws, limits, se3, solvers, tasks
     from .controller import Command, Controller
+    from .obstacles import Obstacle
     from .robot import Robot, UnknownRobot
 
 __version__ = "0.1.0"
@@ -35,6 +36,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "Command": "qpkin.controller",
     "Controller": "qpkin.controller",
+    "Obstacle": "qpkin.obstacles",
     "Robot": "qpkin.robot",
     "UnknownRobot": "qpkin.robot",
     "laws": "qpkin.laws",
@@ -62,6 +64,7 @@ __all__ = [
     "Controller",
     "InvalidInput",
     "ModelWarning",
+    "Obstacle",
     "QpkinError",
     "Robot",
     "SolverUnavailable",

@@ -32,8 +32,9 @@ import numpy as np
 
 from .errors import InvalidInput, UnknownTask
 from .hierarchy import NULL_SPACE_GAP, HierarchyResult, Level, TickProblem
-from .limits import Bounds, Limit, LimitSet
+from .limits import Bounds, Limit, LimitSet, SceneLimit
 from .limits import kernels as limit_kernels
+from .obstacles import Obstacle, Scene, TwistFrame, UnknownObstacle, check_obstacles
 from .qp import ACTIVE_TOL, Array, Solution
 from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
@@ -77,6 +78,7 @@ class Command:
     message: str = ""
     relaxed_limits: tuple[str, ...] = field(default=())
     stalled: dict[str, str] = field(default_factory=dict)
+    distances: dict[str, float] = field(default_factory=dict)
 
 
 class Controller:
@@ -101,6 +103,8 @@ class Controller:
             above approach a singularity (ρ = |R_rr|/|R_00| of their pivoted QR below
             ``NULL_SPACE_GAP``; :func:`qpkin.linalg.lower_level`, docs/derivations.md §9).
             ``False``: the plain numerical null space.
+        obstacles: :class:`qpkin.Obstacle` values, watched by the collision limits (moved with
+            :meth:`set_obstacle`; :mod:`qpkin.obstacles`).
     """
 
     def __init__(
@@ -115,6 +119,7 @@ class Controller:
         singular_threshold: float = 1e-3,
         shortcut: bool = True,
         null_space_fade: bool = True,
+        obstacles: Sequence[Obstacle] = (),
     ) -> None:
         self.robot = robot
         self.dt = positive(dt, "dt")
@@ -133,6 +138,15 @@ class Controller:
         for t in tasks:
             t.bind(robot)
         self.limits: tuple[Limit, ...] = tuple(limits)
+        self._scene_limits = [lim for lim in self.limits if isinstance(lim, SceneLimit)]
+        obstacle_list = check_obstacles(obstacles)
+        #: The robot's collision geoms and the obstacles (qpkin.obstacles.Scene); None when the
+        #: controller has neither obstacles nor a collision limit.
+        self.scene: Scene | None = (
+            Scene(robot, obstacle_list) if obstacle_list or self._scene_limits else None
+        )
+        for lim in self._scene_limits:
+            lim.bind_scene(self.scene)
         for lim in self.limits:
             lim.bind(robot, self.limits)
         self.solver_name = solver
@@ -261,6 +275,17 @@ class Controller:
             raise UnknownTask(task_name, self.tasks)
         task.set_target(**target)
 
+    def set_obstacle(
+        self, name: str, pose: Any | None = None, twist: Any | None = None,
+        twist_frame: TwistFrame = "world",
+    ) -> None:  # fmt: skip
+        """Move an obstacle: a new pose (4×4 T_wo) and/or twist (v, ω; m/s, rad/s), in world
+        axes or, with ``twist_frame="local"``, in the obstacle's own axes. An unknown name raises
+        :class:`qpkin.obstacles.UnknownObstacle`; a bad value InvalidInput naming the field."""
+        if self.scene is None:
+            raise UnknownObstacle(str(name), ())
+        self.scene.set_obstacle(name, pose=pose, twist=twist, twist_frame=twist_frame)
+
     def task(self, name: str) -> Task:
         """The task called ``name``."""
         if name not in self.tasks:
@@ -358,6 +383,12 @@ class Controller:
                 status = Status.CONSTRAINED
             elif feedback & 1:
                 status = Status.NEAR_SINGULAR
+        distances: dict[str, float] = {}
+        for lim in self._scene_limits:
+            if lim.distances:
+                distances.update(lim.distances)
+        if status is Status.FALLBACK and distances:
+            message += self._collision_message(qdot, G, h)
         stalled: dict[str, str] = {}
         if feedback & 2:
             stalled = self._stall_reasons(active)
@@ -379,6 +410,7 @@ class Controller:
         fields["message"] = message
         fields["relaxed_limits"] = relaxed
         fields["stalled"] = stalled
+        fields["distances"] = distances
         self.last_command = cmd
         return cmd
 
@@ -399,6 +431,19 @@ class Controller:
         if h.shape[0] and np.any(G @ x > h + 1e-9):
             x = np.clip(np.zeros(self.robot.n), lb, ub)
         return np.asarray(x)
+
+    def _collision_message(self, qdot: Array, G: Array, h: Array) -> str:
+        """When the tick fell back with collision rows present: the pairs that could not be
+        held (the rows the command violates, else those that demand separation, h < 0)."""
+        names = self._limit_set.row_names()
+        slack = h - G @ qdot if h.shape[0] else np.zeros(0)
+        pairs = [n for n, s in zip(names, slack.tolist(), strict=True) if n.startswith("collision:") and s < -1e-9]
+        if not pairs:
+            pairs = [n for n, v in zip(names, h.tolist(), strict=True) if n.startswith("collision:") and v < 0.0]
+        pairs = list(dict.fromkeys(p.removeprefix("collision:") for p in pairs))
+        if not pairs:
+            return ""
+        return f"; collision rows cannot hold with the other limits ({', '.join(pairs)}): stopping"
 
     def _stall_reasons(self, active: tuple[str, ...]) -> dict[str, str]:
         """Each stalled task of the last tick and why (:data:`STALL_RATIO`)."""

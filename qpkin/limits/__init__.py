@@ -1,5 +1,5 @@
 """Limits on θ̇ for one tick: joint position (with damper and braking), velocity, acceleration,
-and Cartesian frame speed; combined deterministically by :func:`combine`.
+Cartesian frame speed, collision avoidance and workspace; combined deterministically by :func:`combine`.
 
 Every kind is registered in :data:`KINDS` by its class decorator :func:`register`, which a
 limit defined outside qpkin uses the same way (docs/extending.md).
@@ -13,6 +13,8 @@ from .combine import Bounds, LimitSet, combine
 from .position import JointPositionLimit, braking_speed
 from .velocity import JointAccelerationLimit, JointVelocityLimit
 from .frame_speed import FrameSpeedLimit
+from .collision import CollisionAvoidanceLimit, SceneLimit
+from .workspace import HalfSpaceLimit, WorkspaceLimit
 
 # isort: on
 
@@ -21,7 +23,9 @@ __all__ = [
     "Bounds",
     "Box",
     "BoxLimit",
+    "CollisionAvoidanceLimit",
     "FrameSpeedLimit",
+    "HalfSpaceLimit",
     "Inequalities",
     "InequalityLimit",
     "JointAccelerationLimit",
@@ -29,7 +33,9 @@ __all__ = [
     "JointVelocityLimit",
     "Limit",
     "LimitSet",
+    "SceneLimit",
     "TickState",
+    "WorkspaceLimit",
     "braking_speed",
     "combine",
     "register",

@@ -246,7 +246,7 @@ class LimitSet:
         out += [f"{box[j]}:{joint_names[i]}:upper" for i, j in enumerate(hi) if j != -2]
         if self.n_rows:
             names = self.row_names()
-            out += [names[r] for r in np.flatnonzero(rows).tolist()]
+            out += list(dict.fromkeys(names[r] for r in np.flatnonzero(rows).tolist()))
         rel = relaxed.tolist()
         return tuple(out), tuple(self.box_names[j][0] for j in self.order.tolist() if rel[j])
 

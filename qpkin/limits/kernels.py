@@ -212,3 +212,190 @@ def active_bounds(
         if high[i] == -1:
             high[i] = ub_src[i]
     return count
+
+
+@kernel
+def damper(x: float, gain: float, dt: float, a_brake: float) -> float:
+    """The velocity damper on a gap x (rad or m) for one tick Δt (s): the largest approach speed
+    allowed, u(x) = γ x / Δt, and, when a_brake > 0 (the largest deceleration of the gap, rad/s²
+    or m/s²), sign(x) min(γ|x|/Δt, :func:`braking` (|x|, a_brake, Δt)). Negative inside (x < 0):
+    then it asks for a return at up to that speed."""
+    u = gain * x / dt
+    if a_brake > 0.0:
+        u = math.copysign(min(abs(u), braking(abs(x), a_brake, dt)), x)
+    return u
+
+
+@kernel
+def step_bound(qdot_prev: Any, v_max: Any, a_max: Any, dt: float) -> float:
+    """s = Σ_i Δt min(θ̇_max,i, |θ̇_prev,i| + θ̈_max,i Δt) (rad): a bound on Σ|Δθ_i| over one tick
+    (``a_max`` empty: Σ Δt θ̇_max,i)."""
+    s = 0.0
+    acc = a_max.shape[0] > 0
+    for i in range(v_max.shape[0]):
+        v = v_max[i]
+        if acc:
+            v = min(v, abs(qdot_prev[i]) + a_max[i] * dt)
+        s += v * dt
+    return s
+
+
+@kernel
+def halfspace_rows(
+    jac: Any, dof: Any, p: Any, normals: Any, offsets: Any, margin: float, gain: float, dt: float,
+    a_max: Any, G: Any, h: Any,
+) -> int:  # fmt: skip
+    """Rows nₖᵀ J_p θ̇ ≤ u(offsetₖ − nₖᵀ p − margin) of the half-spaces nₖᵀ p ≤ offsetₖ on a frame
+    origin p (m), J_p = jac[:3] (3×nv world-aligned, columns ``dof``); u = :func:`damper`, whose
+    braking deceleration is Σ_i |g_i| θ̈_max,i (``a_max`` empty: no braking). Returns k."""
+    k = normals.shape[0]
+    n = dof.shape[0]
+    acc = a_max.shape[0] > 0
+    for r in range(k):
+        x = offsets[r] - margin
+        a_d = 0.0
+        for c in range(3):
+            x -= normals[r, c] * p[c]
+        for j in range(n):
+            col = dof[j]
+            g = normals[r, 0] * jac[0, col] + normals[r, 1] * jac[1, col] + normals[r, 2] * jac[2, col]
+            G[r, j] = g
+            if acc:
+                a_d += abs(g) * a_max[j]
+        h[r] = damper(x, gain, dt, a_d)
+    return k
+
+
+@kernel
+def sphere_broadphase(
+    centres: Any, rbound: Any, pair_a: Any, pair_b: Any, d_influence: float, out: Any
+) -> int:
+    """Indices of the pairs whose bounding spheres are closer than ``d_influence`` (m):
+    ‖c_a − c_b‖ − r_a − r_b < d_influence. Written into ``out``; returns their count."""
+    m = 0
+    for k in range(pair_a.shape[0]):
+        a, b = pair_a[k], pair_b[k]
+        dx = centres[a, 0] - centres[b, 0]
+        dy = centres[a, 1] - centres[b, 1]
+        dz = centres[a, 2] - centres[b, 2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) - rbound[a] - rbound[b] < d_influence:
+            out[m] = k
+            m += 1
+    return m
+
+
+@kernel
+def _point_row(
+    jac: Any, origin: Any, p: Any, nx: float, ny: float, nz: float, dof: Any, sign: float, out: Any
+) -> None:
+    """out_j += sign · nᵀ J_p(p)[:, dof_j], with J_p(p) = J_p(o) + J_ω × (p − o) (the velocity
+    of the material point p of a body whose origin o has the 6×nv Jacobian ``jac``):
+    nᵀ(jp_i + jr_i × r) = nᵀ jp_i + jr_i · (r × n)."""
+    rx, ry, rz = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
+    cx, cy, cz = ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx
+    for j in range(dof.shape[0]):
+        i = dof[j]
+        out[j] += sign * (nx * jac[0, i] + ny * jac[1, i] + nz * jac[2, i]
+                          + cx * jac[3, i] + cy * jac[4, i] + cz * jac[5, i])  # fmt: skip
+
+
+@kernel
+def _core_points(
+    core: int, xpos: Any, xmat: Any, half_length: float, witness: Any, out: Any
+) -> int:
+    """The points a geom's distance rows are written at: a capsule's two segment ends
+    (x ± L R e_z), a sphere's centre, else the witness point. Returns how many (1 or 2)."""
+    if core == 2:
+        for c in range(3):
+            out[0, c] = xpos[c] + half_length * xmat[3 * c + 2]
+            out[1, c] = xpos[c] - half_length * xmat[3 * c + 2]
+        return 2
+    for c in range(3):
+        out[0, c] = xpos[c] if core == 1 else witness[c]
+    return 1
+
+
+@kernel
+def collision_rows(
+    near: Any, pair_a: Any, pair_b: Any, dist: Any, fromto: Any, xpos: Any, xmat: Any,
+    core: Any, radius: Any, half_length: Any, rbound: Any, body: Any, is_obstacle: Any,
+    twists: Any, jac: Any, body_xpos: Any, dof: Any, a_max: Any, step: float, reach: float,
+    d_safe: float, gain: float, dt: float, G: Any, h: Any, row_pair: Any,
+) -> int:  # fmt: skip
+    """The rows of the near pairs ``near`` (indices into pair_a/pair_b, scene geom ids) of the
+    collision limit (docs/derivations.md §11): for each core point c_k of geom a and c_l of b,
+
+        g = nᵀ(J_a(c_k) − J_b(c_l)),   g θ̇ ≤ u(x_kl) + nᵀ v_b(c_l),
+        x_kl = nᵀ(c_l − c_k) − r_a − r_b − d_safe − δ,
+
+    n the unit normal from a to b at the witness points (fromto), v_b the obstacle's velocity at
+    c_l (twist (v, ω) at its origin), u = :func:`damper` with braking deceleration
+    Σ_i |g_i| θ̈_max,i, and δ the step's second-order margin: ½ ρ s² per robot side, plus 2 r_bound s
+    for a robot geom without a round core, plus the obstacle rotation term. ``step`` = s (rad),
+    ``reach`` = ρ (m). row_pair[r] = the index into ``near`` of row r. Returns the row count.
+    """
+    n = dof.shape[0]
+    acc = a_max.shape[0] > 0
+    pts_a = np.empty((2, 3))
+    pts_b = np.empty((2, 3))
+    g = np.empty(n)
+    rows = 0
+    for t in range(near.shape[0]):
+        k = near[t]
+        a, b = pair_a[k], pair_b[k]
+        d = dist[t]
+        nx = fromto[t, 3] - fromto[t, 0]
+        ny = fromto[t, 4] - fromto[t, 1]
+        nz = fromto[t, 5] - fromto[t, 2]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm < 1e-12 or abs(d) < 1e-12:  # touching: the normal from the centres
+            nx = xpos[b, 0] - xpos[a, 0]
+            ny = xpos[b, 1] - xpos[a, 1]
+            nz = xpos[b, 2] - xpos[a, 2]
+            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+            if norm < 1e-12:
+                nx, ny, nz, norm = 0.0, 0.0, 1.0, 1.0
+        elif d < 0.0:
+            norm = -norm  # penetrating: fromto points from b's surface into a's side
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        delta = 0.5 * reach * step * step
+        if core[a] == 0:
+            delta += 2.0 * rbound[a] * step
+        ob = is_obstacle[b]
+        if ob:
+            w = math.sqrt(twists[b, 3] ** 2 + twists[b, 4] ** 2 + twists[b, 5] ** 2) * dt
+            delta += w * rbound[b] if core[b] == 0 else 0.5 * w * w * rbound[b]
+        else:
+            delta += 0.5 * reach * step * step
+            if core[b] == 0:
+                delta += 2.0 * rbound[b] * step
+        ka = _core_points(core[a], xpos[a], xmat[a], half_length[a], fromto[t, 0:3], pts_a)
+        kb = _core_points(core[b], xpos[b], xmat[b], half_length[b], fromto[t, 3:6], pts_b)
+        ba, bb = body[a], body[b]
+        for i in range(ka):
+            for j in range(kb):
+                x = (nx * (pts_b[j, 0] - pts_a[i, 0]) + ny * (pts_b[j, 1] - pts_a[i, 1])
+                     + nz * (pts_b[j, 2] - pts_a[i, 2]) - radius[a] - radius[b] - d_safe - delta)  # fmt: skip
+                for c in range(n):
+                    g[c] = 0.0
+                _point_row(jac[ba], body_xpos[ba], pts_a[i], nx, ny, nz, dof, 1.0, g)
+                nv = 0.0
+                if ob:
+                    o = xpos[b]
+                    rx, ry, rz = pts_b[j, 0] - o[0], pts_b[j, 1] - o[1], pts_b[j, 2] - o[2]
+                    wx, wy, wz = twists[b, 3], twists[b, 4], twists[b, 5]
+                    vx = twists[b, 0] + wy * rz - wz * ry
+                    vy = twists[b, 1] + wz * rx - wx * rz
+                    vz = twists[b, 2] + wx * ry - wy * rx
+                    nv = nx * vx + ny * vy + nz * vz
+                else:
+                    _point_row(jac[bb], body_xpos[bb], pts_b[j], nx, ny, nz, dof, -1.0, g)
+                a_d = 0.0
+                for c in range(n):
+                    G[rows, c] = g[c]
+                    if acc:
+                        a_d += abs(g[c]) * a_max[c]
+                h[rows] = damper(x, gain, dt, a_d) + nv
+                row_pair[rows] = t
+                rows += 1
+    return rows

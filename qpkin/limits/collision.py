@@ -1,0 +1,301 @@
+"""Collision avoidance (self and obstacles) as inequality rows G θ̇ ≤ h, one tick at a time.
+
+For every monitored pair of geoms (a on the robot, b on the robot or an obstacle) closer than
+``d_influence`` (bounding-sphere broadphase, then ``mujoco.mj_geomDistance``), rows on θ̇:
+
+    nᵀ(J_a(c_k) − J_b(c_l)) θ̇ ≤ u(x_kl) + nᵀ v_b(c_l),
+    x_kl = nᵀ(c_l − c_k) − r_a − r_b − d_safe − δ,
+
+with n the unit normal from a to b at the witness points, c_k the core points of a geom (a
+capsule's two segment ends, a sphere's centre, else the witness point; r its radius), v_b an
+obstacle's own velocity, u the velocity damper of the joint position limit (γ x/Δt, capped by
+the braking speed under an acceleration limit) and δ the second-order margin of one Euler step.
+Then d ≥ d_safe after the step (docs/derivations.md §11). See :mod:`qpkin.obstacles` for the
+scene, the pair names and ``Command.distances``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from ..errors import InvalidInput
+from ..obstacles import Scene
+from ..robot import Robot
+from . import kernels
+from .base import Array, InequalityLimit, Limit, register
+
+#: The prefix of a collision row's name in ``active_limits``.
+PREFIX = "collision:"
+
+
+def reach(robot: Robot) -> float:
+    """ρ (m): a bound on the distance from any point of a robot geom or frame to any joint axis,
+    Σ over the bodies of ‖body_pos‖ + ‖joint pos‖, plus the largest ‖geom_pos‖ + r_bound and
+    ‖site_pos‖. It bounds the second derivative of a point's position in the joint angles:
+    ‖∂²p/∂θ_i∂θ_j‖ = ‖z_i × (z_j × (p − o_j))‖ ≤ ρ."""
+    m = robot.model
+    chain = float(np.sum(np.linalg.norm(m.body_pos[1:], axis=1)))
+    if m.njnt:
+        chain += float(np.sum(np.linalg.norm(m.jnt_pos, axis=1)))
+    tip = 0.0
+    if m.ngeom:
+        tip = float(np.max(np.linalg.norm(m.geom_pos, axis=1) + m.geom_rbound))
+    if m.nsite:
+        tip = max(tip, float(np.max(np.linalg.norm(m.site_pos, axis=1))))
+    return chain + tip
+
+
+def step_limits(robot: Robot, siblings: tuple[Limit, ...]) -> tuple[Array, Array]:
+    """(θ̇_max, θ̈_max) a step is bounded by: the siblings' velocity limit (else the robot's
+    v_max) and their acceleration limit (empty when there is none)."""
+    from .velocity import JointAccelerationLimit, JointVelocityLimit
+
+    v = [s for s in siblings if isinstance(s, JointVelocityLimit)]
+    a = [s for s in siblings if isinstance(s, JointAccelerationLimit)]
+    for s in (*v, *a):
+        s.bind(robot, siblings)
+    v_max = np.min([s.v_max for s in v], axis=0) if v else robot.v_max.copy()
+    a_max = np.min([s.a_max for s in a], axis=0) if a else np.zeros(0)
+    return np.ascontiguousarray(v_max, dtype=np.float64), np.ascontiguousarray(a_max, dtype=np.float64)
+
+
+def check_gain(gain: float, field: str) -> float:
+    """γ in (0, 1], or InvalidInput naming ``field``."""
+    try:
+        g = float(gain)
+    except (TypeError, ValueError):
+        raise InvalidInput(field, f"not a number: {gain!r}") from None
+    if not (np.isfinite(g) and 0.0 < g <= 1.0):
+        raise InvalidInput(field, f"must be in (0, 1], got {gain!r}")
+    return g
+
+
+class SceneLimit(InequalityLimit):
+    """An inequality limit that reads the controller's :class:`qpkin.obstacles.Scene`: the
+    controller calls :meth:`bind_scene` before :meth:`bind` (a limit bound without one builds
+    the robot's own scene, without obstacles), and reads :attr:`distances` after each tick."""
+
+    scene: Scene | None = None
+    #: Pair name → distance (m) of the monitored pairs within d_influence at the last tick.
+    distances: dict[str, float]
+
+    def bind_scene(self, scene: Scene | None) -> None:
+        """Use ``scene`` (the controller's)."""
+        self.scene = scene
+
+
+@register
+class CollisionAvoidanceLimit(SceneLimit):
+    """Keep every monitored pair of geoms at least ``d_safe`` apart after each tick.
+
+    Monitored pairs: with ``self_collision`` the robot's collision geoms (nonzero contype or
+    conaffinity) two by two, except geoms of one body or of a parent and its child, pairs whose
+    bodies move together (no controlled joint between them), the model's ``<exclude>`` body
+    pairs and pairs already closer than ``d_safe`` at the home pose; ``pairs`` replaces that
+    default set; and every moving robot collision geom against each of ``obstacles``.
+
+    Args:
+        self_collision: Watch the default self-collision pairs (ignored when ``pairs`` is given).
+        obstacles: Names of the obstacles (``Controller(obstacles=...)``) or of named geoms of
+            the robot's model the robot must keep away from.
+        pairs: Pairs "geomA|geomB" to watch instead of the default self-collision pairs.
+        d_safe: Smallest distance allowed after every tick, m (≥ 0).
+        d_influence: Pairs closer than this get rows and are reported, m (> d_safe).
+        gain: Velocity-damper gain γ in (0, 1]: the gap may close by at most γ per tick.
+    """
+
+    kind = "collision"
+    name = "collision"
+
+    def __init__(
+        self,
+        self_collision: bool = True,
+        obstacles: Sequence[str] = (),
+        pairs: Sequence[str] | None = None,
+        d_safe: float = 0.01,
+        d_influence: float = 0.10,
+        gain: float = 0.5,
+    ) -> None:
+        if not isinstance(self_collision, (bool, np.bool_)):
+            raise InvalidInput("collision.self_collision", f"must be true or false, got {self_collision!r}")
+        if isinstance(obstacles, str) or not all(isinstance(o, str) for o in obstacles):
+            raise InvalidInput("collision.obstacles", f"must be a list of names, got {obstacles!r}")
+        if pairs is not None:
+            if isinstance(pairs, str):
+                raise InvalidInput("collision.pairs", f"must be a list of 'geomA|geomB', got {pairs!r}")
+            for p in pairs:
+                if not isinstance(p, str) or p.count("|") != 1 or "" in p.split("|"):
+                    raise InvalidInput("collision.pairs", f"each pair is 'geomA|geomB', got {p!r}")
+        try:
+            d_safe_f, d_inf_f = float(d_safe), float(d_influence)
+        except (TypeError, ValueError):
+            raise InvalidInput("collision.d_safe", f"not numbers: {d_safe!r}, {d_influence!r}") from None
+        if not (np.isfinite(d_safe_f) and d_safe_f >= 0.0):
+            raise InvalidInput("collision.d_safe", f"must be ≥ 0 m, got {d_safe!r}")
+        if not (np.isfinite(d_inf_f) and d_inf_f > d_safe_f):
+            raise InvalidInput("collision.d_influence", f"must be > d_safe = {d_safe_f} m, got {d_influence!r}")
+        self.self_collision = bool(self_collision)
+        self.obstacle_names = tuple(obstacles)
+        self.pair_spec = None if pairs is None else tuple(pairs)
+        self.d_safe, self.d_influence = d_safe_f, d_inf_f
+        self.gain = check_gain(gain, "collision.gain")
+        self.distances = {}
+        self._pair_names: tuple[str, ...] = ()
+        self._rows: tuple[str, ...] = ()
+        self._k = 0
+
+    # ------------------------------------------------------------------ bind time
+    def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
+        if self.scene is None or self.scene.robot is not robot:
+            self.scene = Scene(robot, ())
+        scene = self.scene
+        m = robot.model
+        ancestors = _dof_sets(robot)
+        moving = [i for i, g in enumerate(scene.geoms[: scene.n_robot]) if ancestors[g.body]]
+        collision = set(range(len(scene.collision_geoms)))
+        pairs: list[tuple[int, int]] = []
+        if self.pair_spec is not None:
+            for p in self.pair_spec:
+                a, b = (scene.resolve(s, "collision.pairs") for s in p.split("|"))
+                pairs.append((min(a, b), max(a, b)) if b < scene.n_robot else (a, b))
+        elif self.self_collision:
+            excluded = {int(s) for s in m.exclude_signature}
+            home = [i for i in moving if i in collision]
+            cand = []
+            for x, a in enumerate(home):
+                for b in home[x + 1 :]:
+                    ba, bb = scene.geoms[a].body, scene.geoms[b].body
+                    if ba == bb or int(m.body_parentid[ba]) == bb or int(m.body_parentid[bb]) == ba:
+                        continue
+                    if ancestors[ba] == ancestors[bb]:
+                        continue
+                    if ((min(ba, bb) << 16) + max(ba, bb)) in excluded or ((ba << 16) + bb) in excluded:
+                        continue
+                    cand.append((a, b))
+            pairs += self._not_touching_at_home(robot, cand)
+        for name in self.obstacle_names:
+            o = scene.resolve(name, "collision.obstacles")
+            for a in moving:
+                if a in collision and a != o and (o >= scene.n_robot or scene.geoms[a].body != scene.geoms[o].body):
+                    pairs.append((a, o))
+        pairs = list(dict.fromkeys(pairs))
+        self._pair_a = np.array([a for a, _ in pairs], dtype=np.intp)
+        self._pair_b = np.array([b for _, b in pairs], dtype=np.intp)
+        names = [g.name for g in scene.geoms]
+        self._pair_names = tuple(f"{names[a]}|{names[b]}" for a, b in pairs)
+        self._row_prefixed = tuple(PREFIX + p for p in self._pair_names)
+        self._rows = tuple(r for r in self._row_prefixed for _ in range(4))
+        self._v_max, self._a_max = step_limits(robot, siblings)
+        self._reach = reach(robot)
+        ng = len(scene.geoms)
+        self._core = np.array([g.core for g in scene.geoms], dtype=np.intp)
+        self._radius = np.array([g.radius for g in scene.geoms])
+        self._half = np.array([g.half_length for g in scene.geoms])
+        self._body = np.array([g.body for g in scene.geoms], dtype=np.intp)
+        self._is_obstacle = np.array([i >= scene.n_robot for i in range(ng)], dtype=np.bool_)
+        k = len(pairs)
+        self._cand = np.zeros(k, dtype=np.intp)
+        self._fromto = np.zeros((k, 6))
+        self._dist = np.zeros(k)
+        self._jac = np.zeros((m.nbody, 6, m.nv))
+        self._row_pair = np.zeros(4 * k, dtype=np.intp)
+        self._near = np.zeros(k, dtype=np.intp)
+        self._n_near = 0
+        self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
+
+    def _not_touching_at_home(self, robot: Robot, cand: list[tuple[int, int]]) -> list[tuple[int, int]]:
+        """The candidate self pairs that are at least d_safe apart at the home pose."""
+        scene = self.scene
+        assert scene is not None  # noqa: S101 - set by bind
+        robot.update(robot.q_home)
+        scene.sync()
+        ft = np.zeros(6)
+        out = []
+        for a, b in cand:
+            if mujoco.mj_geomDistance(scene.model, scene.data, a, b, self.d_safe + 1.0, ft) >= self.d_safe:
+                out.append((a, b))
+        return out
+
+    @property
+    def pair_names(self) -> tuple[str, ...]:
+        """Every monitored pair, "geomA|geomB" (robot geom first)."""
+        return self._pair_names
+
+    def inequality_layout(self) -> tuple[str, ...]:
+        return self._rows
+
+    # ------------------------------------------------------------------ the tick
+    def write_inequalities(
+        self, robot: Robot, q_base: Array, qdot_prev: Array, dt: float, G: Array, h: Array
+    ) -> int:
+        """Broadphase, distances, then the rows of the near pairs (module docstring)."""
+        scene = self.scene
+        assert scene is not None  # noqa: S101 - set by bind
+        scene.sync()
+        sd, sm = scene.data, scene.model
+        m_cand = int(kernels.sphere_broadphase(
+            sd.geom_xpos, scene.rbound, self._pair_a, self._pair_b, self.d_influence, self._cand
+        ))  # fmt: skip
+        dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
+        pa, pb = self._pair_a, self._pair_b
+        distances: dict[str, float] = {}
+        names = self._pair_names
+        t = 0
+        geom_distance = mujoco.mj_geomDistance
+        for c in self._cand[:m_cand].tolist():
+            d = geom_distance(sm, sd, int(pa[c]), int(pb[c]), d_inf, fromto[t])
+            if d < d_inf:
+                dist[t] = d
+                near[t] = c
+                distances[names[c]] = d
+                t += 1
+        self.distances = distances
+        self._n_near = t
+        if t == 0:
+            self._k = 0
+            return 0
+        rm, rd = robot.model, robot.data
+        jac = self._jac
+        body = self._body
+        done: set[int] = set()
+        for c in near[:t].tolist():
+            for b in (int(body[pa[c]]), int(body[pb[c]])):
+                if b not in done:
+                    done.add(b)
+                    mujoco.mj_jacBody(rm, rd, jac[b, :3], jac[b, 3:], b)
+                    if robot._coupled:  # noqa: SLF001 - the followers fold into their leaders
+                        robot._couplings.fold(jac[b])  # noqa: SLF001
+        step = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
+        k = int(kernels.collision_rows(
+            near[:t], pa, pb, dist[:t], fromto[:t], sd.geom_xpos, sd.geom_xmat, self._core,
+            self._radius, self._half, scene.rbound, body, self._is_obstacle, scene.twists, jac,
+            rd.xpos, robot.dof_index, self._a_max, step, self._reach, self.d_safe, self.gain, dt,
+            G, h, self._row_pair,
+        ))  # fmt: skip
+        self._k = k
+        return k
+
+    def inequality_row_names(self, k: int) -> tuple[str, ...]:
+        near, prefixed = self._near, self._row_prefixed
+        return tuple(prefixed[near[t]] for t in self._row_pair[:k].tolist())
+
+
+def _dof_sets(robot: Robot) -> list[frozenset[int]]:
+    """Per body of the robot's model, the controlled dofs that move it (its ancestors' joints)."""
+    m = robot.model
+    controlled = set(robot.dof_index.tolist())
+    out: list[frozenset[int]] = []
+    for b in range(m.nbody):
+        dofs: set[int] = set()
+        x = b
+        while x > 0:
+            for j in range(int(m.body_dofadr[x]), int(m.body_dofadr[x]) + int(m.body_dofnum[x])):
+                if j in controlled:
+                    dofs.add(j)
+            x = int(m.body_parentid[x])
+        out.append(frozenset(dofs))
+    return out
+

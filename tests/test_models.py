@@ -220,7 +220,8 @@ def test_mjcf_physics_is_simulable(name: str) -> None:
     moving = [model.jnt_bodyid[j] for j in range(model.njnt)]
     assert np.all(model.body_mass[moving] > 0)
     assert np.all(model.body_inertia[moving] > 0)
-    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+    # collision capsules (contype 2, conaffinity 0) never make a contact with any geom here
+    assert np.all((model.geom_contype[:, None] & model.geom_conaffinity[None, :]) == 0)
     assert np.all(model.dof_damping > 0) and np.all(model.dof_armature > 0)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)

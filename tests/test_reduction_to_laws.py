@@ -5,6 +5,9 @@ from singularities (σ_min of the task Jacobian filtered) and from the joint lim
 solve path: each installed backend (forced: the unconstrained shortcut is off) and the
 controller's own exact unconstrained shortcut.
 
+Each test also runs with a :class:`qpkin.limits.CollisionAvoidanceLimit` whose pairs are all
+outside d_influence (fixture ``_collision_limit_present``): the laws must hold with it too.
+
 The references are computed independently of the task code: e from ``laws.se3_error`` on
 ``robot.fk``, J from ``robot.jacobian``, the feedforward from the twist by hand (Modern Robotics
 eq. 11.16); the task's own rows are also checked against them.
@@ -35,6 +38,9 @@ from conftest import (
     SOLVE_PATHS,
     assert_solved_by,
     make_controller,
+)
+from conftest import make_controller as _plain_make_controller
+from conftest import (
     random_config,
     random_pose_offset,
     sigma_min,
@@ -77,6 +83,34 @@ ROWS_TOL = 1e-12
 DLS_DAMPING = 1e-2
 
 FRAME_ROBOTS = ("panda", "iiwa14", "ur5e", "planar3r")
+
+
+def _with_distant_collision_limit(robot: qpkin.Robot, tasks_: object, limits: object = (), **kw: object):  # type: ignore[no-untyped-def]
+    """make_controller with a CollisionAvoidanceLimit (self-collision and one obstacle 10 m
+    away, d_influence 1 mm) added: no pair is within d_influence, and every tick checks it."""
+    far = np.eye(4)
+    far[:3, 3] = (10.0, 0.0, 0.0)
+    lim = qpkin.limits.CollisionAvoidanceLimit(obstacles=("far",), d_safe=0.0, d_influence=1e-3)
+    ctrl = _plain_make_controller(robot, tasks_, (*limits, lim), obstacles=[qpkin.Obstacle("far", "sphere", [0.1], far)], **kw)  # type: ignore[arg-type]
+    assert lim.pair_names, "the limit monitors no pair"
+    step = ctrl.step
+
+    def checked_step(q: object) -> qpkin.Command:
+        cmd = step(q)
+        assert cmd.distances == {}, cmd.distances
+        assert not any(a.startswith("collision:") for a in cmd.active_limits)
+        return cmd
+
+    ctrl.step = checked_step  # type: ignore[method-assign]
+    return ctrl
+
+
+@pytest.fixture(autouse=True, params=["no collision limit", "distant collision limit"])
+def _collision_limit_present(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every reduction runs twice: as it is, and with a collision limit none of whose pairs is
+    within d_influence (the QP must still equal the law)."""
+    if request.param == "distant collision limit":
+        monkeypatch.setitem(globals(), "make_controller", _with_distant_collision_limit)
 
 
 def _mask(name: str) -> np.ndarray:

@@ -10,6 +10,10 @@ Each :meth:`Controller.step`:
 5. guarantees the command: finite, inside the box, q_next inside the position range; if a
    solver fails the command is the documented fallback (damped least squares of the top level,
    clipped to the box; a hold if that still violates an inequality), with status FALLBACK.
+   When collision rows are present and the hold still violates one (an acceleration bound
+   that cannot stop in time), the command is the collision stop: θ̇ = 0 in the velocity and
+   position-range boxes, the acceleration bound relaxed (``relaxed_limits``), and the message
+   names the pairs (docs/collision.md).
 
 Integration (``integrate_from``):
 
@@ -32,7 +36,7 @@ import numpy as np
 
 from .errors import InvalidInput, UnknownTask
 from .hierarchy import NULL_SPACE_GAP, HierarchyResult, Level, TickProblem
-from .limits import Bounds, Limit, LimitSet, SceneLimit
+from .limits import Bounds, JointAccelerationLimit, Limit, LimitSet, SceneLimit
 from .limits import kernels as limit_kernels
 from .obstacles import Obstacle, Scene, TwistFrame, UnknownObstacle, check_obstacles
 from .qp import ACTIVE_TOL, Array, Solution
@@ -358,6 +362,15 @@ class Controller:
             message = f"solver failed at level {failed}; kept the levels above it"
         n = robot.n
         qdot, q_next = np.empty(n), np.empty(n)
+        stop_relaxed: tuple[str, ...] = ()
+        x_fallback = x
+        if status is Status.FALLBACK and self._scene_limits and G.shape[0] and np.any(G @ x > h + 1e-9):
+            # the collision stop: θ̇ = 0 in the velocity and position-range boxes; the
+            # acceleration bound gives way (docs/collision.md)
+            lb, ub = limits.hard_box()
+            x = np.clip(np.zeros(n), lb, ub)
+            stop_relaxed = ("joint_acceleration",) if any(
+                isinstance(lim, JointAccelerationLimit) for lim in self.limits) else ()  # fmt: skip
         any_active = limit_kernels.finish(
             x, lb, ub, G, h, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
         )
@@ -369,6 +382,7 @@ class Controller:
         relaxed: tuple[str, ...] = ()
         if any_active:
             active, relaxed = limits.active(qdot, robot.joint_names, ACTIVE_TOL)
+        relaxed += stop_relaxed
         # the watched tasks' residuals (and from them the next tick's residual damping), stalls,
         # and the near-singularity test of the top-level Cartesian tasks, in one kernel
         feedback = 0
@@ -388,7 +402,7 @@ class Controller:
             if lim.distances:
                 distances.update(lim.distances)
         if status is Status.FALLBACK and distances:
-            message += self._collision_message(qdot, G, h)
+            message += self._collision_message(x_fallback, G, h)
         stalled: dict[str, str] = {}
         if feedback & 2:
             stalled = self._stall_reasons(active)
@@ -434,7 +448,8 @@ class Controller:
 
     def _collision_message(self, qdot: Array, G: Array, h: Array) -> str:
         """When the tick fell back with collision rows present: the pairs that could not be
-        held (the rows the command violates, else those that demand separation, h < 0)."""
+        held (the rows the fallback command ``qdot`` violates, else those that demand
+        separation, h < 0)."""
         names = self._limit_set.row_names()
         slack = h - G @ qdot if h.shape[0] else np.zeros(0)
         pairs = [n for n, s in zip(names, slack.tolist(), strict=True) if n.startswith("collision:") and s < -1e-9]

@@ -272,7 +272,7 @@ class CollisionAvoidanceLimit(SceneLimit):
         k = int(kernels.collision_rows(
             near[:t], pa, pb, dist[:t], fromto[:t], sd.geom_xpos, sd.geom_xmat, self._core,
             self._radius, self._half, scene.rbound, body, self._is_obstacle, scene.twists, jac,
-            rd.xpos, robot.dof_index, self._a_max, step, self._reach, self.d_safe, self.gain, dt,
+            rd.xpos, robot.dof_index, self._a_max, qdot_prev, step, self._reach, self.d_safe, self.gain, dt,
             G, h, self._row_pair,
         ))  # fmt: skip
         self._k = k

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..robot import Robot
 from . import kernels
-from .base import Array, Box, Limit, TickState
+from .base import RANK_ACCELERATION, Array, Box, Limit, TickState
 
 
 @dataclass(frozen=True)
@@ -201,6 +201,18 @@ class LimitSet:
         return False
 
     # ------------------------------------------------------------------ reading the buffers
+    def hard_box(self) -> tuple[Array, Array]:
+        """(lb, ub) of the boxes ranked above the acceleration bound alone (joint velocity and the
+        position range with braking): the box of the collision stop, which may break the
+        acceleration bound (the rank order of the module docstring, with collision rows ranked
+        with the position range)."""
+        lb, ub = np.full(self.n, -np.inf), np.full(self.n, np.inf)
+        hard = np.array([j for j in self.order.tolist() if self.box_names[j][1] < RANK_ACCELERATION],
+                        dtype=np.intp)  # fmt: skip
+        if hard.shape[0]:
+            kernels.combine_boxes(self.boxes, hard, lb, ub)
+        return lb, ub
+
     def row_names(self) -> tuple[str, ...]:
         """The names of this tick's rows of G θ̇ ≤ h, in order."""
         return tuple(name for names in self._row_names for name in names)

@@ -45,7 +45,6 @@ def position_boxes(
     """
     n = q_base.shape[0]
     brakes = brake.shape[0] > 0
-    k = gain / dt
     for i in range(n):
         d_hi = hi_lo[i] - q_base[i]
         d_lo = hi_lo[n + i] + q_base[i]
@@ -59,11 +58,9 @@ def position_boxes(
         out[0, 1, i] = max(h_hi, lb)
         x_hi = d_hi - margin
         x_lo = d_lo - margin
-        u_hi = k * x_hi
-        u_lo = k * x_lo
-        if brakes and damper_brakes:
-            u_hi = math.copysign(min(abs(u_hi), braking(abs(x_hi), brake[i], dt)), x_hi)
-            u_lo = math.copysign(min(abs(u_lo), braking(abs(x_lo), brake[n + i], dt)), x_lo)
+        capped = brakes and damper_brakes
+        u_hi = damper(x_hi, gain, dt, brake[i] if capped else 0.0)
+        u_lo = damper(x_lo, gain, dt, brake[n + i] if capped else 0.0)
         lb = -u_lo
         out[1, 0, i] = lb
         out[1, 1, i] = max(u_hi, lb)
@@ -226,6 +223,29 @@ def damper(x: float, gain: float, dt: float, a_brake: float) -> float:
     return u
 
 
+#: Share of a gap's largest deceleration that its damper plans to brake with (gap_bound).
+BRAKE_SHARE = 0.5
+
+
+@kernel
+def gap_bound(x: float, gain: float, dt: float, a_brake: float, closing_prev: float) -> float:
+    """The largest closing speed ċ of a gap x (m) allowed this tick (m/s), in the rank order of
+    the joint boxes (qpkin.limits.combine): the hard bound x/Δt (the gap stays ≥ 0 after the step)
+    first, then the acceleration bound, then the damper:
+
+        U = min(x/Δt, max(u(x), ċ_prev − a_brake Δt))      (a_brake > 0)
+        U = u(x) = γ x/Δt                                   (no acceleration bound)
+
+    u = :func:`damper` braking at :data:`BRAKE_SHARE` · a_brake (the rest of the deceleration
+    is left to the tasks, so that avoiding does not take all of it); ċ_prev the closing speed of the previous command; a_brake Δt the most the
+    acceleration box lets the closing speed fall in one tick, so the acceleration bound relaxes the
+    damper, never the hard bound, as for the joint boxes."""
+    u = damper(x, gain, dt, BRAKE_SHARE * a_brake)
+    if a_brake > 0.0:
+        u = min(x / dt, max(u, closing_prev - a_brake * dt))
+    return u
+
+
 @kernel
 def step_bound(qdot_prev: Any, v_max: Any, a_max: Any, dt: float) -> float:
     """s = Σ_i Δt min(θ̇_max,i, |θ̇_prev,i| + θ̈_max,i Δt) (rad): a bound on Σ|Δθ_i| over one tick
@@ -243,26 +263,29 @@ def step_bound(qdot_prev: Any, v_max: Any, a_max: Any, dt: float) -> float:
 @kernel
 def halfspace_rows(
     jac: Any, dof: Any, p: Any, normals: Any, offsets: Any, margin: float, gain: float, dt: float,
-    a_max: Any, G: Any, h: Any,
+    a_max: Any, qdot_prev: Any, G: Any, h: Any,
 ) -> int:  # fmt: skip
-    """Rows nₖᵀ J_p θ̇ ≤ u(offsetₖ − nₖᵀ p − margin) of the half-spaces nₖᵀ p ≤ offsetₖ on a frame
-    origin p (m), J_p = jac[:3] (3×nv world-aligned, columns ``dof``); u = :func:`damper`, whose
-    braking deceleration is Σ_i |g_i| θ̈_max,i (``a_max`` empty: no braking). Returns k."""
+    """Rows g θ̇ ≤ U(offsetₖ − nₖᵀ p − margin), g = nₖᵀ J_p, of the half-spaces nₖᵀ p ≤ offsetₖ on
+    a frame origin p (m), J_p = jac[:3] (3×nv world-aligned, columns ``dof``); U =
+    :func:`gap_bound` with the braking deceleration Σ_i |g_i| θ̈_max,i and ċ_prev = g θ̇_prev
+    (``a_max`` empty: no acceleration bound, U = γ x/Δt). Returns k."""
     k = normals.shape[0]
     n = dof.shape[0]
     acc = a_max.shape[0] > 0
     for r in range(k):
         x = offsets[r] - margin
         a_d = 0.0
+        prev = 0.0
         for c in range(3):
             x -= normals[r, c] * p[c]
         for j in range(n):
             col = dof[j]
             g = normals[r, 0] * jac[0, col] + normals[r, 1] * jac[1, col] + normals[r, 2] * jac[2, col]
             G[r, j] = g
+            prev += g * qdot_prev[j]
             if acc:
                 a_d += abs(g) * a_max[j]
-        h[r] = damper(x, gain, dt, a_d)
+        h[r] = gap_bound(x, gain, dt, a_d, prev)
     return k
 
 
@@ -319,18 +342,18 @@ def _core_points(
 def collision_rows(
     near: Any, pair_a: Any, pair_b: Any, dist: Any, fromto: Any, xpos: Any, xmat: Any,
     core: Any, radius: Any, half_length: Any, rbound: Any, body: Any, is_obstacle: Any,
-    twists: Any, jac: Any, body_xpos: Any, dof: Any, a_max: Any, step: float, reach: float,
-    d_safe: float, gain: float, dt: float, G: Any, h: Any, row_pair: Any,
+    twists: Any, jac: Any, body_xpos: Any, dof: Any, a_max: Any, qdot_prev: Any, step: float,
+    reach: float, d_safe: float, gain: float, dt: float, G: Any, h: Any, row_pair: Any,
 ) -> int:  # fmt: skip
     """The rows of the near pairs ``near`` (indices into pair_a/pair_b, scene geom ids) of the
     collision limit (docs/derivations.md §11): for each core point c_k of geom a and c_l of b,
 
-        g = nᵀ(J_a(c_k) − J_b(c_l)),   g θ̇ ≤ u(x_kl) + nᵀ v_b(c_l),
+        g = nᵀ(J_a(c_k) − J_b(c_l)),   g θ̇ ≤ U(x_kl) + nᵀ v_b(c_l),
         x_kl = nᵀ(c_l − c_k) − r_a − r_b − d_safe − δ,
 
     n the unit normal from a to b at the witness points (fromto), v_b the obstacle's velocity at
-    c_l (twist (v, ω) at its origin), u = :func:`damper` with braking deceleration
-    Σ_i |g_i| θ̈_max,i, and δ the step's second-order margin: ½ ρ s² per robot side, plus 2 r_bound s
+    c_l (twist (v, ω) at its origin), U = :func:`gap_bound` of the closing speed g θ̇ − nᵀv_b, with
+    braking deceleration Σ_i |g_i| θ̈_max,i and ċ_prev = g θ̇_prev − nᵀv_b, and δ the step's second-order margin: ½ ρ s² per robot side, plus 2 r_bound s
     for a robot geom without a round core, plus the obstacle rotation term. ``step`` = s (rad),
     ``reach`` = ρ (m). row_pair[r] = the index into ``near`` of row r. Returns the row count.
     """
@@ -391,11 +414,19 @@ def collision_rows(
                 else:
                     _point_row(jac[bb], body_xpos[bb], pts_b[j], nx, ny, nz, dof, -1.0, g)
                 a_d = 0.0
+                prev = -nv
                 for c in range(n):
                     G[rows, c] = g[c]
+                    prev += g[c] * qdot_prev[c]
                     if acc:
                         a_d += abs(g[c]) * a_max[c]
-                h[rows] = damper(x, gain, dt, a_d) + nv
+                bound = gap_bound(x, gain, dt, a_d, prev) + nv
+                g_sum = 0.0
+                for c in range(n):
+                    g_sum += abs(g[c])
+                if g_sum < 1e-12 and bound >= 0.0:
+                    continue  # no joint moves this gap, and it holds: no row
+                h[rows] = bound
                 row_pair[rows] = t
                 rows += 1
     return rows

@@ -51,7 +51,7 @@ class _HalfSpaces(InequalityLimit):
         s = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
         return int(kernels.halfspace_rows(
             robot.jac_world_aligned_model(self._fid), robot.dof_index, xpos[row], self._normals,
-            self._offsets, 0.5 * self._reach * s * s, self.gain, dt, self._a_max, G, h,
+            self._offsets, 0.5 * self._reach * s * s, self.gain, dt, self._a_max, qdot_prev, G, h,
         ))  # fmt: skip
 
 

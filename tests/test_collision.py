@@ -1,0 +1,526 @@
+"""Collision avoidance, workspace and half-space limits (qpkin.limits.collision, .workspace).
+
+Truths used here, independent of the limit's code:
+
+- distances: the tests' own MuJoCo model (the builtin MJCF loaded again with ``MjSpec``, the
+  obstacles added as mocap bodies), its own ``mj_kinematics`` and ``mj_geomDistance``; and the
+  analytic sphere–capsule distance (segment–point distance minus the radii);
+- positions for the workspace limits: ``robot.fk`` after the step;
+- joint limits: the model's ranges.
+
+Tolerances: the guarantee is d ≥ d_safe − 1e-4 m after every non-fallback step (the issue's
+figure; the limit's own margin δ makes it hold with d ≥ d_safe up to round-off); distances
+agree with the tests' own ``mj_geomDistance`` to 1e-9 m (same library, same poses).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import qpkin
+from qpkin import limits, tasks
+from qpkin.errors import InvalidInput
+from qpkin.obstacles import UnknownObstacle
+from qpkin.robot import builtin_model_path
+
+#: The issue's bound on the distance after a step, m.
+D_TOL = 1e-4
+DT = 0.002
+
+
+class Truth:
+    """The tests' own copy of a builtin model plus obstacles (mocap bodies), for distances."""
+
+    def __init__(self, name: str, obstacles: list[qpkin.Obstacle]) -> None:
+        spec = mujoco.MjSpec.from_file(str(builtin_model_path(name)))
+        types = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+                 "box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+                 "plane": mujoco.mjtGeom.mjGEOM_PLANE}  # fmt: skip
+        for o in obstacles:
+            body = spec.worldbody.add_body(name=o.name + "_body", mocap=True)
+            size = np.zeros(3)
+            size[: len(o.size)] = o.size
+            body.add_geom(name=o.name, type=types[o.shape], size=size, contype=0, conaffinity=0)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.names = [o.name for o in obstacles]
+
+    def distances(self, q: np.ndarray, poses: dict[str, np.ndarray], pairs: tuple[str, ...]) -> dict[str, float]:
+        m, d = self.model, self.data
+        d.qpos[: q.shape[0]] = q
+        for name in self.names:
+            mid = int(m.body_mocapid[m.body(name + "_body").id])
+            d.mocap_pos[mid] = poses[name][:3, 3]
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, poses[name][:3, :3].ravel())
+            d.mocap_quat[mid] = quat
+        mujoco.mj_kinematics(m, d)
+        out = {}
+        for p in pairs:
+            a, b = p.split("|")
+            out[p] = mujoco.mj_geomDistance(m, d, m.geom(a).id, m.geom(b).id, 10.0, None)
+        return out
+
+
+def _pose(p: object) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def _controller(robot: qpkin.Robot, obstacles: list[qpkin.Obstacle], acc: float | None = None,
+                **col: object) -> tuple[qpkin.Controller, limits.CollisionAvoidanceLimit]:  # fmt: skip
+    col_lim = limits.CollisionAvoidanceLimit(obstacles=tuple(o.name for o in obstacles), **col)  # type: ignore[arg-type]
+    lims: list[limits.Limit] = [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(), col_lim]
+    if acc is not None:
+        lims.append(limits.JointAccelerationLimit(acc))
+    ts = [tasks.FrameTask("tcp", frame="tcp", gain=10.0),
+          tasks.PostureTask("posture", gain=1.0, priority=1)]  # fmt: skip
+    return qpkin.Controller(robot, ts, lims, dt=DT, obstacles=obstacles), col_lim
+
+
+# ---------------------------------------------------------------------- distances
+def _segment_point(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
+    t = float(np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0))
+    return float(np.linalg.norm(a + t * (b - a) - p))
+
+
+def test_reported_distances_equal_the_analytic_sphere_capsule_distance() -> None:
+    """Command.distances of a ball near link5 (a capsule) = segment–centre distance − radii,
+    from the tests' own model (capsule end points from its geom pose and size)."""
+    robot = qpkin.Robot.builtin("panda")
+    truth = Truth("panda", [])
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(20):
+        q = robot.q_home + rng.uniform(-0.3, 0.3, robot.n)
+        truth.data.qpos[:7] = q
+        mujoco.mj_kinematics(truth.model, truth.data)
+        g = truth.model.geom("link5").id
+        c, R = truth.data.geom_xpos[g], truth.data.geom_xmat[g].reshape(3, 3)
+        r_cap, half = truth.model.geom_size[g][:2]
+        a, b = c + half * R[:, 2], c - half * R[:, 2]
+        centre = c + R @ rng.normal(size=3) * 0.05 + R[:, 0] * (r_cap + 0.05 + rng.uniform(0.0, 0.08))
+        ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(centre))
+        ctrl, _ = _controller(robot, [ball])
+        cmd = ctrl.step(q)
+        expected = _segment_point(a, b, centre) - r_cap - 0.05
+        if expected < 0.1:
+            assert cmd.distances["link5|ball"] == pytest.approx(expected, abs=1e-9)
+            checked += 1
+        else:
+            assert "link5|ball" not in cmd.distances
+    assert checked >= 10
+
+
+def test_reported_distances_equal_an_independent_geom_distance_and_only_near_pairs() -> None:
+    robot = qpkin.Robot.builtin("iiwa14")
+    box = qpkin.Obstacle("box", "box", [0.1, 0.05, 0.2], _pose([0.35, 0.1, 0.7]))
+    truth = Truth("iiwa14", [box])
+    ctrl, lim = _controller(robot, [box])
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        q = robot.q_home + rng.uniform(-0.5, 0.5, robot.n)
+        cmd = ctrl.step(q)
+        ref = truth.distances(q, {"box": box.pose}, lim.pair_names)
+        near = {p: d for p, d in ref.items() if d < lim.d_influence}
+        assert set(cmd.distances) == set(near)
+        for p, d in near.items():
+            assert cmd.distances[p] == pytest.approx(d, abs=1e-9)
+
+
+# ---------------------------------------------------------------------- the guarantee
+def _check_step(robot: qpkin.Robot, cmd: qpkin.Command, truth: Truth, poses: dict[str, np.ndarray],
+                lim: limits.CollisionAvoidanceLimit, stats: dict[str, float], moving: bool = False) -> None:  # fmt: skip
+    """The command is finite and in the joint limits, and after it every monitored pair is at
+    d ≥ d_safe − 1e-4 — also after a fallback (the collision stop) unless an obstacle moves
+    (then no command of the arm may exist that keeps the pair: the tick must say so)."""
+    assert np.all(np.isfinite(cmd.qdot)) and np.all(np.isfinite(cmd.q_next))
+    assert np.all(cmd.q_next >= robot.q_min - 1e-12) and np.all(cmd.q_next <= robot.q_max + 1e-12)
+    assert np.all(np.abs(cmd.qdot) <= robot.v_max + 1e-9)
+    after = truth.distances(cmd.q_next, poses, lim.pair_names)
+    d_min = min(after.values())
+    stats["ticks"] += 1
+    if cmd.status is qpkin.Status.FALLBACK:
+        stats["fallback"] += 1
+        assert "collision rows cannot hold" in cmd.message, cmd.message
+        if moving:
+            return
+    stats["d_min"] = min(stats["d_min"], d_min)
+    bad = {p: d for p, d in after.items() if d < lim.d_safe - D_TOL}
+    assert not bad, f"pairs below d_safe after the step: {bad}"
+
+
+STATS: dict[str, float] = {"ticks": 0, "fallback": 0, "d_min": np.inf}
+TICKS = 200
+
+
+@settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), through=st.floats(0.0, 1.0), acc=st.sampled_from([None, 20.0]))
+def test_targets_behind_inside_and_through_obstacles_keep_d_safe(seed: int, through: float, acc: float | None) -> None:
+    """A ball and a box between the tcp and a target behind, inside or through them."""
+    rng = np.random.default_rng(seed)
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home.copy()
+    T0 = robot.fk(q, "tcp")
+    goal = T0[:3, 3] + rng.uniform([-0.3, -0.3, -0.4], [0.2, 0.3, 0.1])
+    mid = T0[:3, 3] + through * (goal - T0[:3, 3])
+    ball = qpkin.Obstacle("ball", "sphere", [rng.uniform(0.03, 0.08)], _pose(mid + rng.normal(size=3) * 0.02))
+    box = qpkin.Obstacle("box", "box", rng.uniform(0.02, 0.08, 3), _pose(goal))
+    # the obstacles start outside d_safe of the arm (else the start itself breaks the bound)
+    truth = Truth("panda", [ball, box])
+    ctrl, lim = _controller(robot, [ball, box], acc=acc)
+    poses = {"ball": ball.pose, "box": box.pose}
+    if min(truth.distances(q, poses, lim.pair_names).values()) < lim.d_safe:
+        return
+    Td = T0.copy()
+    Td[:3, 3] = goal
+    ctrl.set_target("tcp", pose=Td)
+    for _ in range(TICKS):
+        cmd = ctrl.step(q)
+        _check_step(robot, cmd, truth, poses, lim, STATS)
+        q = cmd.q_next
+
+
+@settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), speed=st.floats(0.05, 0.5), acc=st.sampled_from([None, 20.0]))
+def test_obstacles_moving_toward_the_arm_keep_d_safe(seed: int, speed: float, acc: float | None) -> None:
+    """A ball moves at up to 0.5 m/s toward a body origin of the forearm or wrist (from above or
+    the side) and stops 12 cm short of it, while the tcp holds its pose."""
+    rng = np.random.default_rng(seed)
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home + rng.uniform(-0.2, 0.2, robot.n)
+    q = np.clip(q, robot.q_min + 0.1, robot.q_max - 0.1)
+    body = str(rng.choice(["link4", "link5", "link6", "link7"]))
+    aim = robot.fk(q, body)[:3, 3]
+    direction = rng.normal(size=3)
+    direction[2] = abs(direction[2]) + 0.3  # from above or the side, not through the base
+    direction /= np.linalg.norm(direction)
+    start = aim + 0.3 * direction
+    ball = qpkin.Obstacle("ball", "sphere", [0.04], _pose(start))
+    truth = Truth("panda", [ball])
+    ctrl, lim = _controller(robot, [ball], acc=acc)
+    v = -speed * direction
+    p = start.copy()
+    for k in range(TICKS):
+        moving = k * DT * speed < 0.18  # it stops 12 cm short of the aimed body origin
+        twist = np.concatenate((v if moving else np.zeros(3), np.zeros(3)))
+        ctrl.set_obstacle("ball", pose=_pose(p), twist=twist)
+        cmd = ctrl.step(q)
+        p_next = p + twist[:3] * DT
+        _check_step(robot, cmd, truth, {"ball": _pose(p_next)}, lim, STATS, moving=moving)
+        q, p = cmd.q_next, p_next
+
+
+@settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), robot_name=st.sampled_from(["panda", "iiwa14", "ur5e"]),
+       acc=st.sampled_from([None, 20.0]))  # fmt: skip
+def test_postures_that_fold_the_arm_onto_itself_keep_d_safe(seed: int, robot_name: str, acc: float | None) -> None:
+    """A posture task at level 0 pulls toward random postures across the joint ranges."""
+    rng = np.random.default_rng(seed)
+    robot = qpkin.Robot.builtin(robot_name)
+    col = limits.CollisionAvoidanceLimit()
+    lims: list[limits.Limit] = [limits.JointPositionLimit(margin=0.02), limits.JointVelocityLimit(), col]
+    if acc is not None:
+        lims.append(limits.JointAccelerationLimit(acc))
+    ctrl = qpkin.Controller(robot, [tasks.PostureTask("posture", gain=8.0)], lims, dt=DT)
+    truth = Truth(robot_name, [])
+    ctrl.set_target("posture", q=rng.uniform(robot.q_min, robot.q_max))
+    q = robot.q_home.copy()
+    for _ in range(TICKS):
+        cmd = ctrl.step(q)
+        _check_step(robot, cmd, truth, {}, col, STATS)
+        q = cmd.q_next
+
+
+def test_the_property_tests_ran_ten_thousand_ticks() -> None:
+    """Runs after the three property tests (file order): they stepped ≥ 10⁴ ticks in all."""
+    if STATS["ticks"] == 0:
+        pytest.skip("run with the property tests above (this test counts their ticks)")
+    print(f"\nproperty ticks {STATS['ticks']:.0f}, fallbacks {STATS['fallback']:.0f}, "
+          f"min distance after a step {STATS['d_min']:.5f} m")  # fmt: skip
+    assert STATS["ticks"] >= 10_000
+    assert STATS["d_min"] >= 0.01 - D_TOL
+    assert STATS["fallback"] <= 0.005 * STATS["ticks"]
+
+
+# ---------------------------------------------------------------------- null space at work
+def _elbow_pass(name: str) -> tuple[float, float, float]:
+    """A ball passes the elbow at 0.3 m/s on a line 8 cm outside it, the tcp holds its pose.
+
+    Returns (smallest ball–arm distance, largest tcp position error (m), how far the elbow
+    moved (m))."""
+    robot = qpkin.Robot.builtin(name)
+    q = robot.q_home.copy()
+    elbow0 = robot.fk(q, "elbow")[:3, 3]
+    shoulder, wrist = robot.fk(q, "link2")[:3, 3], robot.fk(q, "link6")[:3, 3]
+    axis = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
+    out = elbow0 - shoulder - np.dot(elbow0 - shoulder, axis) * axis
+    out /= np.linalg.norm(out)
+    across = np.cross(axis, out)
+    start = elbow0 + 0.08 * out - 0.4 * across
+    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(start))
+    lim = limits.CollisionAvoidanceLimit(obstacles=("ball",))
+    ts = [tasks.FrameTask("tcp", frame="tcp", gain=20.0), tasks.PostureTask("posture", gain=2.0, priority=1)]
+    ctrl = qpkin.Controller(robot, ts, [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(),
+                                        limits.JointAccelerationLimit(20.0), lim], dt=DT, obstacles=[ball])  # fmt: skip
+    truth = Truth(name, [ball])
+    v = 0.3 * across
+    d_min, e_max, moved = np.inf, 0.0, 0.0
+    p = start.copy()
+    for _ in range(int(0.8 / 0.3 / DT)):
+        ctrl.set_obstacle("ball", pose=_pose(p), twist=np.concatenate((v, np.zeros(3))))
+        cmd = ctrl.step(q)
+        assert cmd.status is not qpkin.Status.FALLBACK, cmd.message
+        q, p = cmd.q_next, p + v * DT
+        d = truth.distances(q, {"ball": _pose(p)}, lim.pair_names)
+        d_min = min(d_min, min(d.values()))
+        e_max = max(e_max, float(np.linalg.norm(cmd.errors["tcp"][:3])))
+        moved = max(moved, float(np.linalg.norm(robot.fk(q, "elbow")[:3, 3] - elbow0)))
+    return d_min, e_max, moved
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa14"])
+def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
+    """Without avoidance the ball would hit the elbow (its line passes 8 cm from the elbow
+    site, less than the two radii + d_safe); the elbow moves aside while the tcp stays put."""
+    d_min, e_max, moved = _elbow_pass(name)
+    print(f"\n{name}: min distance {d_min * 1e3:.2f} mm, max tcp error {e_max * 1e3:.4f} mm, elbow moved {moved * 1e3:.1f} mm")
+    assert d_min >= 0.01 - D_TOL
+    assert e_max < 1e-3
+    assert moved > 0.02
+
+
+# ---------------------------------------------------------------------- infeasible, bad input
+def test_an_obstacle_the_arm_cannot_escape_gives_a_stop_naming_the_pair() -> None:
+    """A ball rushing at 3 m/s at the base column (link1 only turns about its own axis)."""
+    robot = qpkin.Robot.builtin("panda")
+    col_p = robot.fk(robot.q_home, "link1")[:3, 3] + np.array([0.0, 0.0, -0.15])
+    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(col_p + [0.2, 0.0, 0.0]),
+                          twist=[-3.0, 0, 0, 0, 0, 0])  # fmt: skip
+    ctrl, _ = _controller(robot, [ball])
+    cmd = ctrl.step(robot.q_home)
+    assert cmd.status is qpkin.Status.FALLBACK
+    assert "link1|ball" in cmd.message, cmd.message
+    np.testing.assert_array_equal(cmd.qdot, np.zeros(robot.n))
+    assert "link1|ball" in cmd.distances
+
+
+def test_a_binding_pair_is_named_in_active_limits() -> None:
+    robot = qpkin.Robot.builtin("panda")
+    T0 = robot.fk(robot.q_home, "tcp")
+    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(T0[:3, 3] + [0.0, 0.0, -0.2]))
+    ctrl, _ = _controller(robot, [ball])
+    Td = T0.copy()
+    Td[:3, 3] += (0.0, 0.0, -0.4)
+    ctrl.set_target("tcp", pose=Td)
+    q = robot.q_home.copy()
+    seen: set[str] = set()
+    for _ in range(500):
+        cmd = ctrl.step(q)
+        seen |= {a for a in cmd.active_limits if a.startswith("collision:")}
+        q = cmd.q_next
+    assert any(a.endswith("|ball") for a in seen), seen
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"shape": "cone"}, "obstacle[b].shape"),
+        ({"size": [-0.1]}, "obstacle[b].size"),
+        ({"size": [0.1, 0.2]}, "obstacle[b].size"),
+        ({"size": [float("nan")]}, "obstacle[b].size"),
+        ({"pose": np.full((4, 4), np.nan)}, "obstacle[b].pose"),
+        ({"pose": np.eye(3)}, "obstacle[b].pose"),
+        ({"twist": [0.0] * 5}, "obstacle[b].twist"),
+        ({"twist": [np.inf] + [0.0] * 5}, "obstacle[b].twist"),
+        ({"name": ""}, "obstacle.name"),
+        ({"name": "a|b"}, "obstacle.name"),
+    ],
+)
+def test_bad_obstacles_are_rejected_naming_the_field(kwargs: dict[str, object], field: str) -> None:
+    args: dict[str, object] = {"name": "b", "shape": "sphere", "size": [0.1], "pose": np.eye(4)}
+    args.update(kwargs)
+    with pytest.raises(InvalidInput) as exc:
+        qpkin.Obstacle(**args)  # type: ignore[arg-type]
+    assert exc.value.field == field
+
+
+def test_set_obstacle_checks_its_inputs_and_changes_nothing_on_error() -> None:
+    robot = qpkin.Robot.builtin("panda")
+    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose([1.0, 0.0, 0.5]))
+    ctrl, _ = _controller(robot, [ball])
+    with pytest.raises(UnknownObstacle, match="ball"):
+        ctrl.set_obstacle("nope", pose=np.eye(4))
+    with pytest.raises(InvalidInput) as exc:
+        ctrl.set_obstacle("ball", pose=np.eye(4), twist=[np.nan] * 6)
+    assert exc.value.field == "obstacle[ball].twist"
+    with pytest.raises(InvalidInput) as exc:
+        ctrl.set_obstacle("ball", twist=np.zeros(6), twist_frame="body")  # type: ignore[arg-type]
+    assert exc.value.field == "obstacle[ball].twist_frame"
+    np.testing.assert_array_equal(ball.pose[:3, 3], [1.0, 0.0, 0.5])
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    ctrl.set_obstacle("ball", pose=T, twist=[1.0, 0, 0, 0, 0, 0.5], twist_frame="local")
+    assert ctrl.scene is not None
+    np.testing.assert_allclose(ctrl.scene.twists[ctrl.scene.index["ball"]], [0, 1.0, 0, 0, 0, 0.5], atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"d_safe": -0.01}, "collision.d_safe"),
+        ({"d_influence": 0.005}, "collision.d_influence"),
+        ({"gain": 0.0}, "collision.gain"),
+        ({"gain": 1.5}, "collision.gain"),
+        ({"pairs": ["link1"]}, "collision.pairs"),
+        ({"obstacles": "ball"}, "collision.obstacles"),
+        ({"self_collision": "yes"}, "collision.self_collision"),
+    ],
+)
+def test_bad_collision_parameters_are_rejected_naming_the_field(kwargs: dict[str, object], field: str) -> None:
+    with pytest.raises(InvalidInput) as exc:
+        limits.CollisionAvoidanceLimit(**kwargs)  # type: ignore[arg-type]
+    assert exc.value.field == field
+
+
+def test_unknown_obstacle_or_geom_names_fail_at_bind_naming_the_field() -> None:
+    robot = qpkin.Robot.builtin("panda")
+    for lim, field in ((limits.CollisionAvoidanceLimit(obstacles=("ghost",)), "collision.obstacles"),
+                       (limits.CollisionAvoidanceLimit(pairs=("link1|ghost",)), "collision.pairs")):  # fmt: skip
+        with pytest.raises(InvalidInput) as exc:
+            qpkin.Controller(robot, [tasks.PostureTask("p")], [lim])
+        assert exc.value.field == field and "ghost" in str(exc.value)
+
+
+# ---------------------------------------------------------------------- default pairs
+MODEL = """
+<mujoco>
+  <default><geom type="capsule" size="0.02" contype="1" conaffinity="1"/></default>
+  <worldbody>
+    <body name="b0"><geom name="g0" fromto="0 0 0 0 0 0.1"/>
+      <body name="b1" pos="0 0 0.1"><joint name="j1" type="hinge" axis="0 1 0" range="-2 2"/>
+        <geom name="g1" fromto="0 0 0 0 0 0.3"/>
+        <body name="b2" pos="0 0 0.3"><joint name="j2" type="hinge" axis="0 1 0" range="-2 2"/>
+          <geom name="g2" fromto="0 0 0 0 0 0.3"/>
+          <body name="b3" pos="0 0 0.3"><joint name="j3" type="hinge" axis="0 1 0" range="-2 2"/>
+            <geom name="g3" fromto="0 0 0 0 0 0.3"/>
+            <geom name="g3touch" fromto="0.03 0 -0.29 0.03 0 -0.2"/>
+            <body name="b4" pos="0 0 0.3"><joint name="j4" type="hinge" axis="0 1 0" range="-2 2"/>
+              <geom name="g4" fromto="0 0 0 0 0 0.2"/>
+              <geom name="visual" contype="0" conaffinity="0" fromto="0 0 0 0 0 0.2"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <contact><exclude body1="b1" body2="b4"/></contact>
+</mujoco>
+"""
+
+
+def test_default_self_pairs_skip_adjacent_excluded_rigid_and_touching_pairs() -> None:
+    """g0 (world-fixed) pairs with moving bodies two apart; b1|b4 is excluded; g3touch is
+    closer than d_safe to g2 at home; the visual geom is no collision geom."""
+    robot = qpkin.Robot(mujoco.MjModel.from_xml_string(MODEL))
+    lim = limits.CollisionAvoidanceLimit()
+    qpkin.Controller(robot, [tasks.PostureTask("p")], [lim])
+    assert set(lim.pair_names) == {
+        "g0|g2", "g0|g3", "g0|g3touch", "g0|g4", "g1|g3", "g1|g3touch", "g2|g4",
+    }
+
+
+# ---------------------------------------------------------------------- workspace, half-space
+def test_workspace_box_keeps_the_tcp_inside_and_reaches_the_wall() -> None:
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home.copy()
+    p0 = robot.fk(q, "tcp")[:3, 3]
+    upper = p0 + [0.05, 0.5, 0.5]
+    ws = limits.WorkspaceLimit("tcp", lower=p0 - 0.5, upper=upper)
+    ctrl = qpkin.Controller(robot, [tasks.PositionTask("p", frame="tcp", gain=20.0)],
+                            [limits.JointVelocityLimit(), limits.JointAccelerationLimit(20.0), ws], dt=DT)  # fmt: skip
+    ctrl.set_target("p", position=p0 + [0.3, 0.0, 0.0])
+    x_max = -np.inf
+    for _ in range(1500):
+        cmd = ctrl.step(q)
+        q = cmd.q_next
+        x_max = max(x_max, float(robot.fk(q, "tcp")[0, 3]))
+    assert x_max <= upper[0] + 1e-9
+    assert x_max >= upper[0] - 1e-3
+    assert "workspace[tcp]:+x" in cmd.active_limits
+
+
+def test_half_space_keeps_the_tcp_below_a_tilted_plane() -> None:
+    robot = qpkin.Robot.builtin("ur5e")
+    q = robot.q_home.copy()
+    p0 = robot.fk(q, "tcp")[:3, 3]
+    n = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
+    hs = limits.HalfSpaceLimit("tcp", normal=[0.0, 2.0, 2.0], offset=float(n @ p0) + 0.03)
+    ctrl = qpkin.Controller(robot, [tasks.PositionTask("p", frame="tcp", gain=20.0)],
+                            [limits.JointVelocityLimit(), hs], dt=DT)  # fmt: skip
+    ctrl.set_target("p", position=p0 + [0.0, 0.2, 0.2])
+    worst = -np.inf
+    for _ in range(1000):
+        q = ctrl.step(q).q_next
+        worst = max(worst, float(n @ robot.fk(q, "tcp")[:3, 3]) - (float(n @ p0) + 0.03))
+    assert -1e-3 <= worst <= 1e-9
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: limits.WorkspaceLimit("tcp", lower=[0, 0, 1], upper=[1, 1, 0]), "workspace[tcp].lower"),
+        (lambda: limits.WorkspaceLimit("tcp", lower=[0, 0], upper=None), "workspace[tcp].lower"),
+        (lambda: limits.WorkspaceLimit("tcp"), "workspace[tcp].upper"),
+        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 0], offset=1.0), "half_space[tcp].normal"),
+        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 1], offset=np.nan), "half_space[tcp].offset"),
+        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 1], offset=0.0, gain=2.0), "half_space.gain"),
+    ],
+)
+def test_bad_workspace_parameters_are_rejected_naming_the_field(make: object, field: str) -> None:
+    with pytest.raises(InvalidInput) as exc:
+        make()  # type: ignore[operator]
+    assert exc.value.field == field
+
+
+# ---------------------------------------------------------------------- YAML
+YAML = """
+name: collision_kinds
+robot: {builtin: panda}
+controller: {dt: 0.002}
+tasks:
+  - {name: tcp, kind: frame, frame: tcp, gain: 10.0}
+limits:
+  - {kind: joint_velocity}
+  - {kind: collision, d_safe: 0.02, d_influence: 0.08, gain: 0.4, pairs: ["link2|link6", "link3|link7"]}
+  - {kind: workspace, frame: tcp, lower: [-1.0, -1.0, 0.05], upper: [1.0, 1.0, 1.2]}
+  - {kind: half_space, frame: elbow, normal: [0.0, 0.0, 1.0], offset: 1.0}
+"""
+
+
+def test_yaml_collision_workspace_and_half_space_kinds_build_the_limits() -> None:
+    from qpkin import config
+
+    ctrl = config.loads(YAML).build_controller()
+    col = next(lim for lim in ctrl.limits if isinstance(lim, limits.CollisionAvoidanceLimit))
+    assert (col.d_safe, col.d_influence, col.gain) == (0.02, 0.08, 0.4)
+    assert col.pair_names == ("link2|link6", "link3|link7")
+    ws = next(lim for lim in ctrl.limits if isinstance(lim, limits.WorkspaceLimit))
+    np.testing.assert_array_equal(ws.lower, [-1.0, -1.0, 0.05])
+    hs = next(lim for lim in ctrl.limits if isinstance(lim, limits.HalfSpaceLimit))
+    assert hs.offset == 1.0
+    cmd = ctrl.step(ctrl.robot.q_home)
+    assert np.all(np.isfinite(cmd.qdot))
+
+
+def test_yaml_rejects_a_misspelt_collision_key() -> None:
+    from qpkin import config
+
+    with pytest.raises(qpkin.ConfigError, match="d_saef"):
+        config.loads(YAML.replace("d_safe", "d_saef"))

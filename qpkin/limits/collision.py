@@ -1,7 +1,9 @@
 """Collision avoidance (self and obstacles) as inequality rows G θ̇ ≤ h, one tick at a time.
 
 For every monitored pair of geoms (a on the robot, b on the robot or an obstacle) closer than
-``d_influence`` (bounding-sphere broadphase, then ``mujoco.mj_geomDistance``), rows on θ̇:
+``d_influence`` (bounding-sphere broadphase; then, for two spheres or capsules, the closed-form
+segment distance in one compiled kernel, and ``mujoco.mj_geomDistance`` for any other shape),
+rows on θ̇:
 
     nᵀ(J_a(c_k) − J_b(c_l)) θ̇ ≤ u(x_kl) + nᵀ v_b(c_l),
     x_kl = nᵀ(c_l − c_k) − r_a − r_b − d_safe − δ,
@@ -163,7 +165,7 @@ class CollisionAvoidanceLimit(SceneLimit):
                 pairs.append((min(a, b), max(a, b)) if b < scene.n_robot else (a, b))
         elif self.self_collision:
             excluded = {int(s) for s in m.exclude_signature}
-            home = [i for i in moving if i in collision]
+            home = sorted(collision)
             cand = []
             for x, a in enumerate(home):
                 for b in home[x + 1 :]:
@@ -198,7 +200,13 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._is_obstacle = np.array([i >= scene.n_robot for i in range(ng)], dtype=np.bool_)
         k = len(pairs)
         self._cand = np.zeros(k, dtype=np.intp)
+        self._other = np.zeros(k, dtype=np.intp)
+        self._is_round = self._core > 0
         self._fromto = np.zeros((k, 6))
+        self._fromto_rows = list(self._fromto)  # one view per row, made once
+        self._pa_list, self._pb_list = self._pair_a.tolist(), self._pair_b.tolist()
+        self._names_key = b""
+        self._names: tuple[str, ...] = ()
         self._dist = np.zeros(k)
         self._jac = np.zeros((m.nbody, 6, m.nv))
         self._row_pair = np.zeros(4 * k, dtype=np.intp)
@@ -241,17 +249,21 @@ class CollisionAvoidanceLimit(SceneLimit):
         ))  # fmt: skip
         dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
         pa, pb = self._pair_a, self._pair_b
-        distances: dict[str, float] = {}
+        t, n_other = kernels.round_distances(
+            self._cand, m_cand, pa, pb, self._is_round, self._core, self._radius, self._half,
+            sd.geom_xpos, sd.geom_xmat, d_inf, dist, fromto, near, self._other,
+        )  # fmt: skip
+        if n_other:  # a box, cylinder, mesh or plane: MuJoCo's distance
+            pa_list, pb_list, rows_ft = self._pa_list, self._pb_list, self._fromto_rows
+            geom_distance = mujoco.mj_geomDistance
+            for c in self._other[:n_other].tolist():
+                d = geom_distance(sm, sd, pa_list[c], pb_list[c], d_inf, rows_ft[t])
+                if d < d_inf:
+                    dist[t] = d
+                    near[t] = c
+                    t += 1
         names = self._pair_names
-        t = 0
-        geom_distance = mujoco.mj_geomDistance
-        for c in self._cand[:m_cand].tolist():
-            d = geom_distance(sm, sd, int(pa[c]), int(pb[c]), d_inf, fromto[t])
-            if d < d_inf:
-                dist[t] = d
-                near[t] = c
-                distances[names[c]] = d
-                t += 1
+        distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
         self.distances = distances
         self._n_near = t
         if t == 0:
@@ -279,8 +291,13 @@ class CollisionAvoidanceLimit(SceneLimit):
         return k
 
     def inequality_row_names(self, k: int) -> tuple[str, ...]:
-        near, prefixed = self._near, self._row_prefixed
-        return tuple(prefixed[near[t]] for t in self._row_pair[:k].tolist())
+        near, rows = self._near[: self._n_near], self._row_pair[:k]
+        key = near.tobytes() + rows.tobytes()
+        if key != self._names_key:  # the same near pairs and rows as last tick: the same names
+            prefixed, near_list = self._row_prefixed, near.tolist()
+            self._names = tuple(prefixed[near_list[t]] for t in rows.tolist())
+            self._names_key = key
+        return self._names
 
 
 def _dof_sets(robot: Robot) -> list[frozenset[int]]:

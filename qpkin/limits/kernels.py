@@ -430,3 +430,88 @@ def collision_rows(
                 row_pair[rows] = t
                 rows += 1
     return rows
+
+
+@kernel
+def _segment_ends(core: int, xpos: Any, xmat: Any, half_length: float, out: Any) -> None:
+    """out[0], out[1] = a round geom's core segment: a capsule's x ± L R e_z, a sphere's centre twice."""
+    h = half_length if core == 2 else 0.0
+    for c in range(3):
+        out[0, c] = xpos[c] + h * xmat[3 * c + 2]
+        out[1, c] = xpos[c] - h * xmat[3 * c + 2]
+
+
+@kernel
+def round_distances(
+    cand: Any, n_cand: int, pair_a: Any, pair_b: Any, is_round: Any, core: Any, radius: Any,
+    half_length: Any, xpos: Any, xmat: Any, d_influence: float, dist: Any, fromto: Any, near: Any,
+    other: Any,
+) -> Any:  # fmt: skip
+    """The distances of the candidate pairs of two round geoms (spheres and capsules), in closed
+    form: the closest points c_a, c_b of the two core segments (Ericson, Real-Time Collision
+    Detection §5.1.9), d = ‖c_b − c_a‖ − r_a − r_b, witness points c_a + r_a n, c_b − r_b n with
+    n = (c_b − c_a)/‖c_b − c_a‖ (MuJoCo's from-to convention). Pairs with d < d_influence go to
+    near/dist/fromto (from index 0); candidates with a non-round geom go to ``other`` (for
+    ``mujoco.mj_geomDistance``). Returns (near count, other count)."""
+    seg_a = np.empty((2, 3))
+    seg_b = np.empty((2, 3))
+    t_near = 0
+    t_other = 0
+    for i in range(n_cand):
+        k = cand[i]
+        a, b = pair_a[k], pair_b[k]
+        if not (is_round[a] and is_round[b]):
+            other[t_other] = k
+            t_other += 1
+            continue
+        _segment_ends(core[a], xpos[a], xmat[a], half_length[a], seg_a)
+        _segment_ends(core[b], xpos[b], xmat[b], half_length[b], seg_b)
+        d1x, d1y, d1z = seg_a[1, 0] - seg_a[0, 0], seg_a[1, 1] - seg_a[0, 1], seg_a[1, 2] - seg_a[0, 2]
+        d2x, d2y, d2z = seg_b[1, 0] - seg_b[0, 0], seg_b[1, 1] - seg_b[0, 1], seg_b[1, 2] - seg_b[0, 2]
+        rx, ry, rz = seg_a[0, 0] - seg_b[0, 0], seg_a[0, 1] - seg_b[0, 1], seg_a[0, 2] - seg_b[0, 2]
+        aa = d1x * d1x + d1y * d1y + d1z * d1z
+        ee = d2x * d2x + d2y * d2y + d2z * d2z
+        ff = d2x * rx + d2y * ry + d2z * rz
+        s = 0.0
+        t = 0.0
+        if aa <= 1e-18 and ee <= 1e-18:
+            s = 0.0
+            t = 0.0
+        elif aa <= 1e-18:
+            t = min(max(ff / ee, 0.0), 1.0)
+        else:
+            cc = d1x * rx + d1y * ry + d1z * rz
+            if ee <= 1e-18:
+                s = min(max(-cc / aa, 0.0), 1.0)
+            else:
+                bb = d1x * d2x + d1y * d2y + d1z * d2z
+                denom = aa * ee - bb * bb
+                s = min(max((bb * ff - cc * ee) / denom, 0.0), 1.0) if denom > 1e-18 else 0.0
+                t = (bb * s + ff) / ee
+                if t < 0.0:
+                    t = 0.0
+                    s = min(max(-cc / aa, 0.0), 1.0)
+                elif t > 1.0:
+                    t = 1.0
+                    s = min(max((bb - cc) / aa, 0.0), 1.0)
+        cax, cay, caz = seg_a[0, 0] + s * d1x, seg_a[0, 1] + s * d1y, seg_a[0, 2] + s * d1z
+        cbx, cby, cbz = seg_b[0, 0] + t * d2x, seg_b[0, 1] + t * d2y, seg_b[0, 2] + t * d2z
+        vx, vy, vz = cbx - cax, cby - cay, cbz - caz
+        length = math.sqrt(vx * vx + vy * vy + vz * vz)
+        d = length - radius[a] - radius[b]
+        if d >= d_influence:
+            continue
+        if length > 1e-12:
+            vx, vy, vz = vx / length, vy / length, vz / length
+        else:
+            vx, vy, vz = 0.0, 0.0, 0.0
+        dist[t_near] = d
+        near[t_near] = k
+        fromto[t_near, 0] = cax + radius[a] * vx
+        fromto[t_near, 1] = cay + radius[a] * vy
+        fromto[t_near, 2] = caz + radius[a] * vz
+        fromto[t_near, 3] = cbx - radius[b] * vx
+        fromto[t_near, 4] = cby - radius[b] * vy
+        fromto[t_near, 5] = cbz - radius[b] * vz
+        t_near += 1
+    return t_near, t_other

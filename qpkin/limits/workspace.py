@@ -109,14 +109,15 @@ class WorkspaceLimit(_HalfSpaces):
 
 @register
 class HalfSpaceLimit(_HalfSpaces):
-    """Keep a frame's origin in the half-space normal · p ≤ offset (world, m).
+    """Keep a frame's origin in the half-space normal · p ≤ offset (world, m); both are divided
+    by ‖normal‖ inside (the same half-space).
 
     One row, named ``half_space[<frame>]``.
 
     Args:
         frame: The limited frame (site or body).
-        normal: Outward normal n of the boundary plane in the world (normalised here; ≠ 0).
-        offset: The plane's offset, m: n̂ · p ≤ offset with n̂ = n/‖n‖ (scaled with n).
+        normal: Outward normal n of the boundary plane in the world (any length ≠ 0).
+        offset: The bound of n · p (m times ‖n‖; with a unit normal, the plane's offset in m).
         gain: Velocity-damper gain γ in (0, 1].
     """
 

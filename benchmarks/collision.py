@@ -2,8 +2,9 @@
 
 The panda's collision capsules (qpkin/models/panda.xml), qpkin's default self-collision pairs
 (CollisionAvoidanceLimit().pair_names) plus three balls (radius 5 cm): ``elbow_ball`` sweeps
-across the elbow along y (from 0.3 m aside; 0.3 m/s as it passes) 12 cm outside it, ``wrist_ball`` circles 25 cm
-around the wrist, ``static_ball`` sits beside the forearm. The tcp follows a circle of radius 0.1 m at 0.31 m/s.
+across the elbow along y (from 0.3 m aside; 0.3 m/s as it passes) 12 cm outside it,
+``wrist_ball`` circles 25 cm around the wrist, ``static_ball`` sits beside the forearm. The tcp
+follows a circle of radius 0.1 m at 0.31 m/s.
 Δt = 2 ms, ideal integrator plant, from the home pose.
 
 - ``qpkin``: FrameTask(tcp, gain 25/s) at priority 0, PostureTask(gain 1/s) at priority 1,
@@ -51,10 +52,14 @@ def ball_motion(t: float, home: dict[str, Array]) -> dict[str, tuple[Array, Arra
     w = home["wrist"]
     out_dir = home["out"]
     out = {
-        "elbow_ball": (e + 0.12 * out_dir + np.array([0.0, -0.3 * np.cos(t), 0.0]),
-                       np.array([0.0, 0.3 * np.sin(t), 0.0])),  # fmt: skip
-        "wrist_ball": (w + 0.25 * np.array([np.cos(0.5 * t), np.sin(0.5 * t), 0.4]),
-                       0.25 * 0.5 * np.array([-np.sin(0.5 * t), np.cos(0.5 * t), 0.0])),  # fmt: skip
+        "elbow_ball": (
+            e + 0.12 * out_dir + np.array([0.0, -0.3 * np.cos(t), 0.0]),
+            np.array([0.0, 0.3 * np.sin(t), 0.0]),
+        ),
+        "wrist_ball": (
+            w + 0.25 * np.array([np.cos(0.5 * t), np.sin(0.5 * t), 0.4]),
+            0.25 * 0.5 * np.array([-np.sin(0.5 * t), np.cos(0.5 * t), 0.0]),
+        ),
         "static_ball": (0.5 * (e + w) + np.array([0.0, -0.17, 0.0]), np.zeros(3)),
     }
     return out
@@ -88,7 +93,9 @@ def world_model() -> mujoco.MjModel:
             g.conaffinity = g.contype
     for name in BALLS:
         b = spec.worldbody.add_body(name=name, mocap=True)
-        b.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[BALL_R, 0, 0], contype=2, conaffinity=2)
+        b.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[BALL_R, 0, 0], contype=2, conaffinity=2
+        )
     return spec.compile()
 
 
@@ -110,7 +117,11 @@ class Truth:
 
 def _summary(ns: list[int]) -> dict[str, float]:
     a = np.asarray(ns, dtype=np.float64) / 1e3
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "mean_us": float(a.mean())}
+    return {
+        "median_us": float(np.median(a)),
+        "p99_us": float(np.percentile(a, 99)),
+        "mean_us": float(a.mean()),
+    }
 
 
 def run_qpkin(ticks: int, collision: bool, truth: Truth | None) -> dict[str, Any]:
@@ -150,8 +161,12 @@ def run_qpkin(ticks: int, collision: bool, truth: Truth | None) -> dict[str, Any
             err_max = max(err_max, float(np.linalg.norm(cmd.errors["tcp"][:3])))
         if truth is not None:
             d_min = min(d_min, truth.min_distance(q, ball_motion(t + DT, home)))
-    return {"tick": _summary(ns), "min_distance_m": d_min if truth is not None else None,
-            "max_tcp_error_m": err_max, "statuses": statuses}  # fmt: skip
+    return {
+        "tick": _summary(ns),
+        "min_distance_m": d_min if truth is not None else None,
+        "max_tcp_error_m": err_max,
+        "statuses": statuses,
+    }
 
 
 def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth) -> dict[str, Any]:
@@ -170,9 +185,16 @@ def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth) -> dict[str, Any]
     posture = mink.PostureTask(model, cost=1e-2, gain=1.0 * DT)
     posture.set_target(q)
     geom_pairs = [([a], [b]) for a, b in (p.split("|") for p in pairs)]
-    lims = [mink.ConfigurationLimit(model, gain=0.95), mink.VelocityLimit(model, dict(zip(robot.joint_names, robot.v_max.tolist(), strict=True))),
-            mink.CollisionAvoidanceLimit(model, geom_pairs, minimum_distance_from_collisions=D_SAFE,
-                                         collision_detection_distance=D_INFLUENCE)]  # fmt: skip
+    lims = [
+        mink.ConfigurationLimit(model, gain=0.95),
+        mink.VelocityLimit(model, dict(zip(robot.joint_names, robot.v_max.tolist(), strict=True))),
+        mink.CollisionAvoidanceLimit(
+            model,
+            geom_pairs,
+            minimum_distance_from_collisions=D_SAFE,
+            collision_detection_distance=D_INFLUENCE,
+        ),
+    ]
     ns: list[int] = []
     d_min, err_max = np.inf, 0.0
     clock = time.perf_counter_ns
@@ -192,7 +214,10 @@ def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth) -> dict[str, Any]
         ns.append(clock() - t0)
         q = cfg.q[:7].copy()
         if k > 50:
-            err_max = max(err_max, float(np.linalg.norm(cfg.get_transform_frame_to_world("tcp", "site").translation() - p)))
+            err_max = max(
+                err_max,
+                float(np.linalg.norm(cfg.get_transform_frame_to_world("tcp", "site").translation() - p)),
+            )
         d_min = min(d_min, truth.min_distance(q, ball_motion(t + DT, home)))
     return {"tick": _summary(ns), "min_distance_m": d_min, "max_tcp_error_m": err_max}
 
@@ -218,10 +243,19 @@ def main() -> None:
     qpkin.Controller(robot, [tasks.PostureTask("p")], [probe], obstacles=obstacles)
     pairs = probe.pair_names
     truth = Truth(world_model(), pairs)
-    out: dict[str, Any] = {"command": "python -m benchmarks.collision " + " ".join(
-        f"--ticks {args.ticks}" if a == "--ticks" else a for a in ["--ticks"] + (["--no-mink"] if args.no_mink else [])),
-        "machine": machine(), "ticks": args.ticks, "dt": DT, "pairs": len(pairs),
-        "d_safe": D_SAFE, "d_influence": D_INFLUENCE}  # fmt: skip
+    out: dict[str, Any] = {
+        "command": "python -m benchmarks.collision "
+        + " ".join(
+            f"--ticks {args.ticks}" if a == "--ticks" else a
+            for a in ["--ticks"] + (["--no-mink"] if args.no_mink else [])
+        ),
+        "machine": machine(),
+        "ticks": args.ticks,
+        "dt": DT,
+        "pairs": len(pairs),
+        "d_safe": D_SAFE,
+        "d_influence": D_INFLUENCE,
+    }
     run_qpkin(200, True, None)  # warm-up: numba kernels compiled or loaded
     out["qpkin"] = run_qpkin(args.ticks, True, truth)
     out["qpkin_free"] = run_qpkin(args.ticks, False, None)

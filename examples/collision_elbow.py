@@ -57,10 +57,15 @@ def main() -> None:
     ctrl = qpkin.Controller(
         robot,
         [tasks.FrameTask("tcp", frame="tcp", gain=20.0), tasks.PostureTask("posture", gain=2.0, priority=1)],
-        [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(),
-         limits.JointAccelerationLimit(20.0), collision],
-        dt=DT, obstacles=[ball],
-    )  # fmt: skip
+        [
+            limits.JointPositionLimit(margin=0.05),
+            limits.JointVelocityLimit(),
+            limits.JointAccelerationLimit(20.0),
+            collision,
+        ],
+        dt=DT,
+        obstacles=[ball],
+    )
 
     # an independent copy: the MJCF plus the ball as a mocap body
     spec = mujoco.MjSpec.from_file(str(builtin_model_path("panda")))
@@ -85,8 +90,10 @@ def main() -> None:
         dist.append(min(mujoco.mj_geomDistance(model, data, a, b, 1.0, None) for a, b in ids))
         err.append(float(np.linalg.norm(cmd.errors["tcp"][:3])))
         elbow.append(float(np.linalg.norm(robot.fk(q, "elbow")[:3, 3] - elbow0)))
-    print(f"smallest ball-arm distance {min(dist) * 1e3:.3f} mm (d_safe 10 mm), "
-          f"largest tcp error {max(err) * 1e3:.4f} mm, elbow moved up to {max(elbow) * 1e3:.1f} mm")  # fmt: skip
+    print(
+        f"smallest ball-arm distance {min(dist) * 1e3:.3f} mm (d_safe 10 mm), "
+        f"largest tcp error {max(err) * 1e3:.4f} mm, elbow moved up to {max(elbow) * 1e3:.1f} mm"
+    )
 
     import matplotlib
 

@@ -149,8 +149,8 @@ class Controller:
         self.scene: Scene | None = (
             Scene(robot, obstacle_list) if obstacle_list or self._scene_limits else None
         )
-        for lim in self._scene_limits:
-            lim.bind_scene(self.scene)
+        for scene_limit in self._scene_limits:
+            scene_limit.bind_scene(self.scene)
         for lim in self.limits:
             lim.bind(robot, self.limits)
         self.solver_name = solver
@@ -452,9 +452,9 @@ class Controller:
         separation, h < 0)."""
         names = self._limit_set.row_names()
         slack = h - G @ qdot if h.shape[0] else np.zeros(0)
-        pairs = [n for n, s in zip(names, slack.tolist(), strict=True) if n.startswith("collision:") and s < -1e-9]
-        if not pairs:
-            pairs = [n for n, v in zip(names, h.tolist(), strict=True) if n.startswith("collision:") and v < 0.0]
+        rows = [(n, s, v) for n, s, v in zip(names, slack.tolist(), h.tolist(), strict=True)
+                if n.startswith("collision:")]  # fmt: skip
+        pairs = [n for n, s, _ in rows if s < -1e-9] or [n for n, _, v in rows if v < 0.0]
         pairs = list(dict.fromkeys(p.removeprefix("collision:") for p in pairs))
         if not pairs:
             return ""

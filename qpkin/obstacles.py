@@ -125,7 +125,10 @@ class Obstacle:
             raise InvalidInput(f"{where}.size", "contains NaN or Inf")
         positive = size[:2] if self.shape == "plane" else size
         if np.any(positive < 0.0) if self.shape == "plane" else np.any(positive <= 0.0):
-            raise InvalidInput(f"{where}.size", f"sizes must be {'≥' if self.shape == 'plane' else '>'} 0 m, got {size.tolist()}")
+            raise InvalidInput(
+                f"{where}.size",
+                f"sizes must be {'≥' if self.shape == 'plane' else '>'} 0 m, got {size.tolist()}",
+            )
         self.size = size.copy()
         self.pose = pose(self.pose, f"{where}.pose").copy()
         self.twist = _twist(self.twist, f"{where}.twist")
@@ -185,8 +188,11 @@ class Scene:
                     mesh_names[mid] = f"mesh{mid}"
                     a, k = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
                     fa, fk = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
-                    spec.add_mesh(name=mesh_names[mid], uservert=m.mesh_vert[a : a + k].ravel().tolist(),
-                                  userface=m.mesh_face[fa : fa + fk].ravel().tolist())  # fmt: skip
+                    spec.add_mesh(
+                        name=mesh_names[mid],
+                        uservert=m.mesh_vert[a : a + k].ravel().tolist(),
+                        userface=m.mesh_face[fa : fa + fk].ravel().tolist(),
+                    )
                 kw["meshname"] = mesh_names[mid]
             spec.worldbody.add_geom(name=label, **kw)
             geoms.append(_scene_geom(label, g, int(m.geom_bodyid[g]), gtype, m.geom_size[g]))
@@ -205,16 +211,17 @@ class Scene:
         # A compiled mesh may be re-centred: T_w,scene = T_w,robot geom · offset.
         sm = self.model
         self._offset_pos = sm.geom_pos[: self.n_robot].copy()
-        self._offset_mat = np.array([_quat_mat(sm.geom_quat[i]) for i in range(self.n_robot)]).reshape(-1, 3, 3)
+        self._offset_mat = np.array([_quat_mat(sm.geom_quat[i]) for i in range(self.n_robot)]).reshape(
+            -1, 3, 3
+        )
         self._plain = bool(np.allclose(self._offset_pos, 0.0) and np.allclose(self._offset_mat, np.eye(3)))
         #: Bounding-sphere radius of each scene geom, m (MuJoCo's geom_rbound; inf for an
         #: infinite plane).
         self.rbound = sm.geom_rbound.copy()
-        for i, g in enumerate(geoms):
+        for i in range(len(geoms)):
             if int(sm.geom_type[i]) == mujoco.mjtGeom.mjGEOM_PLANE:
                 sz = sm.geom_size[i]
                 self.rbound[i] = np.inf if (sz[0] == 0.0 or sz[1] == 0.0) else float(np.hypot(sz[0], sz[1]))
-            del g
         #: World twist (v, ω) at the obstacle origin of every scene geom (zero for robot geoms).
         self.twists = np.zeros((len(geoms), 6))
         for o in obstacles:
@@ -223,9 +230,12 @@ class Scene:
 
     # ------------------------------------------------------------------ run time
     def set_obstacle(
-        self, name: str, pose: Any | None = None, twist: Any | None = None,
+        self,
+        name: str,
+        pose: Any | None = None,
+        twist: Any | None = None,
         twist_frame: TwistFrame = "world",
-    ) -> None:  # fmt: skip
+    ) -> None:
         """A new pose (4×4 T_wo) and/or twist (v, ω; m/s, rad/s) of an obstacle (module docstring).
 
         Everything is checked before anything changes."""
@@ -267,7 +277,9 @@ class Scene:
         """The scene index of a geom or obstacle name; InvalidInput listing the names otherwise."""
         i = self.index.get(name)
         if i is None:
-            raise InvalidInput(field_name, f"unknown geom or obstacle {name!r}; known: {', '.join(self.index)}")
+            raise InvalidInput(
+                field_name, f"unknown geom or obstacle {name!r}; known: {', '.join(self.index)}"
+            )
         return i
 
 
@@ -314,7 +326,9 @@ def check_obstacles(obstacles: Any) -> tuple[Obstacle, ...]:
     try:
         out = tuple(obstacles)
     except TypeError:
-        raise InvalidInput("obstacles", f"expected a list of qpkin.Obstacle, got {type(obstacles).__name__}") from None
+        raise InvalidInput(
+            "obstacles", f"expected a list of qpkin.Obstacle, got {type(obstacles).__name__}"
+        ) from None
     for o in out:
         if not isinstance(o, Obstacle):
             raise InvalidInput("obstacles", f"expected qpkin.Obstacle values, got {type(o).__name__}")

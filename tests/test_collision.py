@@ -37,9 +37,13 @@ class Truth:
 
     def __init__(self, name: str, obstacles: list[qpkin.Obstacle]) -> None:
         spec = mujoco.MjSpec.from_file(str(builtin_model_path(name)))
-        types = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-                 "box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
-                 "plane": mujoco.mjtGeom.mjGEOM_PLANE}  # fmt: skip
+        types = {
+            "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+            "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+            "box": mujoco.mjtGeom.mjGEOM_BOX,
+            "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+            "plane": mujoco.mjtGeom.mjGEOM_PLANE,
+        }
         for o in obstacles:
             body = spec.worldbody.add_body(name=o.name + "_body", mocap=True)
             size = np.zeros(3)
@@ -49,7 +53,9 @@ class Truth:
         self.data = mujoco.MjData(self.model)
         self.names = [o.name for o in obstacles]
 
-    def distances(self, q: np.ndarray, poses: dict[str, np.ndarray], pairs: tuple[str, ...]) -> dict[str, float]:
+    def distances(
+        self, q: np.ndarray, poses: dict[str, np.ndarray], pairs: tuple[str, ...]
+    ) -> dict[str, float]:
         m, d = self.model, self.data
         d.qpos[: q.shape[0]] = q
         for name in self.names:
@@ -72,14 +78,14 @@ def _pose(p: object) -> np.ndarray:
     return T
 
 
-def _controller(robot: qpkin.Robot, obstacles: list[qpkin.Obstacle], acc: float | None = None,
-                **col: object) -> tuple[qpkin.Controller, limits.CollisionAvoidanceLimit]:  # fmt: skip
+def _controller(
+    robot: qpkin.Robot, obstacles: list[qpkin.Obstacle], acc: float | None = None, **col: object
+) -> tuple[qpkin.Controller, limits.CollisionAvoidanceLimit]:
     col_lim = limits.CollisionAvoidanceLimit(obstacles=tuple(o.name for o in obstacles), **col)  # type: ignore[arg-type]
     lims: list[limits.Limit] = [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(), col_lim]
     if acc is not None:
         lims.append(limits.JointAccelerationLimit(acc))
-    ts = [tasks.FrameTask("tcp", frame="tcp", gain=10.0),
-          tasks.PostureTask("posture", gain=1.0, priority=1)]  # fmt: skip
+    ts = [tasks.FrameTask("tcp", frame="tcp", gain=10.0), tasks.PostureTask("posture", gain=1.0, priority=1)]
     return qpkin.Controller(robot, ts, lims, dt=DT, obstacles=obstacles), col_lim
 
 
@@ -134,8 +140,15 @@ def test_reported_distances_equal_an_independent_geom_distance_and_only_near_pai
 
 
 # ---------------------------------------------------------------------- the guarantee
-def _check_step(robot: qpkin.Robot, cmd: qpkin.Command, truth: Truth, poses: dict[str, np.ndarray],
-                lim: limits.CollisionAvoidanceLimit, stats: dict[str, float], moving: bool = False) -> None:  # fmt: skip
+def _check_step(
+    robot: qpkin.Robot,
+    cmd: qpkin.Command,
+    truth: Truth,
+    poses: dict[str, np.ndarray],
+    lim: limits.CollisionAvoidanceLimit,
+    stats: dict[str, float],
+    moving: bool = False,
+) -> None:
     """The command is finite and in the joint limits, and after it every monitored pair is at
     d ≥ d_safe − 1e-4 — also after a fallback (the collision stop) unless an obstacle moves
     (then no command of the arm may exist that keeps the pair: the tick must say so)."""
@@ -161,7 +174,9 @@ TICKS = 200
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), through=st.floats(0.0, 1.0), acc=st.sampled_from([None, 20.0]))
-def test_targets_behind_inside_and_through_obstacles_keep_d_safe(seed: int, through: float, acc: float | None) -> None:
+def test_targets_behind_inside_and_through_obstacles_keep_d_safe(
+    seed: int, through: float, acc: float | None
+) -> None:
     """A ball and a box between the tcp and a target behind, inside or through them."""
     rng = np.random.default_rng(seed)
     robot = qpkin.Robot.builtin("panda")
@@ -217,9 +232,14 @@ def test_obstacles_moving_toward_the_arm_keep_d_safe(seed: int, speed: float, ac
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow], deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), robot_name=st.sampled_from(["panda", "iiwa14", "ur5e"]),
-       acc=st.sampled_from([None, 20.0]))  # fmt: skip
-def test_postures_that_fold_the_arm_onto_itself_keep_d_safe(seed: int, robot_name: str, acc: float | None) -> None:
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    robot_name=st.sampled_from(["panda", "iiwa14", "ur5e"]),
+    acc=st.sampled_from([None, 20.0]),
+)
+def test_postures_that_fold_the_arm_onto_itself_keep_d_safe(
+    seed: int, robot_name: str, acc: float | None
+) -> None:
     """A posture task at level 0 pulls toward random postures across the joint ranges."""
     rng = np.random.default_rng(seed)
     robot = qpkin.Robot.builtin(robot_name)
@@ -241,8 +261,10 @@ def test_the_property_tests_ran_ten_thousand_ticks() -> None:
     """Runs after the three property tests (file order): they stepped ≥ 10⁴ ticks in all."""
     if STATS["ticks"] == 0:
         pytest.skip("run with the property tests above (this test counts their ticks)")
-    print(f"\nproperty ticks {STATS['ticks']:.0f}, fallbacks {STATS['fallback']:.0f}, "
-          f"min distance after a step {STATS['d_min']:.5f} m")  # fmt: skip
+    print(
+        f"\nproperty ticks {STATS['ticks']:.0f}, fallbacks {STATS['fallback']:.0f}, "
+        f"min distance after a step {STATS['d_min']:.5f} m"
+    )
     assert STATS["ticks"] >= 10_000
     assert STATS["d_min"] >= 0.01 - D_TOL
     assert STATS["fallback"] <= 0.005 * STATS["ticks"]
@@ -266,8 +288,18 @@ def _elbow_pass(name: str) -> tuple[float, float, float]:
     ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(start))
     lim = limits.CollisionAvoidanceLimit(obstacles=("ball",))
     ts = [tasks.FrameTask("tcp", frame="tcp", gain=20.0), tasks.PostureTask("posture", gain=2.0, priority=1)]
-    ctrl = qpkin.Controller(robot, ts, [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(),
-                                        limits.JointAccelerationLimit(20.0), lim], dt=DT, obstacles=[ball])  # fmt: skip
+    ctrl = qpkin.Controller(
+        robot,
+        ts,
+        [
+            limits.JointPositionLimit(margin=0.05),
+            limits.JointVelocityLimit(),
+            limits.JointAccelerationLimit(20.0),
+            lim,
+        ],
+        dt=DT,
+        obstacles=[ball],
+    )
     truth = Truth(name, [ball])
     v = 0.3 * across
     d_min, e_max, moved = np.inf, 0.0, 0.0
@@ -284,14 +316,28 @@ def _elbow_pass(name: str) -> tuple[float, float, float]:
     return d_min, e_max, moved
 
 
-@pytest.mark.parametrize("name", ["panda", pytest.param("iiwa14", marks=pytest.mark.xfail(
-    strict=True, reason="iiwa14: the elbow runs ahead of the ball, joint 3 reaches its velocity limit "
-    "and the tcp gives way (31 mm measured); the distance holds"))])  # fmt: skip
+@pytest.mark.parametrize(
+    "name",
+    [
+        "panda",
+        pytest.param(
+            "iiwa14",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="iiwa14: the elbow runs ahead of the ball, joint 3 reaches its velocity limit "
+                "and the tcp gives way (31 mm measured); the distance holds",
+            ),
+        ),
+    ],
+)
 def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
     """Without avoidance the ball would hit the elbow (its line passes 8 cm from the elbow
     site, less than the two radii + d_safe); the elbow moves aside while the tcp stays put."""
     d_min, e_max, moved = _elbow_pass(name)
-    print(f"\n{name}: min distance {d_min * 1e3:.2f} mm, max tcp error {e_max * 1e3:.4f} mm, elbow moved {moved * 1e3:.1f} mm")
+    print(
+        f"\n{name}: min distance {d_min * 1e3:.2f} mm, max tcp error {e_max * 1e3:.4f} mm, "
+        f"elbow moved {moved * 1e3:.1f} mm"
+    )
     assert d_min >= 0.01 - D_TOL
     assert moved > 0.02
     assert e_max < 1e-3
@@ -379,7 +425,9 @@ def test_set_obstacle_checks_its_inputs_and_changes_nothing_on_error() -> None:
     T[:3, :3] = R
     ctrl.set_obstacle("ball", pose=T, twist=[1.0, 0, 0, 0, 0, 0.5], twist_frame="local")
     assert ctrl.scene is not None
-    np.testing.assert_allclose(ctrl.scene.twists[ctrl.scene.index["ball"]], [0, 1.0, 0, 0, 0, 0.5], atol=1e-15)
+    np.testing.assert_allclose(
+        ctrl.scene.twists[ctrl.scene.index["ball"]], [0, 1.0, 0, 0, 0, 0.5], atol=1e-15
+    )
 
 
 @pytest.mark.parametrize(
@@ -394,7 +442,9 @@ def test_set_obstacle_checks_its_inputs_and_changes_nothing_on_error() -> None:
         ({"self_collision": "yes"}, "collision.self_collision"),
     ],
 )
-def test_bad_collision_parameters_are_rejected_naming_the_field(kwargs: dict[str, object], field: str) -> None:
+def test_bad_collision_parameters_are_rejected_naming_the_field(
+    kwargs: dict[str, object], field: str
+) -> None:
     with pytest.raises(InvalidInput) as exc:
         limits.CollisionAvoidanceLimit(**kwargs)  # type: ignore[arg-type]
     assert exc.value.field == field
@@ -402,8 +452,10 @@ def test_bad_collision_parameters_are_rejected_naming_the_field(kwargs: dict[str
 
 def test_unknown_obstacle_or_geom_names_fail_at_bind_naming_the_field() -> None:
     robot = qpkin.Robot.builtin("panda")
-    for lim, field in ((limits.CollisionAvoidanceLimit(obstacles=("ghost",)), "collision.obstacles"),
-                       (limits.CollisionAvoidanceLimit(pairs=("link1|ghost",)), "collision.pairs")):  # fmt: skip
+    for lim, field in (
+        (limits.CollisionAvoidanceLimit(obstacles=("ghost",)), "collision.obstacles"),
+        (limits.CollisionAvoidanceLimit(pairs=("link1|ghost",)), "collision.pairs"),
+    ):
         with pytest.raises(InvalidInput) as exc:
             qpkin.Controller(robot, [tasks.PostureTask("p")], [lim])
         assert exc.value.field == field and "ghost" in str(exc.value)
@@ -444,7 +496,12 @@ def test_default_self_pairs_skip_adjacent_excluded_rigid_and_touching_pairs() ->
     lim = limits.CollisionAvoidanceLimit()
     qpkin.Controller(robot, [tasks.PostureTask("p")], [lim])
     assert set(lim.pair_names) == {
-        "g0|g2", "g0|g3", "g0|g3touch", "g0|g4", "g1|g3", "g2|g4",
+        "g0|g2",
+        "g0|g3",
+        "g0|g3touch",
+        "g0|g4",
+        "g1|g3",
+        "g2|g4",
     }
 
 
@@ -453,11 +510,15 @@ def test_workspace_box_keeps_the_tcp_inside_and_reaches_the_wall() -> None:
     robot = qpkin.Robot.builtin("panda")
     q = robot.q_home.copy()
     p0 = robot.fk(q, "tcp")[:3, 3]
-    upper = p0 + [0.05, 0.5, 0.5]
+    upper = p0 + np.array([0.05, 0.5, 0.5])
     ws = limits.WorkspaceLimit("tcp", lower=p0 - 0.5, upper=upper)
-    ctrl = qpkin.Controller(robot, [tasks.PositionTask("p", frame="tcp", gain=20.0)],
-                            [limits.JointVelocityLimit(), limits.JointAccelerationLimit(20.0), ws], dt=DT)  # fmt: skip
-    ctrl.set_target("p", position=p0 + [0.3, 0.0, 0.0])
+    ctrl = qpkin.Controller(
+        robot,
+        [tasks.PositionTask("p", frame="tcp", gain=20.0)],
+        [limits.JointVelocityLimit(), limits.JointAccelerationLimit(20.0), ws],
+        dt=DT,
+    )
+    ctrl.set_target("p", position=p0 + np.array([0.3, 0.0, 0.0]))
     x_max = -np.inf
     for _ in range(1500):
         cmd = ctrl.step(q)
@@ -474,10 +535,13 @@ def test_half_space_keeps_the_tcp_below_a_tilted_plane() -> None:
     p0 = robot.fk(q, "tcp")[:3, 3]
     n = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
     normal = np.array([0.0, 2.0, 2.0])  # not unit: normal · p ≤ offset as given, 3 cm above p0
-    hs = limits.HalfSpaceLimit("tcp", normal=normal.tolist(), offset=float(normal @ p0) + 0.03 * float(np.linalg.norm(normal)))
-    ctrl = qpkin.Controller(robot, [tasks.PositionTask("p", frame="tcp", gain=20.0)],
-                            [limits.JointVelocityLimit(), hs], dt=DT)  # fmt: skip
-    ctrl.set_target("p", position=p0 + [0.0, 0.2, 0.2])
+    hs = limits.HalfSpaceLimit(
+        "tcp", normal=normal.tolist(), offset=float(normal @ p0) + 0.03 * float(np.linalg.norm(normal))
+    )
+    ctrl = qpkin.Controller(
+        robot, [tasks.PositionTask("p", frame="tcp", gain=20.0)], [limits.JointVelocityLimit(), hs], dt=DT
+    )
+    ctrl.set_target("p", position=p0 + np.array([0.0, 0.2, 0.2]))
     worst = -np.inf
     for _ in range(1000):
         q = ctrl.step(q).q_next

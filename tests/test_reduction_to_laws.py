@@ -38,13 +38,11 @@ from conftest import (
     SOLVE_PATHS,
     assert_solved_by,
     make_controller,
-)
-from conftest import make_controller as _plain_make_controller
-from conftest import (
     random_config,
     random_pose_offset,
     sigma_min,
 )
+from conftest import make_controller as _plain_make_controller
 
 import qpkin
 from qpkin import laws, se3, tasks
@@ -91,7 +89,8 @@ def _with_distant_collision_limit(robot: qpkin.Robot, tasks_: object, limits: ob
     far = np.eye(4)
     far[:3, 3] = (10.0, 0.0, 0.0)
     lim = qpkin.limits.CollisionAvoidanceLimit(obstacles=("far",), d_safe=0.0, d_influence=1e-3)
-    ctrl = _plain_make_controller(robot, tasks_, (*limits, lim), obstacles=[qpkin.Obstacle("far", "sphere", [0.1], far)], **kw)  # type: ignore[arg-type]
+    ball = qpkin.Obstacle("far", "sphere", [0.1], far)
+    ctrl = _plain_make_controller(robot, tasks_, (*limits, lim), obstacles=[ball], **kw)  # type: ignore[arg-type]
     assert lim.pair_names, "the limit monitors no pair"
     step = ctrl.step
 

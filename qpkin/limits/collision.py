@@ -138,7 +138,9 @@ class CollisionAvoidanceLimit(SceneLimit):
         if not (np.isfinite(d_safe_f) and d_safe_f >= 0.0):
             raise InvalidInput("collision.d_safe", f"must be ≥ 0 m, got {d_safe!r}")
         if not (np.isfinite(d_inf_f) and d_inf_f > d_safe_f):
-            raise InvalidInput("collision.d_influence", f"must be > d_safe = {d_safe_f} m, got {d_influence!r}")
+            raise InvalidInput(
+                "collision.d_influence", f"must be > d_safe = {d_safe_f} m, got {d_influence!r}"
+            )
         self.self_collision = bool(self_collision)
         self.obstacle_names = tuple(obstacles)
         self.pair_spec = None if pairs is None else tuple(pairs)
@@ -181,7 +183,11 @@ class CollisionAvoidanceLimit(SceneLimit):
         for name in self.obstacle_names:
             o = scene.resolve(name, "collision.obstacles")
             for a in moving:
-                if a in collision and a != o and (o >= scene.n_robot or scene.geoms[a].body != scene.geoms[o].body):
+                if (
+                    a in collision
+                    and a != o
+                    and (o >= scene.n_robot or scene.geoms[a].body != scene.geoms[o].body)
+                ):
                     pairs.append((a, o))
         pairs = list(dict.fromkeys(pairs))
         self._pair_a = np.array([a for a, _ in pairs], dtype=np.intp)
@@ -217,7 +223,7 @@ class CollisionAvoidanceLimit(SceneLimit):
     def _not_touching_at_home(self, robot: Robot, cand: list[tuple[int, int]]) -> list[tuple[int, int]]:
         """The candidate self pairs that are at least d_safe apart at the home pose."""
         scene = self.scene
-        assert scene is not None  # noqa: S101 - set by bind
+        assert scene is not None
         robot.update(robot.q_home)
         scene.sync()
         ft = np.zeros(6)
@@ -241,18 +247,33 @@ class CollisionAvoidanceLimit(SceneLimit):
     ) -> int:
         """Broadphase, distances, then the rows of the near pairs (module docstring)."""
         scene = self.scene
-        assert scene is not None  # noqa: S101 - set by bind
+        assert scene is not None
         scene.sync()
         sd, sm = scene.data, scene.model
-        m_cand = int(kernels.sphere_broadphase(
-            sd.geom_xpos, scene.rbound, self._pair_a, self._pair_b, self.d_influence, self._cand
-        ))  # fmt: skip
+        m_cand = int(
+            kernels.sphere_broadphase(
+                sd.geom_xpos, scene.rbound, self._pair_a, self._pair_b, self.d_influence, self._cand
+            )
+        )
         dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
         pa, pb = self._pair_a, self._pair_b
         t, n_other = kernels.round_distances(
-            self._cand, m_cand, pa, pb, self._is_round, self._core, self._radius, self._half,
-            sd.geom_xpos, sd.geom_xmat, d_inf, dist, fromto, near, self._other,
-        )  # fmt: skip
+            self._cand,
+            m_cand,
+            pa,
+            pb,
+            self._is_round,
+            self._core,
+            self._radius,
+            self._half,
+            sd.geom_xpos,
+            sd.geom_xmat,
+            d_inf,
+            dist,
+            fromto,
+            near,
+            self._other,
+        )
         if n_other:  # a box, cylinder, mesh or plane: MuJoCo's distance
             pa_list, pb_list, rows_ft = self._pa_list, self._pb_list, self._fromto_rows
             geom_distance = mujoco.mj_geomDistance
@@ -278,15 +299,40 @@ class CollisionAvoidanceLimit(SceneLimit):
                 if b not in done:
                     done.add(b)
                     mujoco.mj_jacBody(rm, rd, jac[b, :3], jac[b, 3:], b)
-                    if robot._coupled:  # noqa: SLF001 - the followers fold into their leaders
-                        robot._couplings.fold(jac[b])  # noqa: SLF001
+                    if robot._coupled:
+                        robot._couplings.fold(jac[b])
         step = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
-        k = int(kernels.collision_rows(
-            near[:t], pa, pb, dist[:t], fromto[:t], sd.geom_xpos, sd.geom_xmat, self._core,
-            self._radius, self._half, scene.rbound, body, self._is_obstacle, scene.twists, jac,
-            rd.xpos, robot.dof_index, self._a_max, qdot_prev, step, self._reach, self.d_safe, self.gain, dt,
-            G, h, self._row_pair,
-        ))  # fmt: skip
+        k = int(
+            kernels.collision_rows(
+                near[:t],
+                pa,
+                pb,
+                dist[:t],
+                fromto[:t],
+                sd.geom_xpos,
+                sd.geom_xmat,
+                self._core,
+                self._radius,
+                self._half,
+                scene.rbound,
+                body,
+                self._is_obstacle,
+                scene.twists,
+                jac,
+                rd.xpos,
+                robot.dof_index,
+                self._a_max,
+                qdot_prev,
+                step,
+                self._reach,
+                self.d_safe,
+                self.gain,
+                dt,
+                G,
+                h,
+                self._row_pair,
+            )
+        )
         self._k = k
         return k
 
@@ -315,4 +361,3 @@ def _dof_sets(robot: Robot) -> list[frozenset[int]]:
             x = int(m.body_parentid[x])
         out.append(frozenset(dofs))
     return out
-

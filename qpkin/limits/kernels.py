@@ -237,7 +237,8 @@ def gap_bound(x: float, gain: float, dt: float, a_brake: float, closing_prev: fl
         U = u(x) = γ x/Δt                                   (no acceleration bound)
 
     u = :func:`damper` braking at :data:`BRAKE_SHARE` · a_brake (the rest of the deceleration
-    is left to the tasks, so that avoiding does not take all of it); ċ_prev the closing speed of the previous command; a_brake Δt the most the
+    is left to the tasks, so that avoiding does not take all of it); ċ_prev the closing speed of
+    the previous command; a_brake Δt the most the
     acceleration box lets the closing speed fall in one tick, so the acceleration bound relaxes the
     damper, never the hard bound, as for the joint boxes."""
     u = damper(x, gain, dt, BRAKE_SHARE * a_brake)
@@ -286,7 +287,7 @@ def halfspace_rows(
             if acc:
                 a_d += abs(g) * a_max[j]
         h[r] = gap_bound(x, gain, dt, a_d, prev)
-    return k
+    return int(k)
 
 
 @kernel
@@ -353,7 +354,8 @@ def collision_rows(
 
     n the unit normal from a to b at the witness points (fromto), v_b the obstacle's velocity at
     c_l (twist (v, ω) at its origin), U = :func:`gap_bound` of the closing speed g θ̇ − nᵀv_b, with
-    braking deceleration Σ_i |g_i| θ̈_max,i and ċ_prev = g θ̇_prev − nᵀv_b, and δ the step's second-order margin: ½ ρ s² per robot side, plus 2 r_bound s
+    braking deceleration Σ_i |g_i| θ̈_max,i and ċ_prev = g θ̇_prev − nᵀv_b, and δ the step's
+    second-order margin: ½ ρ s² per robot side, plus 2 r_bound s
     for a robot geom without a round core, plus the obstacle rotation term. ``step`` = s (rad),
     ``reach`` = ρ (m). row_pair[r] = the index into ``near`` of row r. Returns the row count.
     """

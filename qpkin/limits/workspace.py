@@ -49,10 +49,22 @@ class _HalfSpaces(InequalityLimit):
     ) -> int:
         xpos, _, row = robot.frame_arrays(self._fid)
         s = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
-        return int(kernels.halfspace_rows(
-            robot.jac_world_aligned_model(self._fid), robot.dof_index, xpos[row], self._normals,
-            self._offsets, 0.5 * self._reach * s * s, self.gain, dt, self._a_max, qdot_prev, G, h,
-        ))  # fmt: skip
+        return int(
+            kernels.halfspace_rows(
+                robot.jac_world_aligned_model(self._fid),
+                robot.dof_index,
+                xpos[row],
+                self._normals,
+                self._offsets,
+                0.5 * self._reach * s * s,
+                self.gain,
+                dt,
+                self._a_max,
+                qdot_prev,
+                G,
+                h,
+            )
+        )
 
 
 def _vec3(value: Sequence[float], field: str) -> Array:
@@ -84,9 +96,12 @@ class WorkspaceLimit(_HalfSpaces):
     kind = "workspace"
 
     def __init__(
-        self, frame: str, lower: Sequence[float] | None = None, upper: Sequence[float] | None = None,
+        self,
+        frame: str,
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
         gain: float = 0.5,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.name = f"workspace[{frame}]"
         lo = np.full(3, -np.inf) if lower is None else _vec3(lower, f"{self.name}.lower")
         hi = np.full(3, np.inf) if upper is None else _vec3(upper, f"{self.name}.upper")

@@ -20,6 +20,7 @@ from .errors import (
     QpkinError,
     SolverUnavailable,
     UnknownFrame,
+    UnknownObstacle,
     UnknownTask,
 )
 from .status import Status
@@ -70,6 +71,7 @@ __all__ = [
     "SolverUnavailable",
     "Status",
     "UnknownFrame",
+    "UnknownObstacle",
     "UnknownRobot",
     "UnknownTask",
     "__version__",

@@ -285,7 +285,7 @@ class Controller:
     ) -> None:  # fmt: skip
         """Move an obstacle: a new pose (4×4 T_wo) and/or twist (v, ω; m/s, rad/s), in world
         axes or, with ``twist_frame="local"``, in the obstacle's own axes. An unknown name raises
-        :class:`qpkin.obstacles.UnknownObstacle`; a bad value InvalidInput naming the field."""
+        :class:`qpkin.UnknownObstacle`; a bad value InvalidInput naming the field."""
         if self.scene is None:
             raise UnknownObstacle(str(name), ())
         self.scene.set_obstacle(name, pose=pose, twist=twist, twist_frame=twist_frame)

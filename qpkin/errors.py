@@ -50,6 +50,18 @@ class UnknownTask(QpkinError, KeyError):
         return f"unknown task {self.name!r}; tasks: {', '.join(self.known) or '(none)'}"
 
 
+class UnknownObstacle(QpkinError, KeyError):
+    """An obstacle name that the controller's scene does not hold."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        self.name = name
+        self.known = tuple(known)
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        return f"unknown obstacle {self.name!r}; obstacles: {', '.join(self.known) or '(none)'}"
+
+
 class SolverUnavailable(QpkinError):
     """The requested QP solver is not known or not installed."""
 

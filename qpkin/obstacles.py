@@ -42,14 +42,14 @@ that ``mujoco.mj_geomDistance`` can measure any pair. Nothing is added to the ro
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
-from .errors import InvalidInput, QpkinError
+from .errors import InvalidInput, UnknownObstacle
 from .robot import Robot
 from .validation import Array, pose, vector
 
@@ -69,18 +69,6 @@ _MJ_TYPE = {
     "plane": mujoco.mjtGeom.mjGEOM_PLANE,
 }
 TwistFrame = Literal["world", "local"]
-
-
-class UnknownObstacle(QpkinError, KeyError):
-    """An obstacle name that the controller's scene does not hold."""
-
-    def __init__(self, name: str, known: Iterable[str]) -> None:
-        self.name = name
-        self.known = tuple(known)
-        super().__init__(name)
-
-    def __str__(self) -> str:
-        return f"unknown obstacle {self.name!r}; obstacles: {', '.join(self.known) or '(none)'}"
 
 
 def _twist(value: Any, field_name: str) -> Array:

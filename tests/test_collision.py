@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 import qpkin
 from qpkin import limits, tasks
 from qpkin.errors import InvalidInput
+from qpkin.limits import WorkspaceHalfSpaceLimit as HalfSpace
 from qpkin.obstacles import UnknownObstacle
 from qpkin.robot import builtin_model_path
 
@@ -529,13 +530,13 @@ def test_workspace_box_keeps_the_tcp_inside_and_reaches_the_wall() -> None:
     assert "workspace[tcp]:+x" in cmd.active_limits
 
 
-def test_half_space_keeps_the_tcp_below_a_tilted_plane() -> None:
+def test_halfspace_keeps_the_tcp_below_a_tilted_plane() -> None:
     robot = qpkin.Robot.builtin("ur5e")
     q = robot.q_home.copy()
     p0 = robot.fk(q, "tcp")[:3, 3]
     n = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
     normal = np.array([0.0, 2.0, 2.0])  # not unit: normal · p ≤ offset as given, 3 cm above p0
-    hs = limits.HalfSpaceLimit(
+    hs = limits.WorkspaceHalfSpaceLimit(
         "tcp", normal=normal.tolist(), offset=float(normal @ p0) + 0.03 * float(np.linalg.norm(normal))
     )
     ctrl = qpkin.Controller(
@@ -556,9 +557,9 @@ def test_half_space_keeps_the_tcp_below_a_tilted_plane() -> None:
         (lambda: limits.WorkspaceLimit("tcp", lower=[0, 0, 1], upper=[1, 1, 0]), "workspace[tcp].lower"),
         (lambda: limits.WorkspaceLimit("tcp", lower=[0, 0], upper=None), "workspace[tcp].lower"),
         (lambda: limits.WorkspaceLimit("tcp"), "workspace[tcp].upper"),
-        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 0], offset=1.0), "half_space[tcp].normal"),
-        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 1], offset=np.nan), "half_space[tcp].offset"),
-        (lambda: limits.HalfSpaceLimit("tcp", normal=[0, 0, 1], offset=0.0, gain=2.0), "half_space.gain"),
+        (lambda: HalfSpace("tcp", normal=[0, 0, 0], offset=1.0), "halfspace[tcp].normal"),
+        (lambda: HalfSpace("tcp", normal=[0, 0, 1], offset=np.nan), "halfspace[tcp].offset"),
+        (lambda: HalfSpace("tcp", normal=[0, 0, 1], offset=0.0, gain=2.0), "halfspace.gain"),
     ],
 )
 def test_bad_workspace_parameters_are_rejected_naming_the_field(make: object, field: str) -> None:
@@ -578,11 +579,11 @@ limits:
   - {kind: joint_velocity}
   - {kind: collision, d_safe: 0.02, d_influence: 0.08, gain: 0.4, pairs: ["link2|link6", "link3|link7"]}
   - {kind: workspace, frame: tcp, lower: [-1.0, -1.0, 0.05], upper: [1.0, 1.0, 1.2]}
-  - {kind: half_space, frame: elbow, normal: [0.0, 0.0, 1.0], offset: 1.0}
+  - {kind: halfspace, frame: elbow, normal: [0.0, 0.0, 1.0], offset: 1.0}
 """
 
 
-def test_yaml_collision_workspace_and_half_space_kinds_build_the_limits() -> None:
+def test_yaml_collision_workspace_and_halfspace_kinds_build_the_limits() -> None:
     from qpkin import config
 
     ctrl = config.loads(YAML).build_controller()
@@ -591,7 +592,7 @@ def test_yaml_collision_workspace_and_half_space_kinds_build_the_limits() -> Non
     assert col.pair_names == ("link2|link6", "link3|link7")
     ws = next(lim for lim in ctrl.limits if isinstance(lim, limits.WorkspaceLimit))
     np.testing.assert_array_equal(ws.lower, [-1.0, -1.0, 0.05])
-    hs = next(lim for lim in ctrl.limits if isinstance(lim, limits.HalfSpaceLimit))
+    hs = next(lim for lim in ctrl.limits if isinstance(lim, limits.WorkspaceHalfSpaceLimit))
     assert hs.offset == 1.0
     cmd = ctrl.step(ctrl.robot.q_home)
     assert np.all(np.isfinite(cmd.qdot))

@@ -14,7 +14,7 @@ from .position import JointPositionLimit, braking_speed
 from .velocity import JointAccelerationLimit, JointVelocityLimit
 from .frame_speed import FrameSpeedLimit
 from .collision import CollisionAvoidanceLimit, SceneLimit
-from .workspace import HalfSpaceLimit, WorkspaceLimit
+from .workspace import WorkspaceHalfSpaceLimit, WorkspaceLimit
 
 # isort: on
 
@@ -25,7 +25,6 @@ __all__ = [
     "BoxLimit",
     "CollisionAvoidanceLimit",
     "FrameSpeedLimit",
-    "HalfSpaceLimit",
     "Inequalities",
     "InequalityLimit",
     "JointAccelerationLimit",
@@ -35,6 +34,7 @@ __all__ = [
     "LimitSet",
     "SceneLimit",
     "TickState",
+    "WorkspaceHalfSpaceLimit",
     "WorkspaceLimit",
     "braking_speed",
     "combine",

@@ -123,11 +123,11 @@ class WorkspaceLimit(_HalfSpaces):
 
 
 @register
-class HalfSpaceLimit(_HalfSpaces):
+class WorkspaceHalfSpaceLimit(_HalfSpaces):
     """Keep a frame's origin in the half-space normal · p ≤ offset (world, m); both are divided
     by ‖normal‖ inside (the same half-space).
 
-    One row, named ``half_space[<frame>]``.
+    One row, named ``halfspace[<frame>]``.
 
     Args:
         frame: The limited frame (site or body).
@@ -136,10 +136,10 @@ class HalfSpaceLimit(_HalfSpaces):
         gain: Velocity-damper gain γ in (0, 1].
     """
 
-    kind = "half_space"
+    kind = "halfspace"
 
     def __init__(self, frame: str, normal: Sequence[float], offset: float, gain: float = 0.5) -> None:
-        self.name = f"half_space[{frame}]"
+        self.name = f"halfspace[{frame}]"
         nrm = _vec3(normal, f"{self.name}.normal")
         length = float(np.linalg.norm(nrm))
         if not (np.isfinite(length) and length > 1e-12):

@@ -23,7 +23,7 @@ def test_every_definition_in_the_guide_is_the_tested_code() -> None:
     definitions = [b for b in _python_blocks(GUIDE.read_text(encoding="utf-8"))
                    if b.lstrip().startswith(("def ", "class ", "@"))]
     names = sorted(re.findall(r"^class (\w+)", "".join(definitions), flags=re.M))
-    assert names == ["CheckedSolver", "WorkspaceHalfSpaceLimit", "HeightTask"]
+    assert names == ["CheckedSolver", "HalfSpaceLimit", "HeightTask"]
     for block in definitions:
         assert block in source, block.splitlines()[0]
 

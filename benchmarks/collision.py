@@ -3,8 +3,8 @@
 The panda's collision capsules (qpkin/models/panda.xml), qpkin's default self-collision pairs
 (CollisionAvoidanceLimit().pair_names) plus three balls (radius 5 cm): ``elbow_ball`` sweeps
 across the elbow along y (from 0.3 m aside; 0.3 m/s as it passes) 12 cm outside it,
-``wrist_ball`` circles 25 cm around the wrist, ``static_ball`` sits beside the forearm. The tcp
-follows a circle of radius 0.1 m at 0.31 m/s.
+``wrist_ball`` circles 25 cm around the wrist, 35 cm above it, ``static_ball`` sits beside
+the forearm. The tcp follows a circle of radius 0.1 m at 0.31 m/s.
 Δt = 2 ms, ideal integrator plant, from the home pose.
 
 - ``qpkin``: FrameTask(tcp, gain 25/s) at priority 0, PostureTask(gain 1/s) at priority 1,
@@ -57,7 +57,7 @@ def ball_motion(t: float, home: dict[str, Array]) -> dict[str, tuple[Array, Arra
             np.array([0.0, 0.3 * np.sin(t), 0.0]),
         ),
         "wrist_ball": (
-            w + 0.25 * np.array([np.cos(0.5 * t), np.sin(0.5 * t), 0.4]),
+            w + np.array([0.25 * np.cos(0.5 * t), 0.25 * np.sin(0.5 * t), 0.35]),
             0.25 * 0.5 * np.array([-np.sin(0.5 * t), np.cos(0.5 * t), 0.0]),
         ),
         "static_ball": (0.5 * (e + w) + np.array([0.0, -0.17, 0.0]), np.zeros(3)),

@@ -6,9 +6,10 @@ Every ``import`` counts, wherever it is written (module level, inside a function
 of the design. An import of a package counts as an edge to its ``__init__``; importing a
 submodule does not add an edge to its parent package.
 
-The layers (docs/extending.md): robot (with urdf, couplings, obstacles), se3 → tasks, limits → qp, hierarchy → solvers →
-controller → adapters (config, qpkin.run: sim, runner, report; service, wire, client, cli, ...). The
-core may import only the core and the shared bottom modules (errors, status, validation, kinds).
+The layers (docs/extending.md): robot (with urdf, couplings, obstacles), se3 → tasks, limits → qp,
+hierarchy → solvers → controller → adapters (config, qpkin.run: sim, runner, report; service,
+wire, client, cli, ...). The core may import only the core and the shared bottom modules
+(errors, status, validation, kinds).
 """
 
 from __future__ import annotations

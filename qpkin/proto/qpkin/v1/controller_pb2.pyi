@@ -149,6 +149,52 @@ class TaskTarget(_message.Message):
     values: ValuesTarget
     def __init__(self, task: _Optional[str] = ..., frame: _Optional[_Union[FrameTarget, _Mapping]] = ..., position: _Optional[_Union[PositionTarget, _Mapping]] = ..., orientation: _Optional[_Union[OrientationTarget, _Mapping]] = ..., posture: _Optional[_Union[PostureTarget, _Mapping]] = ..., values: _Optional[_Union[ValuesTarget, _Mapping]] = ...) -> None: ...
 
+class ObstacleUpdate(_message.Message):
+    __slots__ = ("name", "pose", "twist")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    POSE_FIELD_NUMBER: _ClassVar[int]
+    TWIST_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    pose: Pose
+    twist: Twist
+    def __init__(self, name: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., twist: _Optional[_Union[Twist, _Mapping]] = ...) -> None: ...
+
+class ObstacleInfo(_message.Message):
+    __slots__ = ("name", "shape", "size", "pose", "max_age_s")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    SHAPE_FIELD_NUMBER: _ClassVar[int]
+    SIZE_FIELD_NUMBER: _ClassVar[int]
+    POSE_FIELD_NUMBER: _ClassVar[int]
+    MAX_AGE_S_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    shape: str
+    size: _containers.RepeatedScalarFieldContainer[float]
+    pose: Pose
+    max_age_s: float
+    def __init__(self, name: _Optional[str] = ..., shape: _Optional[str] = ..., size: _Optional[_Iterable[float]] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., max_age_s: _Optional[float] = ...) -> None: ...
+
+class PairDistance(_message.Message):
+    __slots__ = ("pair", "distance", "point_a", "point_b")
+    PAIR_FIELD_NUMBER: _ClassVar[int]
+    DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    POINT_A_FIELD_NUMBER: _ClassVar[int]
+    POINT_B_FIELD_NUMBER: _ClassVar[int]
+    pair: str
+    distance: float
+    point_a: Vector3
+    point_b: Vector3
+    def __init__(self, pair: _Optional[str] = ..., distance: _Optional[float] = ..., point_a: _Optional[_Union[Vector3, _Mapping]] = ..., point_b: _Optional[_Union[Vector3, _Mapping]] = ...) -> None: ...
+
+class ObstacleState(_message.Message):
+    __slots__ = ("name", "pose", "age_s")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    POSE_FIELD_NUMBER: _ClassVar[int]
+    AGE_S_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    pose: Pose
+    age_s: float
+    def __init__(self, name: _Optional[str] = ..., pose: _Optional[_Union[Pose, _Mapping]] = ..., age_s: _Optional[float] = ...) -> None: ...
+
 class OpenSessionRequest(_message.Message):
     __slots__ = ("config_yaml", "config_name", "client_name", "role", "session_id")
     CONFIG_YAML_FIELD_NUMBER: _ClassVar[int]
@@ -196,7 +242,7 @@ class TaskInfo(_message.Message):
     def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., priority: _Optional[int] = ..., axes: _Optional[_Iterable[str]] = ..., target_kind: _Optional[str] = ..., target_keys: _Optional[_Iterable[str]] = ..., frame: _Optional[str] = ..., root: _Optional[str] = ...) -> None: ...
 
 class OpenSessionResponse(_message.Message):
-    __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation", "session_token", "udp_port", "uds_path")
+    __slots__ = ("session_id", "client_id", "role", "robot", "joint_names", "dt", "task_names", "config_hash", "tasks", "limits", "target_timeout_s", "state_timeout_s", "telemetry_decimation", "session_token", "udp_port", "uds_path", "obstacles")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     CLIENT_ID_FIELD_NUMBER: _ClassVar[int]
     ROLE_FIELD_NUMBER: _ClassVar[int]
@@ -213,6 +259,7 @@ class OpenSessionResponse(_message.Message):
     SESSION_TOKEN_FIELD_NUMBER: _ClassVar[int]
     UDP_PORT_FIELD_NUMBER: _ClassVar[int]
     UDS_PATH_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     client_id: str
     role: Role
@@ -229,10 +276,11 @@ class OpenSessionResponse(_message.Message):
     session_token: bytes
     udp_port: int
     uds_path: str
-    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., dt: _Optional[float] = ..., task_names: _Optional[_Iterable[str]] = ..., config_hash: _Optional[str] = ..., tasks: _Optional[_Iterable[_Union[TaskInfo, _Mapping]]] = ..., limits: _Optional[_Union[JointLimits, _Mapping]] = ..., target_timeout_s: _Optional[float] = ..., state_timeout_s: _Optional[float] = ..., telemetry_decimation: _Optional[int] = ..., session_token: _Optional[bytes] = ..., udp_port: _Optional[int] = ..., uds_path: _Optional[str] = ...) -> None: ...
+    obstacles: _containers.RepeatedCompositeFieldContainer[ObstacleInfo]
+    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., dt: _Optional[float] = ..., task_names: _Optional[_Iterable[str]] = ..., config_hash: _Optional[str] = ..., tasks: _Optional[_Iterable[_Union[TaskInfo, _Mapping]]] = ..., limits: _Optional[_Union[JointLimits, _Mapping]] = ..., target_timeout_s: _Optional[float] = ..., state_timeout_s: _Optional[float] = ..., telemetry_decimation: _Optional[int] = ..., session_token: _Optional[bytes] = ..., udp_port: _Optional[int] = ..., uds_path: _Optional[str] = ..., obstacles: _Optional[_Iterable[_Union[ObstacleInfo, _Mapping]]] = ...) -> None: ...
 
 class ControlRequest(_message.Message):
-    __slots__ = ("session_id", "client_id", "seq", "timestamp_s", "q", "qdot", "targets")
+    __slots__ = ("session_id", "client_id", "seq", "timestamp_s", "q", "qdot", "targets", "obstacles")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     CLIENT_ID_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
@@ -240,6 +288,7 @@ class ControlRequest(_message.Message):
     Q_FIELD_NUMBER: _ClassVar[int]
     QDOT_FIELD_NUMBER: _ClassVar[int]
     TARGETS_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     client_id: str
     seq: int
@@ -247,7 +296,8 @@ class ControlRequest(_message.Message):
     q: _containers.RepeatedScalarFieldContainer[float]
     qdot: _containers.RepeatedScalarFieldContainer[float]
     targets: _containers.RepeatedCompositeFieldContainer[TaskTarget]
-    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., seq: _Optional[int] = ..., timestamp_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., targets: _Optional[_Iterable[_Union[TaskTarget, _Mapping]]] = ...) -> None: ...
+    obstacles: _containers.RepeatedCompositeFieldContainer[ObstacleUpdate]
+    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., seq: _Optional[int] = ..., timestamp_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., targets: _Optional[_Iterable[_Union[TaskTarget, _Mapping]]] = ..., obstacles: _Optional[_Iterable[_Union[ObstacleUpdate, _Mapping]]] = ...) -> None: ...
 
 class TaskError(_message.Message):
     __slots__ = ("task", "error")
@@ -258,7 +308,7 @@ class TaskError(_message.Message):
     def __init__(self, task: _Optional[str] = ..., error: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class ControlReply(_message.Message):
-    __slots__ = ("seq", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "active_limits", "field", "tick", "final")
+    __slots__ = ("seq", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "active_limits", "field", "tick", "final", "distances")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     QDOT_FIELD_NUMBER: _ClassVar[int]
     Q_NEXT_FIELD_NUMBER: _ClassVar[int]
@@ -270,6 +320,7 @@ class ControlReply(_message.Message):
     FIELD_FIELD_NUMBER: _ClassVar[int]
     TICK_FIELD_NUMBER: _ClassVar[int]
     FINAL_FIELD_NUMBER: _ClassVar[int]
+    DISTANCES_FIELD_NUMBER: _ClassVar[int]
     seq: int
     qdot: _containers.RepeatedScalarFieldContainer[float]
     q_next: _containers.RepeatedScalarFieldContainer[float]
@@ -281,7 +332,8 @@ class ControlReply(_message.Message):
     field: str
     tick: int
     final: bool
-    def __init__(self, seq: _Optional[int] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., active_limits: _Optional[_Iterable[str]] = ..., field: _Optional[str] = ..., tick: _Optional[int] = ..., final: _Optional[bool] = ...) -> None: ...
+    distances: _containers.RepeatedCompositeFieldContainer[PairDistance]
+    def __init__(self, seq: _Optional[int] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., active_limits: _Optional[_Iterable[str]] = ..., field: _Optional[str] = ..., tick: _Optional[int] = ..., final: _Optional[bool] = ..., distances: _Optional[_Iterable[_Union[PairDistance, _Mapping]]] = ...) -> None: ...
 
 class SetTargetsRequest(_message.Message):
     __slots__ = ("session_id", "client_id", "targets")
@@ -305,6 +357,28 @@ class SetTargetsResponse(_message.Message):
     targets_version: int
     def __init__(self, status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., field: _Optional[str] = ..., targets_version: _Optional[int] = ...) -> None: ...
 
+class SetObstaclesRequest(_message.Message):
+    __slots__ = ("session_id", "client_id", "obstacles")
+    SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    CLIENT_ID_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_FIELD_NUMBER: _ClassVar[int]
+    session_id: str
+    client_id: str
+    obstacles: _containers.RepeatedCompositeFieldContainer[ObstacleUpdate]
+    def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., obstacles: _Optional[_Iterable[_Union[ObstacleUpdate, _Mapping]]] = ...) -> None: ...
+
+class SetObstaclesResponse(_message.Message):
+    __slots__ = ("status", "message", "field", "obstacles_version")
+    STATUS_FIELD_NUMBER: _ClassVar[int]
+    MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    FIELD_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_VERSION_FIELD_NUMBER: _ClassVar[int]
+    status: Status
+    message: str
+    field: str
+    obstacles_version: int
+    def __init__(self, status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., field: _Optional[str] = ..., obstacles_version: _Optional[int] = ...) -> None: ...
+
 class GetStatusRequest(_message.Message):
     __slots__ = ("session_id", "client_id")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
@@ -326,7 +400,7 @@ class ClientInfo(_message.Message):
     def __init__(self, client_id: _Optional[str] = ..., name: _Optional[str] = ..., role: _Optional[_Union[Role, str]] = ..., idle_s: _Optional[float] = ...) -> None: ...
 
 class GetStatusResponse(_message.Message):
-    __slots__ = ("session_id", "config_hash", "tick", "last_seq", "last_status", "last_message", "writer", "lease_held", "target_age_s", "q", "qdot", "clients", "watchdog_trips", "targets_version", "streaming")
+    __slots__ = ("session_id", "config_hash", "tick", "last_seq", "last_status", "last_message", "writer", "lease_held", "target_age_s", "q", "qdot", "clients", "watchdog_trips", "targets_version", "streaming", "obstacles", "obstacles_version")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     CONFIG_HASH_FIELD_NUMBER: _ClassVar[int]
     TICK_FIELD_NUMBER: _ClassVar[int]
@@ -342,6 +416,8 @@ class GetStatusResponse(_message.Message):
     WATCHDOG_TRIPS_FIELD_NUMBER: _ClassVar[int]
     TARGETS_VERSION_FIELD_NUMBER: _ClassVar[int]
     STREAMING_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_VERSION_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     config_hash: str
     tick: int
@@ -357,7 +433,9 @@ class GetStatusResponse(_message.Message):
     watchdog_trips: int
     targets_version: int
     streaming: bool
-    def __init__(self, session_id: _Optional[str] = ..., config_hash: _Optional[str] = ..., tick: _Optional[int] = ..., last_seq: _Optional[int] = ..., last_status: _Optional[_Union[Status, str]] = ..., last_message: _Optional[str] = ..., writer: _Optional[str] = ..., lease_held: _Optional[bool] = ..., target_age_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., clients: _Optional[_Iterable[_Union[ClientInfo, _Mapping]]] = ..., watchdog_trips: _Optional[int] = ..., targets_version: _Optional[int] = ..., streaming: _Optional[bool] = ...) -> None: ...
+    obstacles: _containers.RepeatedCompositeFieldContainer[ObstacleState]
+    obstacles_version: int
+    def __init__(self, session_id: _Optional[str] = ..., config_hash: _Optional[str] = ..., tick: _Optional[int] = ..., last_seq: _Optional[int] = ..., last_status: _Optional[_Union[Status, str]] = ..., last_message: _Optional[str] = ..., writer: _Optional[str] = ..., lease_held: _Optional[bool] = ..., target_age_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., clients: _Optional[_Iterable[_Union[ClientInfo, _Mapping]]] = ..., watchdog_trips: _Optional[int] = ..., targets_version: _Optional[int] = ..., streaming: _Optional[bool] = ..., obstacles: _Optional[_Iterable[_Union[ObstacleState, _Mapping]]] = ..., obstacles_version: _Optional[int] = ...) -> None: ...
 
 class CloseSessionRequest(_message.Message):
     __slots__ = ("session_id", "client_id")
@@ -384,7 +462,7 @@ class WatchTelemetryRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., client_id: _Optional[str] = ..., decimation: _Optional[int] = ...) -> None: ...
 
 class Telemetry(_message.Message):
-    __slots__ = ("tick", "seq", "server_time_s", "q", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "target_age_s", "writer", "targets", "active_limits")
+    __slots__ = ("tick", "seq", "server_time_s", "q", "qdot", "q_next", "status", "message", "errors", "solve_time_us", "target_age_s", "writer", "targets", "active_limits", "distances", "obstacles")
     TICK_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     SERVER_TIME_S_FIELD_NUMBER: _ClassVar[int]
@@ -399,6 +477,8 @@ class Telemetry(_message.Message):
     WRITER_FIELD_NUMBER: _ClassVar[int]
     TARGETS_FIELD_NUMBER: _ClassVar[int]
     ACTIVE_LIMITS_FIELD_NUMBER: _ClassVar[int]
+    DISTANCES_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLES_FIELD_NUMBER: _ClassVar[int]
     tick: int
     seq: int
     server_time_s: float
@@ -413,4 +493,6 @@ class Telemetry(_message.Message):
     writer: str
     targets: _containers.RepeatedCompositeFieldContainer[TaskTarget]
     active_limits: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, tick: _Optional[int] = ..., seq: _Optional[int] = ..., server_time_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., target_age_s: _Optional[float] = ..., writer: _Optional[str] = ..., targets: _Optional[_Iterable[_Union[TaskTarget, _Mapping]]] = ..., active_limits: _Optional[_Iterable[str]] = ...) -> None: ...
+    distances: _containers.RepeatedCompositeFieldContainer[PairDistance]
+    obstacles: _containers.RepeatedCompositeFieldContainer[ObstacleState]
+    def __init__(self, tick: _Optional[int] = ..., seq: _Optional[int] = ..., server_time_s: _Optional[float] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., q_next: _Optional[_Iterable[float]] = ..., status: _Optional[_Union[Status, str]] = ..., message: _Optional[str] = ..., errors: _Optional[_Iterable[_Union[TaskError, _Mapping]]] = ..., solve_time_us: _Optional[float] = ..., target_age_s: _Optional[float] = ..., writer: _Optional[str] = ..., targets: _Optional[_Iterable[_Union[TaskTarget, _Mapping]]] = ..., active_limits: _Optional[_Iterable[str]] = ..., distances: _Optional[_Iterable[_Union[PairDistance, _Mapping]]] = ..., obstacles: _Optional[_Iterable[_Union[ObstacleState, _Mapping]]] = ...) -> None: ...

@@ -49,6 +49,11 @@ class ControllerServiceStub:
                 request_serializer=qpkin_dot_v1_dot_controller__pb2.SetTargetsRequest.SerializeToString,
                 response_deserializer=qpkin_dot_v1_dot_controller__pb2.SetTargetsResponse.FromString,
                 _registered_method=True)
+        self.SetObstacles = channel.unary_unary(
+                '/qpkin.v1.ControllerService/SetObstacles',
+                request_serializer=qpkin_dot_v1_dot_controller__pb2.SetObstaclesRequest.SerializeToString,
+                response_deserializer=qpkin_dot_v1_dot_controller__pb2.SetObstaclesResponse.FromString,
+                _registered_method=True)
         self.GetStatus = channel.unary_unary(
                 '/qpkin.v1.ControllerService/GetStatus',
                 request_serializer=qpkin_dot_v1_dot_controller__pb2.GetStatusRequest.SerializeToString,
@@ -93,6 +98,14 @@ class ControllerServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def SetObstacles(self, request, context):
+        """Latest-value obstacle poses and twists from a commander (e.g. a perception process) or
+        the writer. Applied at the next tick; all or nothing. See docs/service.md, "Obstacles".
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def GetStatus(self, request, context):
         """A snapshot of the session.
         """
@@ -132,6 +145,11 @@ def add_ControllerServiceServicer_to_server(servicer, server):
                     servicer.SetTargets,
                     request_deserializer=qpkin_dot_v1_dot_controller__pb2.SetTargetsRequest.FromString,
                     response_serializer=qpkin_dot_v1_dot_controller__pb2.SetTargetsResponse.SerializeToString,
+            ),
+            'SetObstacles': grpc.unary_unary_rpc_method_handler(
+                    servicer.SetObstacles,
+                    request_deserializer=qpkin_dot_v1_dot_controller__pb2.SetObstaclesRequest.FromString,
+                    response_serializer=qpkin_dot_v1_dot_controller__pb2.SetObstaclesResponse.SerializeToString,
             ),
             'GetStatus': grpc.unary_unary_rpc_method_handler(
                     servicer.GetStatus,
@@ -230,6 +248,33 @@ class ControllerService:
             '/qpkin.v1.ControllerService/SetTargets',
             qpkin_dot_v1_dot_controller__pb2.SetTargetsRequest.SerializeToString,
             qpkin_dot_v1_dot_controller__pb2.SetTargetsResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def SetObstacles(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/qpkin.v1.ControllerService/SetObstacles',
+            qpkin_dot_v1_dot_controller__pb2.SetObstaclesRequest.SerializeToString,
+            qpkin_dot_v1_dot_controller__pb2.SetObstaclesResponse.FromString,
             options,
             channel_credentials,
             insecure,

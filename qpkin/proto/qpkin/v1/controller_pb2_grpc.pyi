@@ -52,6 +52,10 @@ class ControllerServiceStub:
     """
     SetTargets: _grpc.UnaryUnaryMultiCallable[_controller_pb2.SetTargetsRequest, _controller_pb2.SetTargetsResponse]
     """Latest-value targets from a commander (or the writer). Applied at the next tick."""
+    SetObstacles: _grpc.UnaryUnaryMultiCallable[_controller_pb2.SetObstaclesRequest, _controller_pb2.SetObstaclesResponse]
+    """Latest-value obstacle poses and twists from a commander (e.g. a perception process) or
+    the writer. Applied at the next tick; all or nothing. See docs/service.md, "Obstacles".
+    """
     GetStatus: _grpc.UnaryUnaryMultiCallable[_controller_pb2.GetStatusRequest, _controller_pb2.GetStatusResponse]
     """A snapshot of the session."""
     CloseSession: _grpc.UnaryUnaryMultiCallable[_controller_pb2.CloseSessionRequest, _controller_pb2.CloseSessionResponse]
@@ -75,6 +79,10 @@ class ControllerServiceAsyncStub(ControllerServiceStub):
     """
     SetTargets: _aio.UnaryUnaryMultiCallable[_controller_pb2.SetTargetsRequest, _controller_pb2.SetTargetsResponse]  # type: ignore[assignment]
     """Latest-value targets from a commander (or the writer). Applied at the next tick."""
+    SetObstacles: _aio.UnaryUnaryMultiCallable[_controller_pb2.SetObstaclesRequest, _controller_pb2.SetObstaclesResponse]  # type: ignore[assignment]
+    """Latest-value obstacle poses and twists from a commander (e.g. a perception process) or
+    the writer. Applied at the next tick; all or nothing. See docs/service.md, "Obstacles".
+    """
     GetStatus: _aio.UnaryUnaryMultiCallable[_controller_pb2.GetStatusRequest, _controller_pb2.GetStatusResponse]  # type: ignore[assignment]
     """A snapshot of the session."""
     CloseSession: _aio.UnaryUnaryMultiCallable[_controller_pb2.CloseSessionRequest, _controller_pb2.CloseSessionResponse]  # type: ignore[assignment]
@@ -113,6 +121,16 @@ class ControllerServiceServicer(metaclass=_abc_1.ABCMeta):
         context: _ServicerContext,
     ) -> _typing.Union[_controller_pb2.SetTargetsResponse, _abc.Awaitable[_controller_pb2.SetTargetsResponse]]:
         """Latest-value targets from a commander (or the writer). Applied at the next tick."""
+
+    @_abc_1.abstractmethod
+    def SetObstacles(
+        self,
+        request: _controller_pb2.SetObstaclesRequest,
+        context: _ServicerContext,
+    ) -> _typing.Union[_controller_pb2.SetObstaclesResponse, _abc.Awaitable[_controller_pb2.SetObstaclesResponse]]:
+        """Latest-value obstacle poses and twists from a commander (e.g. a perception process) or
+        the writer. Applied at the next tick; all or nothing. See docs/service.md, "Obstacles".
+        """
 
     @_abc_1.abstractmethod
     def GetStatus(

@@ -12,6 +12,14 @@ packs them by the target (wire) kind and keys the server announced for each task
 >>> with Client(addr, session_id=c.session_id, role="commander") as cmdr:  # doctest: +SKIP
 ...     cmdr.set_targets({"tcp": {"pose": T_d}})
 
+Obstacles move with the keyword arguments of :meth:`qpkin.Controller.set_obstacle`, from a
+commander (e.g. a perception process at 30 Hz) or with a tick:
+
+>>> cmdr.set_obstacle("ball", pose=T_ball, twist=V_ball)  # doctest: +SKIP
+>>> cmd = c.tick(q, obstacles={"ball": {"pose": T_ball}})  # doctest: +SKIP
+>>> cmd.distances  # doctest: +SKIP
+{'panda_link5|ball': 0.083}
+
 The tick is lockstep on every transport: :meth:`Client.tick` sends one request and waits for
 its reply. ``transport="grpc"`` (default) ticks on the Control stream; the client runs a
 private grpc.aio event loop on the calling thread, so a tick adds no thread hand-off of its own
@@ -30,6 +38,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -47,6 +56,8 @@ from .transport import DEFAULT_TICK_TIMEOUT_S, TRANSPORTS, ChannelSecurity, Data
 
 Array = wire.Array
 Targets = Mapping[str, Mapping[str, Any]]
+#: ``{obstacle: Controller.set_obstacle keyword arguments}`` (pose, twist, twist_frame).
+Obstacles = Mapping[str, Mapping[str, Any]]
 
 _ROLES = {"writer": pb.ROLE_WRITER, "observer": pb.ROLE_OBSERVER, "commander": pb.ROLE_COMMANDER}
 
@@ -78,6 +89,8 @@ class RemoteCommand:
     tick: int = 0
     field: str = ""
     final: bool = False
+    #: ``"geomA|geomB"`` → distance (m) of every monitored pair within d_influence.
+    distances: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_proto(cls, r: pb.ControlReply) -> RemoteCommand:
@@ -93,6 +106,7 @@ class RemoteCommand:
             tick=r.tick,
             field=r.field,
             final=r.final,
+            distances=wire.distances_from_proto(r.distances),
         )
 
 
@@ -118,6 +132,8 @@ class SessionInfo:
     target_timeout_s: float
     state_timeout_s: float
     telemetry_decimation: int
+    #: The session's obstacles: name → (shape, size in m, max_age_s with 0 = never stale).
+    obstacles: dict[str, tuple[str, tuple[float, ...], float]] = field(default_factory=dict)
     raw: pb.OpenSessionResponse = field(repr=False, compare=False, default_factory=pb.OpenSessionResponse)
 
 
@@ -227,6 +243,7 @@ class Client:
             target_timeout_s=r.target_timeout_s,
             state_timeout_s=r.state_timeout_s,
             telemetry_decimation=r.telemetry_decimation,
+            obstacles={o.name: (o.shape, tuple(o.size), o.max_age_s) for o in r.obstacles},
             raw=r,
         )
 
@@ -288,6 +305,20 @@ class Client:
                     f"targets.{task}", f"unknown task or a task without targets; tasks: {known}"
                 )
             out.append(wire.target_to_proto(task, kind, kw, self.info.target_keys.get(task)))
+        return out
+
+    def pack_obstacles(self, obstacles: Obstacles) -> list[pb.ObstacleUpdate]:
+        """``{obstacle: set_obstacle kwargs}`` → ObstacleUpdate messages; InvalidInput naming
+        the field for an obstacle the session does not have, an unknown key or a wrong shape."""
+        out = []
+        for name, kw in obstacles.items():
+            if name not in self.info.obstacles:
+                known = ", ".join(self.info.obstacles) or "(none)"
+                raise InvalidInput(f"obstacles.{name}", f"unknown obstacle; obstacles: {known}")
+            extra = [k for k in kw if k not in ("pose", "twist", "twist_frame")]
+            if extra:
+                raise InvalidInput(f"obstacles.{name}.{extra[0]}", "unknown key; takes pose, twist, twist_frame")
+            out.append(wire.obstacle_to_proto(name, kw.get("pose"), kw.get("twist"), kw.get("twist_frame")))
         return out
 
     # ------------------------------------------------------------------ the tick
@@ -352,10 +383,12 @@ class Client:
         qdot: Any | None = None,
         targets: Targets | None = None,
         *,
+        obstacles: Obstacles | None = None,
         seq: int | None = None,
         timestamp_s: float | None = None,
     ) -> RemoteCommand:
-        """Send the measured q (rad), optionally q̇ (rad/s) and targets; return the command.
+        """Send the measured q (rad), optionally q̇ (rad/s), targets and obstacle updates
+        (``{name: {"pose": T, "twist": V, "twist_frame": "world"}}``); return the command.
 
         ``seq`` defaults to the previous + 1 (starting at 1); ``timestamp_s`` to
         ``time.monotonic()``. A reply with ``final`` set (the server is shutting down: a hold,
@@ -373,6 +406,8 @@ class Client:
             req.qdot.extend(np.asarray(qdot, dtype=np.float64).ravel().tolist())
         if targets:
             req.targets.extend(self.pack_targets(targets))
+        if obstacles:
+            req.obstacles.extend(self.pack_obstacles(obstacles))
         return RemoteCommand.from_proto(self.send(req))
 
     # ------------------------------------------------------------------ unary calls
@@ -386,10 +421,30 @@ class Client:
         req = pb.SetTargetsRequest(targets=self.pack_targets(all_targets), **self._ids())
         r = self._unary("SetTargets", req)
         if r.status != pb.STATUS_OK:
-            msg = r.message
-            prefix = f"{r.field}: "
-            raise InvalidInput(r.field or "targets", msg[len(prefix):] if msg.startswith(prefix) else msg)
+            _raise_invalid(r.field or "targets", r.message)
         return int(r.targets_version)
+
+    def set_obstacles(self, obstacles: Obstacles) -> int:
+        """Latest-value obstacle updates (``{name: set_obstacle kwargs}``, all or nothing);
+        returns the obstacles version. Raises :class:`qpkin.InvalidInput` naming the field when
+        the server rejects them (nothing is applied)."""
+        req = pb.SetObstaclesRequest(obstacles=self.pack_obstacles(obstacles), **self._ids())
+        r = self._unary("SetObstacles", req)
+        if r.status != pb.STATUS_OK:
+            _raise_invalid(r.field or "obstacles", r.message)
+        return int(r.obstacles_version)
+
+    def set_obstacle(
+        self, name: str, pose: Any = None, twist: Any = None, twist_frame: str | None = None
+    ) -> int:
+        """One obstacle's new pose (4×4, m) and/or twist ((v, ω) in m/s, rad/s; in the world or,
+        with ``twist_frame="local"``, the obstacle's axes), as ``Controller.set_obstacle``;
+        returns the obstacles version (:meth:`set_obstacles`)."""
+        kw: dict[str, Any] = {}
+        for key, value in (("pose", pose), ("twist", twist), ("twist_frame", twist_frame)):
+            if value is not None:
+                kw[key] = value
+        return self.set_obstacles({name: kw})
 
     def status(self) -> pb.GetStatusResponse:
         """A snapshot of the session (GetStatus)."""
@@ -459,3 +514,10 @@ class Client:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _raise_invalid(field_name: str, message: str) -> None:
+    """Raise the server's INVALID_INPUT answer as :class:`qpkin.InvalidInput` (``message`` without
+    its ``"<field>: "`` prefix)."""
+    prefix = f"{field_name}: "
+    raise InvalidInput(field_name, message[len(prefix):] if message.startswith(prefix) else message)

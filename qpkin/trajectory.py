@@ -47,6 +47,7 @@ __all__ = [
     "CSV_COLUMNS",
     "QUATERNION_TOL",
     "Circle",
+    "ConstantTwist",
     "CsvTable",
     "FigureEight",
     "Hold",
@@ -172,6 +173,41 @@ class Hold:
 
     def __repr__(self) -> str:
         return f"Hold(p={self.pose[:3, 3].tolist()})"
+
+
+class ConstantTwist:
+    """A pose moving at a constant world-aligned twist ``(v, ω)`` (m/s, rad/s) from ``t0`` (s)
+    for ``duration`` s (None: for ever), at rest before and after:
+
+        p(t) = p0 + v τ,    R(t) = exp([ω] τ) R0,    τ = clip(t − t0, 0, duration),
+
+    and the twist is (v, ω) for t0 ≤ t < t0 + duration, 0 otherwise. (How a moving obstacle
+    of a run moves, and how the service predicts one between updates.)
+    """
+
+    def __init__(self, start: Any, twist: Any, t0: float = 0.0, duration: float | None = None) -> None:
+        self.start = check_pose(start, "trajectory.start").copy()
+        self.twist = finite_array(twist, (6,), "trajectory.twist").copy()
+        self.t0 = _finite(t0, "trajectory.t0")
+        #: How long it moves (s; inf: for ever).
+        self.motion_time = math.inf if duration is None else positive(duration, "trajectory.duration")
+
+    @property
+    def duration(self) -> float:
+        """When the motion ends, s from t = 0 (inf without a duration)."""
+        return self.t0 + self.motion_time
+
+    def sample(self, t: float) -> Sample:
+        """The pose at time t (s) and its world-aligned twist."""
+        t = _time(t)
+        tau = min(max(t - self.t0, 0.0), self.motion_time)
+        moving = self.t0 <= t < self.t0 + self.motion_time
+        R = se3.so3_exp(self.twist[3:] * tau) @ self.start[:3, :3]
+        p = self.start[:3, 3] + self.twist[:3] * tau
+        return Sample(se3.make_pose(R, p), self.twist.copy() if moving else np.zeros(6))
+
+    def __repr__(self) -> str:
+        return f"ConstantTwist(p0={self.start[:3, 3].tolist()}, twist={self.twist.tolist()})"
 
 
 class MinJerk:

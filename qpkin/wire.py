@@ -319,3 +319,84 @@ def target_to_proto(
                 raise InvalidInput(f"{task}.{key}", f"not numeric: {v!r}") from None
             out.values.entries.add(key=key, values=vals)
     return out
+
+
+# ---------------------------------------------------------------------- obstacles
+#: Most obstacle updates accepted in one message.
+MAX_OBSTACLES = 64
+#: The ``twist_frame`` of an obstacle update (``Controller.set_obstacle``) ↔ TwistFrame: "local"
+#: is the obstacle's own axes (BODY on the wire).
+OBSTACLE_TWIST_FRAMES = {"world": pb.TWIST_FRAME_WORLD, "local": pb.TWIST_FRAME_BODY}
+
+
+def obstacle_kwargs(msg: pb.ObstacleUpdate, field: str) -> dict[str, Any]:
+    """The ``Controller.set_obstacle`` keyword arguments of one ObstacleUpdate, checked.
+
+    ``pose`` (4×4, when the pose is set), ``twist`` (6, (v, ω) in m/s, rad/s) and
+    ``twist_frame`` (``"world"`` when the frame is UNSPECIFIED or WORLD, ``"local"`` for BODY:
+    the obstacle's own axes), when the twist is set. The name is not checked here (the server
+    knows the obstacles).
+    """
+    kw: dict[str, Any] = {}
+    if msg.HasField("pose"):
+        kw["pose"] = pose_matrix(msg.pose, f"{field}.pose")
+    if msg.HasField("twist"):
+        V, frame = _twist(msg.twist, f"{field}.twist", allow_frame=True)
+        kw["twist"] = V
+        kw["twist_frame"] = "local" if frame == "body" else "world"
+    return kw
+
+
+def _pose_msg(T: Any, field: str) -> pb.Pose:
+    """A 4×4 pose as a Pose message (the shape is checked; the values are the server's)."""
+    try:
+        M = np.asarray(T, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInput(field, f"not numeric: {T!r}") from None
+    if M.shape != (4, 4):
+        raise InvalidInput(field, f"expected a 4×4 homogeneous transform, got shape {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise InvalidInput(field, "has NaN or Inf entries")
+    return pb.Pose(position=_vec3_msg(M[:3, 3]), orientation=_quat_msg(M[:3, :3]))
+
+
+def obstacle_to_proto(
+    name: str, pose: Any = None, twist: Any = None, twist_frame: str | None = None
+) -> pb.ObstacleUpdate:
+    """Pack ``Controller.set_obstacle(name, pose=, twist=, twist_frame=)`` into an
+    ObstacleUpdate. Shapes are checked here (pose 4×4 and finite, twist 6 values, twist_frame
+    ``"world"`` or ``"local"``: InvalidInput naming ``obstacles.<name>.<key>``); the values
+    (unit rotation, bounds) by the server."""
+    at = f"obstacles.{name}"
+    out = pb.ObstacleUpdate(name=name)
+    if pose is not None:
+        out.pose.CopyFrom(_pose_msg(pose, f"{at}.pose"))
+    if twist_frame is not None and twist_frame not in OBSTACLE_TWIST_FRAMES:
+        raise InvalidInput(f"{at}.twist_frame", f"must be 'world' or 'local', got {twist_frame!r}")
+    if twist is not None:
+        try:
+            V = np.asarray(twist, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"{at}.twist", f"not numeric: {twist!r}") from None
+        if V.shape != (6,):
+            raise InvalidInput(f"{at}.twist", f"expected 6 values (vx, vy, vz, wx, wy, wz), got {V.size}")
+        out.twist.CopyFrom(pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:])))
+        out.twist.frame = OBSTACLE_TWIST_FRAMES[twist_frame or "world"]  # type: ignore[assignment]
+    elif twist_frame is not None:
+        raise InvalidInput(f"{at}.twist_frame", "given without a twist")
+    return out
+
+
+def distances_from_proto(msgs: Iterable[pb.PairDistance]) -> dict[str, float]:
+    """``"geomA|geomB"`` → distance (m) of a reply or a telemetry frame."""
+    return {m.pair: float(m.distance) for m in msgs}
+
+
+def pose_to_proto(T: Any) -> pb.Pose:
+    """A finite 4×4 pose as a Pose message."""
+    return _pose_msg(T, "pose")
+
+
+def vector3_to_proto(v: Any) -> pb.Vector3:
+    """A 3-vector as a Vector3 message."""
+    return _vec3_msg(v)

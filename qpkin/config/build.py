@@ -17,6 +17,7 @@ from .. import se3
 from ..controller import Controller
 from ..errors import InvalidInput
 from ..limits import JointPositionLimit, Limit
+from ..obstacles import Obstacle
 from ..robot import HOME_MARGIN, Robot, builtin_model_path
 from ..tasks import JointReferenced, PoseReferenced, Task
 from ..trajectory import Circle, FigureEight, Hold, MinJerk, Trajectory, Waypoints
@@ -105,6 +106,16 @@ def rotation_of(spec: m._Rotation, default: Array) -> Array:
     return np.array(default, dtype=np.float64)
 
 
+def obstacle_pose(spec: m.ObstacleSpec) -> Array:
+    """The configured pose (4×4, m) of an obstacle: position and rotation (default: identity)."""
+    return se3.make_pose(rotation_of(spec, np.eye(3)), np.asarray(spec.position, dtype=np.float64))
+
+
+def build_obstacles(cfg: m.ConfigBase) -> list[Obstacle]:
+    """Every configured :class:`qpkin.Obstacle`, at its configured pose, in order."""
+    return [Obstacle(o.name, o.shape, o.size, obstacle_pose(o)) for o in cfg.obstacles]
+
+
 def build_task(spec: Any) -> Task:
     """One task object from its spec: the registered class called with the spec's fields."""
     return kinds.task_class(spec)(**kinds.params(spec))
@@ -177,6 +188,7 @@ def build_controller(cfg: m.ConfigBase, robot: Robot | None = None) -> Controlle
         integrate_from=c.integrate_from,
         singular_threshold=c.singular_threshold,
         null_space_fade=c.null_space_fade,
+        obstacles=build_obstacles(cfg),
     )
     q0 = initial_q(cfg, robot)
     for spec in cfg.tasks:

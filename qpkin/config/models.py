@@ -30,6 +30,7 @@ from pydantic import (
 )
 
 from ..controller import Controller
+from ..obstacles import SHAPES
 from ..robot import BUILTINS, DEFAULT_V_MAX
 from ..run.sim import MujocoPlant
 from ..service.settings import ServiceSettings
@@ -592,6 +593,82 @@ JOINT_TRAJECTORY_KINDS = ("joint_sine",)
 MULTI_TASK_TRAJECTORY_KINDS = ("multi_task",)
 
 # ---------------------------------------------------------------------------------------------
+# obstacles
+# ---------------------------------------------------------------------------------------------
+
+class TwistMotionSpec(_Model):
+    """The obstacle moves at a constant world-aligned twist from t0 for a duration.
+
+    Its origin moves at ``twist[:3]`` and it turns at ``twist[3:]``, both in world coordinates:
+    p(t) = p0 + v τ, R(t) = exp([ω] τ) R0 with τ = clip(t − t0, 0, duration); before t0 and
+    after t0 + duration it is at rest.
+    """
+
+    kind: Literal["twist"] = Field(description="twist: a constant velocity over a time window.")
+    twist: Twist = Field(
+        description="(vx, vy, vz) in m/s of the obstacle's origin and (wx, wy, wz) in rad/s, world."
+    )
+    t0: float = Field(default=0.0, ge=0, le=86400, description="Start of the motion in s (≥ 0).")
+    duration: float | None = Field(
+        default=None, gt=0, le=86400, description="Length of the motion in s (> 0). Default: forever."
+    )
+
+
+class WaypointsMotionSpec(_Model):
+    """The obstacle follows a C² spline from its pose at t = 0 through timed waypoints, then
+    holds the last one (the twist is the spline's analytic derivative)."""
+
+    kind: Literal["waypoints"] = Field(description="waypoints: a cubic spline through timed points.")
+    points: list[WaypointSpec] = Field(
+        min_length=1,
+        description="Waypoints after t = 0 (≥ 1, times strictly increasing, position in m, world); "
+        "a point without rotation keeps the obstacle's rotation.",
+    )
+
+
+ObstacleMotionSpec = Annotated[TwistMotionSpec | WaypointsMotionSpec, Field(discriminator="kind")]
+#: The motion kinds of an obstacle in a `qpkin run`.
+OBSTACLE_MOTION_KINDS = ("twist", "waypoints")
+
+
+class ObstacleSpec(_Rotation):
+    """An obstacle the collision limit keeps the robot away from (``qpkin.Obstacle``).
+
+    Its pose is ``position`` and ``quaternion`` or ``rpy`` (default: the world's axes). In a
+    `qpkin run` an optional ``motion`` moves it; through the service a commander moves it
+    (docs/service.md, "Obstacles"), and ``max_age_s`` is the staleness rule there.
+    """
+
+    name: Name = Field(description="Unique obstacle name (collision limits and updates name it).")
+    shape: Literal[tuple(SHAPES)] = Field(  # type: ignore[valid-type]
+        description="sphere, capsule, cylinder, box or plane (MuJoCo's geom types)."
+    )
+    size: list[float] = Field(
+        description="MuJoCo's size convention, m (> 0; plane half-sizes may be 0 = infinite): "
+        "sphere [radius]; capsule and cylinder [radius, half-length along z]; box [hx, hy, hz]; "
+        "plane [hx, hy] or [hx, hy, grid spacing] (its free side is +z)."
+    )
+    position: Vec3 = Field(description="Position (x, y, z) of the obstacle's origin in m, world.")
+    motion: ObstacleMotionSpec | None = Field(
+        default=None, description="For `qpkin run`: how the obstacle moves. Default: it stays."
+    )
+    max_age_s: float | None = Field(
+        default=None,
+        gt=0,
+        le=3600,
+        description="For `qpkin serve`: an obstacle whose last update is older than this (s, > 0) "
+        "stops the robot (decelerating, status stale_target). Default: never stale (a fixture).",
+    )
+
+    @field_validator("size", mode="plain")
+    @classmethod
+    def _size_numbers(cls, v: Any) -> list[float]:
+        if not isinstance(v, list) or not 1 <= len(v) <= 3:
+            raise ValueError(f"must be a list of 1 to 3 numbers (m), got {v!r}")
+        return _finite_list(v)  # the count and the signs per shape: qpkin.Obstacle
+
+
+# ---------------------------------------------------------------------------------------------
 # plant, run, service
 # ---------------------------------------------------------------------------------------------
 
@@ -709,6 +786,10 @@ class ConfigBase(_Model):
     tasks: list[Any] = Field(min_length=1, description="The task stack (≥ 1 task).")
     limits: list[Any] = Field(
         default_factory=list, description="Limits on θ̇ (position, velocity, acceleration, ...)."
+    )
+    obstacles: list[ObstacleSpec] = Field(
+        default_factory=list,
+        description="Obstacles for the collision limits (name, shape, size, pose; a motion for `qpkin run`).",
     )
     trajectory: TrajectorySpec | None = Field(
         default=None,

@@ -29,6 +29,7 @@ from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError, InvalidInput, ModelWarning, QpkinError, UnknownFrame
 from ..limits import KINDS as LIMIT_KINDS
+from ..obstacles import Obstacle
 from ..robot import Robot
 from ..tasks import KINDS as TASK_KINDS
 from ..tasks import JointReferenced, PoseReferenced, Task
@@ -50,6 +51,7 @@ def _unions() -> dict[tuple[str | int, ...], tuple[str, ...]]:
             m.CARTESIAN_TRAJECTORY_KINDS + m.JOINT_TRAJECTORY_KINDS + m.MULTI_TASK_TRAJECTORY_KINDS
         ),
         ("plant",): ("ideal", "mujoco"),
+        ("obstacles", "*", "motion"): m.OBSTACLE_MOTION_KINDS,
     }
 
 
@@ -357,6 +359,45 @@ def _limit_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     return out
 
 
+_OBSTACLE_FIELD = re.compile(r"^obstacle\[(?P<name>[^\]]*)\]\.(?P<key>\w+)$")
+
+
+def _obstacle_path(cfg: m.ConfigBase, field: str) -> Path_ | None:
+    """The path of a core obstacle field (``obstacle[ball].size`` → obstacles.<i>.size)."""
+    match = _OBSTACLE_FIELD.match(field)
+    if match is None:
+        return ("obstacles",) if field in ("obstacles", "obstacle.name") else None
+    for i, o in enumerate(cfg.obstacles):
+        if o.name == match["name"]:
+            key = match["key"]
+            return ("obstacles", i, key if key in type(o).model_fields else "position")
+    return ("obstacles",)
+
+
+def _obstacle_problems(cfg: m.ConfigBase) -> list[Problem]:
+    """Each obstacle built by :class:`qpkin.Obstacle` (its sizes per shape), unique names, and
+    waypoint motions after t = 0 with increasing times."""
+    out: list[Problem] = []
+    first: dict[str, int] = {}
+    for i, o in enumerate(cfg.obstacles):
+        at: Path_ = ("obstacles", i)
+        if o.name in first:
+            out.append(((*at, "name"), f"obstacle name {o.name!r} is already used by obstacles[{first[o.name]}]"))
+        first.setdefault(o.name, i)
+        try:
+            Obstacle(o.name, o.shape, o.size, b.obstacle_pose(o))
+        except InvalidInput as exc:
+            out.append((_obstacle_path(cfg, exc.field) or at, exc.problem))
+        if isinstance(o.motion, m.WaypointsMotionSpec):
+            prev = 0.0
+            for k, pt in enumerate(o.motion.points):
+                if not pt.t > prev:
+                    what = "after the previous" if k else "after the start, t ="
+                    out.append(((*at, "motion", "points", k, "t"), f"time {pt.t} s is not {what} {prev} s"))
+                prev = pt.t
+    return out
+
+
 def _trajectory_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     spec = cfg.trajectory
     if spec is None:
@@ -454,6 +495,9 @@ def _plant_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
 
 def _field_path(cfg: m.ConfigBase, field: str) -> Path_:
     """Map a core InvalidInput field (e.g. "tcp.gain", "trajectory.amplitude") to a path."""
+    obstacle = _obstacle_path(cfg, field)
+    if obstacle is not None:
+        return obstacle
     head = field.partition(".")[0]
     for i, t in enumerate(cfg.tasks):
         if t.name == head:
@@ -501,6 +545,7 @@ def semantic_problems(cfg: m.ConfigBase) -> list[Problem]:
                         )
                     )
     problems += _task_problems(cfg, robot, q0)
+    problems += _obstacle_problems(cfg)
     problems += _limit_problems(cfg, robot)
     problems += _trajectory_problems(cfg, robot)
     problems += _plant_problems(cfg, robot)

@@ -5,7 +5,7 @@
 decimation) and a factory that builds a fresh :class:`qpkin.Controller` per session.
 
 It is the only place that touches ``qpkin.config`` (``loads``, ``read_text``, ``packaged``, ``PACKAGED``,
-``config_hash``, ``cfg.service``, ``cfg.build_controller``).
+``config_hash``, ``cfg.service``, ``cfg.obstacles``, ``cfg.build_controller``).
 """
 
 from __future__ import annotations
@@ -70,5 +70,6 @@ def load_session_config(
         target_timeout_s=float(svc.target_timeout_s),
         state_timeout_s=float(svc.state_timeout_s),
         telemetry_decimation=int(svc.telemetry_decimation),
+        obstacle_max_age_s={o.name: float(o.max_age_s) for o in cfg.obstacles if o.max_age_s is not None},
     )
     return SessionConfig(source, qconfig.config_hash(text), settings, cfg.build_controller)

@@ -16,6 +16,7 @@ from typing import Any
 from .. import wire
 from ..controller import Controller
 from ..errors import InvalidInput, UnknownTask
+from ..obstacles import UnknownObstacle
 from ..proto.qpkin.v1 import controller_pb2 as pb
 from ..wire import (
     MAX_ABS,
@@ -36,7 +37,8 @@ from ..wire import (
     target_to_proto,
     vector3,
 )
-from .session import ControlInput, Session, Snapshot, TargetUpdate, TickResult
+from ..view.frame import segments
+from .session import ControlInput, ObstacleUpdate, Session, Snapshot, TargetUpdate, TickResult
 
 __all__ = [
     "MAX_ABS",
@@ -53,6 +55,8 @@ __all__ = [
     "errors_from_proto",
     "matrix_to_quat",
     "parse_control",
+    "parse_obstacle",
+    "parse_obstacles",
     "parse_target",
     "parse_targets",
     "pose_matrix",
@@ -95,6 +99,24 @@ def parse_targets(
     return tuple(parse_target(m, ctrl, f"{field}[{i}]") for i, m in enumerate(msgs))
 
 
+def parse_obstacle(msg: pb.ObstacleUpdate, ctrl: Controller, field: str) -> ObstacleUpdate:
+    """Validate one ObstacleUpdate: the obstacle exists, the pose is finite and bounded with a
+    unit quaternion, the twist finite and bounded, its frame WORLD, BODY or UNSPECIFIED."""
+    known = ctrl.scene.obstacles
+    if msg.name not in known:
+        raise InvalidInput(f"{field}.name", str(UnknownObstacle(msg.name, known)))
+    return ObstacleUpdate(msg.name, wire.obstacle_kwargs(msg, field))
+
+
+def parse_obstacles(
+    msgs: Sequence[pb.ObstacleUpdate], ctrl: Controller, field: str = "obstacles"
+) -> tuple[ObstacleUpdate, ...]:
+    """Validate every obstacle update of a message (all or nothing)."""
+    if len(msgs) > wire.MAX_OBSTACLES:
+        raise InvalidInput(field, f"{len(msgs)} obstacle updates in one message; at most {wire.MAX_OBSTACLES}")
+    return tuple(parse_obstacle(m, ctrl, f"{field}[{i}]") for i, m in enumerate(msgs))
+
+
 def parse_control(req: pb.ControlRequest, ctrl: Controller) -> ControlInput:
     """Validate a ControlRequest. Never raises: a malformed message comes back with ``error``."""
     n = ctrl.robot.n
@@ -104,9 +126,10 @@ def parse_control(req: pb.ControlRequest, ctrl: Controller) -> ControlInput:
         q = array(req.q, n, "q")
         qdot = array(req.qdot, n, "qdot") if len(req.qdot) else None
         targets = parse_targets(req.targets, ctrl) if len(req.targets) else ()
+        obstacles = parse_obstacles(req.obstacles, ctrl) if len(req.obstacles) else ()
     except InvalidInput as exc:
         return ControlInput(req.seq, 0.0, q, None, (), exc)
-    return ControlInput(req.seq, ts, q, qdot, targets)
+    return ControlInput(req.seq, ts, q, qdot, targets, obstacles=obstacles)
 
 
 # ---------------------------------------------------------------------- server side
@@ -131,6 +154,8 @@ def control_reply(r: TickResult) -> pb.ControlReply:
     _fill_errors(out.errors, r.errors)
     if r.active_limits:
         out.active_limits.extend(r.active_limits)
+    for pair, d in r.distances.items():
+        out.distances.add(pair=pair, distance=d)
     return out
 
 
@@ -155,6 +180,15 @@ def telemetry(r: TickResult, session: Session, now: float) -> pb.Telemetry:
     _fill_errors(out.errors, r.errors)
     out.targets.extend(current_targets(session.ctrl))
     out.active_limits.extend(r.active_limits)
+    witness = segments(session.ctrl.scene, r.distances) if r.distances else {}
+    for pair, d in r.distances.items():
+        pd = out.distances.add(pair=pair, distance=d)
+        seg = witness.get(pair)
+        if seg is not None:
+            pd.point_a.CopyFrom(wire.vector3_to_proto(seg.p_a))
+            pd.point_b.CopyFrom(wire.vector3_to_proto(seg.p_b))
+    for name, o in session.ctrl.scene.obstacles.items():
+        out.obstacles.add(name=name, pose=wire.pose_to_proto(o.pose), age_s=session.obstacle_age(name, now))
     return out
 
 
@@ -187,7 +221,10 @@ def status_response(snap: Snapshot, roles: Mapping[Any, int]) -> pb.GetStatusRes
         watchdog_trips=snap.watchdog_trips,
         targets_version=snap.targets_version,
         streaming=snap.streaming,
+        obstacles_version=snap.obstacles_version,
     )
+    for name, T, age in snap.obstacles:
+        out.obstacles.add(name=name, pose=wire.pose_to_proto(T), age_s=age)
     out.q.extend(snap.q.tolist())
     out.qdot.extend(snap.qdot.tolist())
     for cid, name, role, idle in snap.clients:

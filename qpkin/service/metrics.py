@@ -8,7 +8,7 @@ name                               type       meaning
 ``qpkin_solve_seconds``            histogram  QP solve time of the ticks that solved
 ``qpkin_status_total{status}``     counter    replies per status (ok, constrained, ...)
 ``qpkin_watchdog_trips_total``     counter    watchdog episodes, ``cause`` = stale_target,
-                                              stale_state, lease_expired
+                                              stale_obstacle, stale_state, lease_expired
 ``qpkin_sessions``                 gauge      open sessions
 ``qpkin_clients{role}``            gauge      attached clients per role
 ``qpkin_rejected_inputs_total``    counter    malformed inputs, ``field`` = the top-level
@@ -75,7 +75,7 @@ class Metrics:
         )
         # children bound once: the tick path does no label lookups
         self._status = {s: self.status.labels(s.value) for s in Status}
-        for cause in ("stale_target", "stale_state", "lease_expired"):
+        for cause in ("stale_target", "stale_obstacle", "stale_state", "lease_expired"):
             self.watchdog_trips.labels(cause)
         self._http: WSGIServer | None = None
         self._thread: threading.Thread | None = None

@@ -26,6 +26,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from .. import wire
 from ..errors import ConfigError, InvalidInput, QpkinError
 from ..proto.qpkin.v1 import controller_pb2 as pb
 from ..proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
@@ -195,6 +196,10 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         lim.v_max.extend(v_max.tolist())
         if session.a_max is not None:
             lim.a_max.extend(session.a_max.tolist())
+        ages = session.settings.obstacle_max_age_s
+        for name, o in ctrl.scene.obstacles.items():
+            out.obstacles.add(name=name, shape=o.shape, size=[float(x) for x in o.size],
+                              pose=wire.pose_to_proto(o.pose), max_age_s=ages.get(name, 0.0))
         return out
 
     # ------------------------------------------------------------------ OpenSession
@@ -375,6 +380,31 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         except ServiceError as exc:
             await self._abort(context, "SetTargets", exc)
         return pb.SetTargetsResponse(status=pb.STATUS_OK, targets_version=version)
+
+    # ------------------------------------------------------------------ SetObstacles
+    async def SetObstacles(self, request: pb.SetObstaclesRequest, context: Any) -> pb.SetObstaclesResponse:
+        now = time.monotonic()
+        try:
+            with self.lock:
+                session, _client = self._resolve(request.session_id, request.client_id, now)
+            try:
+                with self.lock:
+                    updates = convert.parse_obstacles(request.obstacles, session.ctrl)
+                    version = session.set_obstacles(request.client_id, updates, now)
+            except ServiceError:
+                raise
+            except QpkinError as exc:  # InvalidInput: a bad update, not a fault; nothing applied
+                fld = exc.field if isinstance(exc, InvalidInput) else "obstacles"
+                self.metrics.rejected_input(fld)
+                self.log.warning(f"invalid_obstacles:{session.session_id}", "invalid_input",
+                                 session=session.session_id, field=fld, detail=str(exc))
+                return pb.SetObstaclesResponse(
+                    status=pb.STATUS_INVALID_INPUT, message=str(exc), field=fld,
+                    obstacles_version=session.obstacles_version,
+                )
+        except ServiceError as exc:
+            await self._abort(context, "SetObstacles", exc)
+        return pb.SetObstaclesResponse(status=pb.STATUS_OK, obstacles_version=version)
 
     # ------------------------------------------------------------------ GetStatus
     async def GetStatus(self, request: pb.GetStatusRequest, context: Any) -> pb.GetStatusResponse:

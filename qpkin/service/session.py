@@ -18,15 +18,21 @@ lease or gets :class:`LeaseLost`.
 1. malformed input → hold, INVALID_INPUT (nothing of the message is applied);
 2. first valid message of a stream → tasks without a target take the measured state, and the
    reply is a hold (status OK): nothing jumps at start;
-3. the message's targets are applied (latest value wins);
+3. the message's targets and obstacle updates are applied (latest value wins);
 4. ``seq`` ≠ previous + 1, or more than ``state_timeout_s`` since the previous message (server
    clock), or a client timestamp that went backwards or jumped by more than
    ``state_timeout_s`` → hold, STALE_STATE;
-5. targets set at least once and none for more than ``target_timeout_s`` → decelerate,
+5. an obstacle with a ``max_age_s`` (``ServiceSettings.obstacle_max_age_s``) whose last update
+   is older than that (before its first update: the session's creation) → decelerate as in
+   rule 6, STALE_TARGET, the message naming the obstacle (watchdog ``stale_obstacle``): where
+   it is now is unknown, so no command can be shown to keep its distance;
+6. targets set at least once and none for more than ``target_timeout_s`` → decelerate,
    STALE_TARGET: θ̇_k = s θ̇_{k−1} with the largest s ∈ [0, 1] such that
    |θ̇_k,i − θ̇_{k−1,i}| ≤ θ̈_max,i Δt on every joint (the joint-space direction is kept, |θ̇|
    reaches exactly 0 in finite time), q_next = θ_base + θ̇ Δt clipped to the range;
-6. otherwise the controller's step.
+7. otherwise the controller's step, after moving every obstacle that was updated by its last
+   twist since that update (a constant-velocity prediction:
+   :class:`~qpkin.trajectory.ConstantTwist`; a commander at 30 Hz and a tick at 500 Hz).
 
 A *hold* is θ̇ = 0 and q_next = the measured q clipped to the range (the last valid measured q
 when this message's q is itself malformed; empty if there never was one). After a hold the
@@ -51,6 +57,7 @@ from ..controller import Controller
 from ..errors import InvalidInput, QpkinError
 from ..limits import JointAccelerationLimit
 from ..status import Status
+from ..trajectory import ConstantTwist
 from .configs import ServiceSettings, SessionConfig
 
 Array = NDArray[np.float64]
@@ -117,6 +124,14 @@ class TargetUpdate:
 
 
 @dataclass(frozen=True)
+class ObstacleUpdate:
+    """A validated obstacle update: ``Controller.set_obstacle(name, **kwargs)`` accepts it."""
+
+    name: str
+    kwargs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
 class ControlInput:
     """One validated ControlRequest. ``error`` is set when it was malformed (``q`` is then the
     measured q if that part was valid, else None)."""
@@ -127,6 +142,7 @@ class ControlInput:
     qdot: Array | None
     targets: tuple[TargetUpdate, ...]
     error: InvalidInput | None = None
+    obstacles: tuple[ObstacleUpdate, ...] = ()
 
 
 @dataclass
@@ -155,7 +171,11 @@ class TickResult:
     solve_time_s: float = 0.0
     active_limits: tuple[str, ...] = ()
     final: bool = False
-    #: The watchdog rule that produced this reply: "", "stale_state", "stale_target".
+    #: Monitored pair "geomA|geomB" → distance (m), the pairs within d_influence
+    #: (``Command.distances``; empty on a hold).
+    distances: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    #: The watchdog rule that produced this reply: "", "stale_state", "stale_target",
+    #: "stale_obstacle".
     watchdog: str = ""
     #: True when this reply started a watchdog episode (counted as one trip).
     trip: bool = False
@@ -192,6 +212,9 @@ class Snapshot:
     watchdog_trips: int
     targets_version: int
     streaming: bool
+    #: (obstacle, pose 4×4, age of its last update in s or −1 when never updated).
+    obstacles: tuple[tuple[str, Array, float], ...] = ()
+    obstacles_version: int = 0
 
 
 TelemetrySink = Callable[[TickResult, "Session"], None]
@@ -225,6 +248,11 @@ class Session:
         self.last_qdot: Array = np.zeros(self.n)
         self.target_time: float | None = None
         self.targets_version = 0
+        #: Obstacle name → when it was last updated (server clock, s); absent: never.
+        self.obstacle_time: dict[str, float] = {}
+        #: Obstacle name → its pose (4×4) when it was last updated: the prediction's start.
+        self._obstacle_anchor: dict[str, Array] = {}
+        self.obstacles_version = 0
         self.watchdog_trips = 0
         self._decelerating = False
         self._targets_initialised = False
@@ -350,6 +378,47 @@ class Session:
         """Seconds since the last target update (−1: never)."""
         return -1.0 if self.target_time is None else now - self.target_time
 
+    # ------------------------------------------------------------------ obstacles
+    def set_obstacles(self, client_id: str, updates: tuple[ObstacleUpdate, ...], now: float) -> int:
+        """Apply validated obstacle updates from a WRITER or COMMANDER; returns the version."""
+        c = self.client(client_id, now)
+        if c.role is Role.OBSERVER:
+            raise PermissionDenied("an observer is read-only; open as COMMANDER to move obstacles")
+        self._apply_obstacles(updates, now)
+        return self.obstacles_version
+
+    def _apply_obstacles(self, updates: tuple[ObstacleUpdate, ...], now: float) -> None:
+        scene = self.ctrl.scene
+        for u in updates:
+            self.ctrl.set_obstacle(u.name, **u.kwargs)
+            self.obstacle_time[u.name] = now
+            self._obstacle_anchor[u.name] = scene.obstacles[u.name].pose.copy()
+        self.obstacles_version += 1
+
+    def _predict_obstacles(self, now: float) -> None:
+        """Move every updated obstacle with its last twist since its update (constant-velocity
+        prediction, :class:`qpkin.trajectory.ConstantTwist`) before the controller's step."""
+        scene = self.ctrl.scene
+        for name, T in self._obstacle_anchor.items():
+            V = scene.obstacles[name].twist
+            if V.any():
+                pose = ConstantTwist(T, V).sample(now - self.obstacle_time[name]).pose
+                self.ctrl.set_obstacle(name, pose=pose)
+
+    def obstacle_age(self, name: str, now: float) -> float:
+        """Seconds since the obstacle's last update (−1: never)."""
+        t = self.obstacle_time.get(name)
+        return -1.0 if t is None else now - t
+
+    def stale_obstacle(self, now: float) -> tuple[str, float] | None:
+        """The first obstacle whose last update (before any: the session's creation) is older
+        than its max_age_s, and that age (s); None when every obstacle is fresh (rule 5)."""
+        for name, max_age in self.settings.obstacle_max_age_s.items():
+            age = now - self.obstacle_time.get(name, self.created)
+            if age > max_age:
+                return name, age
+        return None
+
     # ------------------------------------------------------------------ the tick
     def tick(self, stream: ControlStream, inp: ControlInput, now: float) -> TickResult:
         """One Control message → one reply (module docstring). Raises only ServiceError."""
@@ -371,22 +440,34 @@ class Session:
                 self._init_targets(q)
                 if inp.targets:
                     self._apply(inp.targets, now)
+                if inp.obstacles:
+                    self._apply_obstacles(inp.obstacles, now)
                 self._decelerating = False
                 return self._finish(
                     self._hold(inp.seq, Status.OK, "first tick of the stream: holding the measured state", q)
                 )
             if inp.targets:
                 self._apply(inp.targets, now)
+            if inp.obstacles:
+                self._apply_obstacles(inp.obstacles, now)
             stale = self._stale_state(inp, prev_seq, prev_rx, prev_ts, now)
             if stale:
                 self.watchdog_trips += 1
                 self._decelerating = False
                 r = self._hold(inp.seq, Status.STALE_STATE, stale, q)
                 return self._finish(_with(r, watchdog="stale_state", trip=True))
+            old = self.stale_obstacle(now)
+            if old is not None:
+                name, age = old
+                max_age = self.settings.obstacle_max_age_s[name]
+                why = f"obstacle {name!r} not updated for {age:.3f} s (max_age_s {max_age:g} s)"
+                return self._finish(self._decelerate(inp.seq, q, why, "stale_obstacle"))
             age = self.target_age(now)
             if age > self.settings.target_timeout_s:
-                return self._finish(self._decelerate(inp.seq, q, age))
+                why = f"no targets for {age:.3f} s (target_timeout {self.settings.target_timeout_s:g} s)"
+                return self._finish(self._decelerate(inp.seq, q, why, "stale_target"))
             self._decelerating = False
+            self._predict_obstacles(now)
             cmd = self.ctrl.step(q)
         except QpkinError as exc:  # a target the pre-validation let through, or a bad q
             fld = exc.field if isinstance(exc, InvalidInput) else "targets"
@@ -402,6 +483,7 @@ class Session:
                 errors=cmd.errors,
                 solve_time_s=cmd.solve_time_s,
                 active_limits=cmd.active_limits,
+                distances=dict(cmd.distances),
             )
         )
 
@@ -469,7 +551,8 @@ class Session:
             errors=self._errors(q),
         )
 
-    def _decelerate(self, seq: int, q: Array, age: float) -> TickResult:
+    def _decelerate(self, seq: int, q: Array, why: str, watchdog: str) -> TickResult:
+        """Rules 5 and 6: θ̇ ramps down within the acceleration bound; ``why`` starts the message."""
         ctrl = self.ctrl
         prev = ctrl.qdot_prev
         dt = ctrl.dt
@@ -495,12 +578,9 @@ class Session:
             qdot=qdot,
             q_next=q_next,
             status=Status.STALE_TARGET,
-            message=(
-                f"no targets for {age:.3f} s (target_timeout {self.settings.target_timeout_s:g} s): "
-                + ("decelerating" if s > 0.0 else "stopped")
-            ),
+            message=f"{why}: " + ("decelerating" if s > 0.0 else "stopped"),
             errors=self._errors(q),
-            watchdog="stale_target",
+            watchdog=watchdog,
             trip=trip,
         )
 
@@ -547,6 +627,11 @@ class Session:
             watchdog_trips=self.watchdog_trips,
             targets_version=self.targets_version,
             streaming=self.stream is not None,
+            obstacles=tuple(
+                (name, o.pose.copy(), self.obstacle_age(name, now))
+                for name, o in self.ctrl.scene.obstacles.items()
+            ),
+            obstacles_version=self.obstacles_version,
         )
 
 

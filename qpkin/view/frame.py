@@ -7,7 +7,8 @@ drawing library: the run loop and the telemetry client build frames, the view ad
 them.
 
 Units: t in s, θ in rad, errors as the controller reports them (m, rad), solve time in s,
-target poses as 4×4 ``T_wd`` (a position-only target is a pose with identity rotation).
+target poses as 4×4 ``T_wd`` (a position-only target is a pose with identity rotation),
+obstacle poses as 4×4 ``T_wo``, distances in m.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ class Segment:
     """A closest-distance segment between two bodies (or a body and an obstacle).
 
     ``p_a`` and ``p_b`` are the witness points in the world (m), ``distance`` their distance
-    (m; negative when penetrating). Reserved for collision limits: the view draws every segment
-    a frame carries.
+    (m; negative when penetrating). The view draws every segment a frame carries
+    (:func:`segments`: the pairs of a collision limit within its d_influence).
     """
 
     p_a: Array
@@ -50,7 +51,50 @@ class ViewFrame:
     active_limits: tuple[str, ...] = ()
     segments: Mapping[str, Segment] = field(default_factory=dict)
     final: bool = False
+    #: Obstacle name → its pose T_wo (4×4, m) at this instant.
+    obstacles: Mapping[str, Array] = field(default_factory=dict)
 
+
+@dataclass(frozen=True)
+class ObstacleShape:
+    """What the view needs to draw an obstacle: its name, shape and MuJoCo size (m)."""
+
+    name: str
+    shape: str
+    size: tuple[float, ...]
+
+
+def obstacle_shapes(scene: Any) -> tuple[ObstacleShape, ...]:
+    """The obstacles of a controller's scene (``Controller.scene``), as the view draws them."""
+    return tuple(
+        ObstacleShape(name, o.shape, tuple(float(x) for x in o.size)) for name, o in scene.obstacles.items()
+    )
+
+
+def obstacle_poses(scene: Any) -> dict[str, Array]:
+    """Obstacle name → its current pose T_wo (a copy), from a controller's scene."""
+    return {name: np.array(o.pose, dtype=np.float64) for name, o in scene.obstacles.items()}
+
+
+def segments(scene: Any, distances: Mapping[str, float]) -> dict[str, Segment]:
+    """The closest-distance segment of each pair ``"geomA|geomB"`` of ``distances``.
+
+    The witness points come from ``mujoco.mj_geomDistance`` on the controller's scene
+    (``Controller.scene``) as the last tick left it (its geoms at the measured θ, the
+    obstacles where they were), ``fromto`` = (point on A, point on B) in the world (m).
+    """
+    import mujoco
+
+    out: dict[str, Segment] = {}
+    fromto = np.zeros(6)
+    for pair, d in distances.items():
+        a, _, b = pair.partition("|")
+        ia, ib = scene.index.get(a), scene.index.get(b)
+        if ia is None or ib is None:
+            continue
+        dist = mujoco.mj_geomDistance(scene.model, scene.data, ia, ib, float(d) + 1.0, fromto)
+        out[pair] = Segment(fromto[:3].copy(), fromto[3:].copy(), float(dist))
+    return out
 
 def position_pose(p: Any) -> Array:
     """A 4×4 pose with identity rotation at the point p (m): how position targets are drawn."""

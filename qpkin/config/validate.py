@@ -29,7 +29,8 @@ from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError, InvalidInput, ModelWarning, QpkinError, UnknownFrame
 from ..limits import KINDS as LIMIT_KINDS
-from ..obstacles import Obstacle
+from ..limits import SceneLimit
+from ..obstacles import Obstacle, Scene
 from ..robot import Robot
 from ..tasks import KINDS as TASK_KINDS
 from ..tasks import JointReferenced, PoseReferenced, Task
@@ -332,7 +333,15 @@ def _task_problems(cfg: m.ConfigBase, robot: Robot, q0: Any) -> list[Problem]:
     return out
 
 
-def _limit_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
+def _scene(cfg: m.ConfigBase, robot: Robot) -> tuple[Scene | None, list[Problem]]:
+    """The collision scene of the robot and the obstacles, as the controller builds it."""
+    try:
+        return Scene(robot, b.build_obstacles(cfg)), []
+    except InvalidInput as exc:
+        return None, [(_obstacle_path(cfg, exc.field) or ("obstacles",), exc.problem)]
+
+
+def _limit_problems(cfg: m.ConfigBase, robot: Robot, scene: Scene | None) -> list[Problem]:
     out: list[Problem] = []
     n, names = robot.n, robot.joint_names
     built = []
@@ -351,6 +360,10 @@ def _limit_problems(cfg: m.ConfigBase, robot: Robot) -> list[Problem]:
     for i, (lim, obj) in enumerate(zip(cfg.limits, built, strict=True)):
         at = ("limits", i)
         try:
+            if isinstance(obj, SceneLimit):
+                if scene is None:
+                    continue  # the obstacles' problems are reported
+                obj.bind_scene(scene)
             obj.bind(robot, siblings)
         except InvalidInput as exc:
             out.append((_core_path(at, exc.field), exc.problem))
@@ -545,8 +558,10 @@ def semantic_problems(cfg: m.ConfigBase) -> list[Problem]:
                         )
                     )
     problems += _task_problems(cfg, robot, q0)
-    problems += _obstacle_problems(cfg)
-    problems += _limit_problems(cfg, robot)
+    obstacle_problems = _obstacle_problems(cfg)
+    scene, scene_problems = _scene(cfg, robot) if not obstacle_problems else (None, [])
+    problems += obstacle_problems + scene_problems
+    problems += _limit_problems(cfg, robot, scene)
     problems += _trajectory_problems(cfg, robot)
     problems += _plant_problems(cfg, robot)
     if not problems:

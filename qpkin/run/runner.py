@@ -4,9 +4,14 @@ One tick k (t = k Δt):
 
 1. read the plant's measured θ (and θ̇);
 2. if a trajectory is configured, sample it at t and set the driven task's target
-   (pose and feedforward twist, see :mod:`qpkin.config.references`);
+   (pose and feedforward twist, see :mod:`qpkin.config.references`); every moving obstacle
+   gets its pose and twist at t (:mod:`qpkin.config.obstacles`);
 3. ``cmd = controller.step(θ)``;
 4. ``plant.apply(cmd.qdot, cmd.q_next, Δt)``.
+
+With a collision limit the log also holds, per tick, ``cmd.distances`` (the monitored pairs
+within d_influence at the measured θ: the distance after the previous step), their minimum
+and its pair, and every obstacle's pose.
 
 Everything is recorded in a :class:`RunLog` (preallocated arrays, no per-tick allocation beyond
 the controller's own). :func:`metrics` turns a log into the numbers of the summary table and of
@@ -36,10 +41,13 @@ from numpy.typing import NDArray
 from ..config import QpkinConfig
 from ..config import build as b
 from ..config import models as m
+from ..config.obstacles import build_motions
 from ..controller import Controller
 from ..errors import QpkinError
-from ..limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from ..limits import CollisionAvoidanceLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from ..limits.collision import PREFIX as COLLISION_PREFIX
 from ..robot import Robot
+from ..se3 import rotation_to_quaternion
 from ..status import Status
 from .sim import IdealPlant, MujocoPlant, make_plant
 
@@ -52,9 +60,13 @@ DISPLAY_UNITS = {"m": ("mm", 1e3), "rad": ("mrad", 1e3)}
 
 class TickObserver(Protocol):
     """Something that watches the run (e.g. the view's publisher), called after every tick,
-    outside the timed ``step``: ``tick(k, t, q, cmd, tasks, last)``. It must return quickly."""
+    outside the timed ``step``: ``tick(k, t, q, cmd, tasks, last, scene=)`` (``scene``: the
+    controller's collision scene, its obstacles where this tick had them). It must return
+    quickly."""
 
-    def tick(self, k: int, t: float, q: Array, cmd: Any, tasks: Any, last: bool = False) -> None: ...
+    def tick(
+        self, k: int, t: float, q: Array, cmd: Any, tasks: Any, last: bool = False, *, scene: Any = None
+    ) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -100,6 +112,17 @@ class RunLog:
     #: Per task, the ticks at which it made no progress (Command.stalled), by reason:
     #: "unreachable" or "held by a limit".
     stalled: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: Per monitored pair "geomA|geomB" that came within d_influence: its distance (m) per tick,
+    #: NaN where it was farther (Command.distances).
+    distances: dict[str, Array] = field(default_factory=dict)
+    #: The smallest of a tick's distances (m; NaN when no pair was within d_influence) and
+    #: its pair ("" then).
+    min_distance: Array = field(default_factory=lambda: np.zeros(0))
+    closest_pair: list[str] = field(default_factory=list)
+    #: Per obstacle, its pose T_wo at each tick (ticks × 4 × 4, m).
+    obstacles: dict[str, Array] = field(default_factory=dict)
+    #: True at the ticks where a collision row bound (an active limit ``collision:...``).
+    collision_binding: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=np.bool_))
 
     @classmethod
     def empty(cls, ctrl: Controller, n_ticks: int) -> RunLog:
@@ -118,7 +141,25 @@ class RunLog:
             active_limits=np.zeros(n_ticks, dtype=np.int64),
             path={name: np.zeros((n_ticks, 3)) for name in world_tasks(ctrl)},
             target_path={name: np.full((n_ticks, 3), np.nan) for name in world_tasks(ctrl)},
+            min_distance=np.full(n_ticks, np.nan),
+            obstacles={name: np.zeros((n_ticks, 4, 4)) for name in ctrl.scene.obstacles},
+            collision_binding=np.zeros(n_ticks, dtype=np.bool_),
         )
+
+    def record_distances(self, k: int, distances: dict[str, float], active: tuple[str, ...]) -> None:
+        """Tick k's ``Command.distances`` (a pair's array is allocated when it first appears)
+        and whether a collision row was active."""
+        self.collision_binding[k] = any(a.startswith(COLLISION_PREFIX) for a in active)
+        closest, pair = math.inf, ""
+        for name, d in distances.items():
+            row = self.distances.get(name)
+            if row is None:
+                row = self.distances[name] = np.full(self.t.shape[0], np.nan)
+            row[k] = d
+            if d < closest:
+                closest, pair = d, name
+        self.min_distance[k] = closest if pair else math.nan
+        self.closest_pair.append(pair)
 
     def trimmed(self) -> RunLog:
         """A copy holding exactly the ticks that ran."""
@@ -139,6 +180,11 @@ class RunLog:
             {name: p[:k].copy() for name, p in self.path.items()},
             {name: p[:k].copy() for name, p in self.target_path.items()},
             {name: dict(c) for name, c in self.stalled.items()},
+            {name: d[:k].copy() for name, d in self.distances.items()},
+            self.min_distance[:k].copy(),
+            list(self.closest_pair[:k]),
+            {name: p[:k].copy() for name, p in self.obstacles.items()},
+            self.collision_binding[:k].copy(),
         )
 
 
@@ -172,6 +218,22 @@ class JointBounds:
     a_max: Array | None
 
 
+@dataclass(frozen=True)
+class CollisionBounds:
+    """The collision limits of a run: the smallest d_safe and the largest d_influence (m)."""
+
+    d_safe: float
+    d_influence: float
+
+
+def collision_bounds(ctrl: Controller) -> CollisionBounds | None:
+    """The :class:`CollisionBounds` of a controller's collision limits (None without one)."""
+    lims = [lim for lim in ctrl.limits if isinstance(lim, CollisionAvoidanceLimit)]
+    if not lims:
+        return None
+    return CollisionBounds(min(lim.d_safe for lim in lims), max(lim.d_influence for lim in lims))
+
+
 @dataclass
 class RunResult:
     """A finished (or interrupted) run: the log, the bounds, the error channels and metrics."""
@@ -187,6 +249,7 @@ class RunResult:
     interrupted: bool = False
     failure: str | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
+    collision: CollisionBounds | None = None
 
     @property
     def ok(self) -> bool:
@@ -305,7 +368,10 @@ def run(
     pspec = plant_spec(cfg, plant)
     the_plant = parts.plant
     reference = cfg.build_reference(parts.reference_robot, q0)
+    motions = build_motions(cfg)
+    scene = ctrl.scene
     log = RunLog.empty(ctrl, n_ticks)
+    obstacle_log = [(o, log.obstacles[name]) for name, o in scene.obstacles.items()]
     paths = [(log.path[name], log.target_path[name], fid, ctrl.tasks[name])
              for name, fid in world_tasks(ctrl).items()]
     interrupted = False
@@ -321,6 +387,8 @@ def run(
             q = the_plant.q
             if reference is not None:
                 reference.apply(ctrl, t)
+            for motion in motions:
+                motion.apply(ctrl, t)
             t0 = time.perf_counter()
             cmd = ctrl.step(q)
             t1 = time.perf_counter()
@@ -338,6 +406,12 @@ def run(
                 c[reason] = c.get(reason, 0) + 1
             for name, e in cmd.errors.items():
                 log.errors[name][k] = e
+            if cmd.distances or cmd.active_limits:
+                log.record_distances(k, cmd.distances, cmd.active_limits)
+            else:
+                log.closest_pair.append("")
+            for o, poses in obstacle_log:
+                poses[k] = o.pose
             for actual, desired, fid, task in paths:  # the robot holds the FK of θ from the step
                 actual[k] = ctrl.robot.pose(fid)[:3, 3]
                 target = _target_position(task)
@@ -346,7 +420,7 @@ def run(
             log.ticks = k + 1
             the_plant.apply(cmd.qdot, cmd.q_next, dt)
             if observer is not None:
-                observer.tick(k, t, q, cmd, ctrl.tasks, k == n_ticks - 1)
+                observer.tick(k, t, q, cmd, ctrl.tasks, k == n_ticks - 1, scene=scene)
             if progress is not None and (k + 1) % progress_every == 0:
                 progress(k + 1, n_ticks)
     except KeyboardInterrupt:
@@ -370,6 +444,7 @@ def run(
         wall_time_s=wall,
         interrupted=interrupted,
         failure=failure,
+        collision=collision_bounds(ctrl),
     )
     result.metrics = metrics(result)
     return result
@@ -529,6 +604,33 @@ def metrics(result: RunResult) -> dict[str, Any]:
         },
         "status": {k: v for k, v in statuses.items() if v or k in ("ok", "constrained")},
         "stalled": {name: dict(c) for name, c in log.stalled.items()},
+        **({"collision": collision_metrics(result)} if result.collision is not None else {}),
+    }
+
+
+def collision_metrics(result: RunResult) -> dict[str, Any]:
+    """The closest approach of a run with a collision limit: the smallest distance of any
+    monitored pair (m; null when no pair came within d_influence), its pair and time, the
+    bounds, the ticks with a pair within d_influence, and each pair's minimum."""
+    log = result.log
+    bounds = result.collision
+    assert bounds is not None  # noqa: S101 - only called with a collision limit
+    seen = np.isfinite(log.min_distance)
+    closest: dict[str, Any] = {"min_distance_m": None, "closest_pair": None, "t_min_s": None}
+    if seen.any():
+        k = int(np.nanargmin(log.min_distance))
+        closest = {
+            "min_distance_m": float(log.min_distance[k]),
+            "closest_pair": log.closest_pair[k],
+            "t_min_s": float(log.t[k]),
+        }
+    return {
+        "d_safe_m": bounds.d_safe,
+        "d_influence_m": bounds.d_influence,
+        **closest,
+        "ticks_within_influence": int(np.count_nonzero(seen)),
+        "binding_ticks": int(np.count_nonzero(log.collision_binding)),
+        "pairs_min_m": {name: float(np.nanmin(d)) for name, d in sorted(log.distances.items())},
     }
 
 
@@ -538,7 +640,9 @@ def metrics(result: RunResult) -> dict[str, Any]:
 
 
 def write_csv(result: RunResult, path: Path) -> None:
-    """trajectory.csv: t, θ, commanded and measured θ̇, status, solve time, task errors."""
+    """trajectory.csv: t, θ, commanded and measured θ̇, status, solve time, task errors; with a
+    collision limit the smallest distance (m, empty when no pair was within d_influence) and its
+    pair; with obstacles each one's position (m) and unit quaternion (w, x, y, z)."""
     log = result.log
     names = log.joint_names
     chans = result.channels
@@ -548,6 +652,13 @@ def write_csv(result: RunResult, path: Path) -> None:
     header += [f"qdot_meas_{j}_rad_s" for j in names]
     header += ["status", "solve_time_us"]
     header += [f"err_{c.task}_{c.quantity}_{c.unit}" for c in chans]
+    collision = result.collision is not None
+    if collision:
+        header += ["min_distance_m", "closest_pair"]
+    for name in log.obstacles:
+        header += [f"obstacle_{name}_{a}" for a in ("x_m", "y_m", "z_m", "qw", "qx", "qy", "qz")]
+    quats = {name: np.array([rotation_to_quaternion(T[:3, :3]) for T in poses]) if len(poses) else poses
+             for name, poses in log.obstacles.items()}
     errs = [channel_values(log, c) for c in chans]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -559,4 +670,10 @@ def write_csv(result: RunResult, path: Path) -> None:
             row += [f"{x:.9g}" for x in log.qdot_meas[k]]
             row += [log.status[k], f"{log.solve_time_s[k] * 1e6:.2f}"]
             row += [f"{e[k]:.6g}" for e in errs]
+            if collision:
+                d = log.min_distance[k]
+                row += ["" if math.isnan(d) else f"{d:.9g}", log.closest_pair[k]]
+            for name, poses in log.obstacles.items():
+                row += [f"{x:.9g}" for x in poses[k][:3, 3]]
+                row += [f"{x:.9g}" for x in quats[name][k]]
             w.writerow(row)

@@ -154,7 +154,27 @@ def summary_tables(metrics: dict[str, Any]) -> list[Table]:
         f"{run['ticks']} / {run['simulated_s']:.2f} s / {run['wall_time_s']:.2f} s",
     )
     tables.append(s)
+    if "collision" in metrics:
+        tables.append(collision_table(metrics["collision"]))
     return tables
+
+
+def collision_table(c: dict[str, Any]) -> Table:
+    """The closest approach of a run with a collision limit (metrics.json "collision")."""
+    t = Table(title="Collision: closest approach of any monitored pair", title_justify="left")
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    d = c["min_distance_m"]
+    if d is None:
+        t.add_row("closest distance", f"no pair within d_influence ({1e3 * c['d_influence_m']:g} mm)")
+    else:
+        verdict = "≥ d_safe" if d >= c["d_safe_m"] - 1e-4 else "BELOW d_safe"
+        t.add_row("closest distance, mm", f"{1e3 * d:.3f} ({verdict})")
+        t.add_row("closest pair, at t (s)", f"{c['closest_pair']}, {c['t_min_s']:.3f}")
+    t.add_row("d_safe / d_influence, mm", f"{1e3 * c['d_safe_m']:g} / {1e3 * c['d_influence_m']:g}")
+    t.add_row("ticks with a pair within d_influence", str(c["ticks_within_influence"]))
+    t.add_row("ticks where a collision row bound", str(c["binding_ticks"]))
+    return t
 
 
 def summary_notes(result: Any) -> list[str]:

@@ -9,6 +9,10 @@ Layout, top to bottom:
    the outside of the range shaded red;
 3. one panel per joint: commanded θ̇(t) (and the measured one on a dynamic plant) in rad/s, with
    the velocity bound ±θ̇_max dashed.
+
+With a collision limit the top row has one more panel: the smallest distance of any monitored
+pair over time (mm; a gap where no pair was within d_influence) against d_safe (red, dashed)
+and d_influence (grey, dotted), the ticks where a collision row bound marked below it.
 """
 
 from __future__ import annotations
@@ -27,25 +31,54 @@ from .runner import RunResult, channel_values, write_csv
 ERROR_FLOOR = 1e-6
 
 
-def _figure(n_joints: int) -> tuple[Any, Any, Any, Any, list[Any], list[Any]]:
-    """The figure and its axes, laid out by hand (a fixed grid: no layout engine to solve)."""
+def _figure(n_joints: int, collision: bool = False) -> tuple[Any, Any, Any, Any, list[Any], list[Any], Any]:
+    """The figure and its axes, laid out by hand (a fixed grid: no layout engine to solve); the
+    last is the distance panel (None without a collision limit)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols = max(n_joints, 3)
-    fig = plt.figure(figsize=(max(16.0, 2.3 * cols), 12.0))
-    top = fig.add_gridspec(1, 4, width_ratios=[2.3, 1.3, 1.0, 1.0], left=0.05, right=0.985,
+    fig = plt.figure(figsize=(max(16.0 + 4.0 * collision, 2.3 * cols), 12.0))
+    ratios = [2.3, 1.3, 1.0, 1.0] + ([1.8] if collision else [])
+    top = fig.add_gridspec(1, len(ratios), width_ratios=ratios, left=0.05, right=0.985,
                            top=0.92, bottom=0.66, wspace=0.3)
     ax_err = fig.add_subplot(top[0, 0])
     ax_hist = fig.add_subplot(top[0, 1])
     ax_path = [fig.add_subplot(top[0, 2]), fig.add_subplot(top[0, 3])]
+    ax_dist = fig.add_subplot(top[0, 4]) if collision else None
     mid = fig.add_gridspec(1, n_joints, left=0.05, right=0.985, top=0.59, bottom=0.37, wspace=0.35)
     bot = fig.add_gridspec(1, n_joints, left=0.05, right=0.985, top=0.29, bottom=0.06, wspace=0.35)
     ax_q = [fig.add_subplot(mid[0, i]) for i in range(n_joints)]
     ax_v = [fig.add_subplot(bot[0, i]) for i in range(n_joints)]
-    return fig, ax_err, ax_hist, ax_path, ax_q, ax_v
+    return fig, ax_err, ax_hist, ax_path, ax_q, ax_v, ax_dist
+
+
+def _distances(result: RunResult, ax: Any) -> None:
+    """The smallest monitored distance over time against d_safe and d_influence (mm)."""
+    log = result.log
+    bounds = result.collision
+    assert bounds is not None  # noqa: S101 - only drawn with a collision limit
+    d = 1e3 * log.min_distance
+    ax.plot(log.t, d, color="C0", lw=1.3, label="smallest distance (any monitored pair)")
+    ax.axhline(1e3 * bounds.d_safe, color="red", ls="--", lw=1.2, label=f"d_safe {1e3 * bounds.d_safe:g} mm")
+    ax.axhline(1e3 * bounds.d_influence, color="grey", ls=":", lw=1.2,
+               label=f"d_influence {1e3 * bounds.d_influence:g} mm")
+    binding = log.collision_binding
+    if binding.any():
+        y = np.full(log.ticks, 0.25 * 1e3 * bounds.d_safe)
+        ax.plot(log.t[binding], y[binding], "|", color="C3", ms=6, alpha=0.5, label="a collision row binds")
+    closest = result.metrics.get("collision", {})
+    if closest.get("min_distance_m") is not None:
+        ax.plot([closest["t_min_s"]], [1e3 * closest["min_distance_m"]], "o", color="C3",
+                label=f"min {1e3 * closest['min_distance_m']:.2f} mm ({closest['closest_pair']})")
+    ax.set_ylim(0.0, 1.15e3 * bounds.d_influence)
+    ax.set_title("Collision: closest distance vs d_safe [mm]", fontsize=10)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("distance [mm]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
 
 
 def _few_ticks(ax: Any) -> None:
@@ -87,7 +120,7 @@ def write_report(result: RunResult, path: Path) -> None:
     log = result.log
     names = log.joint_names
     n = len(names)
-    fig, ax_err, ax_hist, ax_path, ax_q, ax_v = _figure(n)
+    fig, ax_err, ax_hist, ax_path, ax_q, ax_v, ax_dist = _figure(n, result.collision is not None)
     t = log.t
     cfg = result.config
     t_tr = float(result.metrics.get("run", {}).get("transient_s") or 0.0)
@@ -153,6 +186,8 @@ def write_report(result: RunResult, path: Path) -> None:
     ax_hist.set_ylabel("ticks")
     ax_hist.legend(loc="center right", fontsize=9)
     _paths(result, ax_path, t_tr)
+    if ax_dist is not None:
+        _distances(result, ax_dist)
 
     # 2. joint positions with limits
     bd = result.bounds

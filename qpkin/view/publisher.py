@@ -24,7 +24,16 @@ from typing import Any
 
 import numpy as np
 
-from .frame import Array, TaskFrame, ViewFrame, task_targets
+from .frame import (
+    Array,
+    ObstacleShape,
+    TaskFrame,
+    ViewFrame,
+    obstacle_poses,
+    obstacle_shapes,
+    segments,
+    task_targets,
+)
 
 #: Default drawing rate (frames per simulated second).
 DEFAULT_RATE_HZ = 30.0
@@ -60,6 +69,7 @@ class ViewSpec:
     serve: tuple[int, int] | None = None
     record: str | None = None
     host: str = "127.0.0.1"
+    obstacles: tuple[ObstacleShape, ...] = ()
 
     def with_ports(self) -> ViewSpec:
         """This spec with free ports in place of 0."""
@@ -102,7 +112,7 @@ def make_scene(spec: ViewSpec, rec: Any) -> Any:
 
     robot = Robot.load(spec.model_path, spec.joints)
     return RerunScene(rec, robot.model, spec.joints, spec.q_min, spec.q_max, spec.margin,
-                      spec.frames, spec.kinds)
+                      spec.frames, spec.kinds, spec.obstacles)
 
 
 def _child(spec: ViewSpec, frames: Any, ready: Any, done: Any) -> None:  # pragma: no cover - child
@@ -162,11 +172,22 @@ class ViewPublisher:
             raise RuntimeError(f"the view process did not start within {timeout:g} s")
 
     def tick(
-        self, k: int, t: float, q: Array, cmd: Any, tasks: Mapping[str, Any], last: bool = False
+        self,
+        k: int,
+        t: float,
+        q: Array,
+        cmd: Any,
+        tasks: Mapping[str, Any],
+        last: bool = False,
+        *,
+        scene: Any = None,
     ) -> None:
-        """Called after tick k (t in s) with the measured θ and the tick's command."""
+        """Called after tick k (t in s) with the measured θ and the tick's command; ``scene``
+        (the controller's collision scene) gives the obstacles' poses and the witness points
+        of ``cmd.distances``."""
         if k % self.every and not last:
             return
+        distances = getattr(cmd, "distances", {})
         fr = ViewFrame(
             tick=k,
             t=t,
@@ -176,7 +197,9 @@ class ViewPublisher:
             errors={n: np.array(e) for n, e in cmd.errors.items()},
             targets=task_targets(tasks),
             active_limits=tuple(cmd.active_limits),
+            segments=segments(scene, distances) if scene is not None and distances else {},
             final=last,
+            obstacles=obstacle_poses(scene) if scene is not None else {},
         )
         self.put(fr)
 
@@ -239,6 +262,7 @@ def spec_for_controller(
         serve=serve,
         record=record,
         host=host,
+        obstacles=obstacle_shapes(ctrl.scene),
     )
 
 

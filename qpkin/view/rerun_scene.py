@@ -8,10 +8,13 @@ Entity tree (timelines ``tick`` (sequence) and ``time`` (s)):
 - ``world/tasks/<task>/current`` and ``.../target``: the task frame and its target, with axes;
 - ``world/tasks/<task>/trail`` and ``.../target_path``: the frame's and the target's path so far
   (every :attr:`RerunScene.path_every` frames);
-- ``world/distances/<pair>``: closest-distance segments, when a frame carries them (collision
-  limits); ``world/obstacles/...``: obstacles (:meth:`RerunScene.log_obstacle`, once);
+- ``world/distances/<pair>``: the closest-distance segment of each monitored pair within
+  d_influence (collision limits), labelled with its distance in mm, green while positive, red
+  when penetrating, and cleared when the pair leaves; ``world/obstacles/<name>``: each obstacle's pose (every frame),
+  its shape a child logged once (:func:`obstacle_archetype`);
 - ``plots/error/<task> <quantity>``: task error norms in mm or mrad;
   ``plots/solve_time``: QP solve time in µs; ``plots/active_limits``: number of active bounds;
+  ``plots/closest_distance``: the smallest distance of the frame's segments in mm (obstacles);
   ``plots/joints/q`` (rad) and ``plots/joints/closeness`` (0..1) per joint;
 - ``status``: markdown with tick, time, status, errors and active limits (every
   :attr:`RerunScene.status_every` frames); ``log``: a line whenever the status or the set of
@@ -32,7 +35,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .frame import Array, Segment, TaskFrame, ViewFrame
+from .frame import Array, ObstacleShape, Segment, TaskFrame, ViewFrame
 from .scene import Geom, Kinematics, joint_bodies, limit_closeness, limit_rgb, robot_geoms
 
 #: Timelines of every logged value.
@@ -123,6 +126,26 @@ def geom_archetype(g: Geom, rgb: Array) -> Any:
     return rr.Mesh3D(vertex_positions=verts, triangle_indices=g.faces, albedo_factor=color)
 
 
+#: Colour of the obstacles (RGBA, 0..255).
+OBSTACLE_RGBA = (235, 150, 40, 200)
+#: Half-size (m) an infinite plane is drawn with.
+PLANE_DRAWN_HALF_SIZE = 1.5
+
+
+def obstacle_archetype(o: ObstacleShape) -> Any:
+    """The rerun archetype of an obstacle's shape in its own frame (MuJoCo sizes, m): a plane
+    is drawn as a 2 mm thick square below its z = 0 (1.5 m half-size where it is infinite)."""
+    size = list(o.size)
+    if o.shape == "plane":
+        hx, hy = (x if x > 0 else PLANE_DRAWN_HALF_SIZE for x in size[:2])
+        return rr.Boxes3D(half_sizes=[[hx, hy, 0.001]], centers=[[0.0, 0.0, -0.001]],
+                          colors=[OBSTACLE_RGBA], fill_mode="solid")
+    kind = "sphere" if o.shape == "sphere" else o.shape
+    g = Geom(name=o.name, kind=kind, body="world", pos=np.zeros(3), quat=np.array([1.0, 0.0, 0.0, 0.0]),
+             size=np.array(size + [0.0] * (3 - len(size))), rgba=np.array(OBSTACLE_RGBA) / 255.0)
+    return geom_archetype(g, np.array(OBSTACLE_RGBA[:3], dtype=np.float64))
+
+
 def _recolor(g: Geom, rgb: Array) -> Any:
     color = [int(c) for c in rgb] + [int(255 * float(np.clip(g.rgba[3], 0.0, 1.0)))]
     if g.kind == "mesh":
@@ -136,23 +159,31 @@ def _thin(points: list[Array]) -> list[Array]:
     return points[::2] if len(points) > MAX_PATH_POINTS else points
 
 
-def blueprint(eye: Array | None = None, look_at: Array | None = None) -> rrb.Blueprint:
+def blueprint(eye: Array | None = None, look_at: Array | None = None, distances: bool = False) -> rrb.Blueprint:
     """The layout: the 3-D scene on the left (camera at ``eye`` looking at ``look_at``, m);
-    status, errors, solve time, joints on the right; the time panel follows the newest frame."""
+    status, errors, (with ``distances``) the closest distance, solve time, joints on the right;
+    the time panel follows the newest frame."""
     controls = None
     if eye is not None and look_at is not None:
         controls = rrb.EyeControls3D(position=eye, look_target=look_at, eye_up=(0.0, 0.0, 1.0))
+    views: list[Any] = [
+        rrb.TextDocumentView(origin="status", name="status"),
+        rrb.TimeSeriesView(origin="plots/error", name="task error (mm, mrad)"),
+    ]
+    shares = [2.0, 2.0]
+    if distances:
+        views.append(rrb.TimeSeriesView(origin="plots/closest_distance", name="closest distance (mm)"))
+        shares.append(1.5)
+    views += [
+        rrb.TimeSeriesView(origin="plots/solve_time", name="QP solve time (µs)"),
+        rrb.TimeSeriesView(origin="plots/joints/closeness", name="closeness to a joint limit"),
+        rrb.TextLogView(origin="log", name="status and active limits"),
+    ]
+    shares += [1.5, 1.5, 1.5]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="robot", eye_controls=controls),
-            rrb.Vertical(
-                rrb.TextDocumentView(origin="status", name="status"),
-                rrb.TimeSeriesView(origin="plots/error", name="task error (mm, mrad)"),
-                rrb.TimeSeriesView(origin="plots/solve_time", name="QP solve time (µs)"),
-                rrb.TimeSeriesView(origin="plots/joints/closeness", name="closeness to a joint limit"),
-                rrb.TextLogView(origin="log", name="status and active limits"),
-                row_shares=[2, 2, 1.5, 1.5, 1.5],
-            ),
+            rrb.Vertical(*views, row_shares=shares),
             column_shares=[3, 2],
         ),
         rrb.TimePanel(timeline=TIME_TIMELINE, play_state="following"),
@@ -170,6 +201,7 @@ class RerunScene:
         q_min, q_max: joint ranges (rad); margin: the position limit's margin (rad).
         frames: the tasks bound to a frame (target next to current).
         kinds: task name → kind (``frame``, ``posture``, ... or the service's class names).
+        obstacles: the obstacles' shapes (their poses come with each frame).
     """
 
     path_every = 5
@@ -185,8 +217,11 @@ class RerunScene:
         margin: float,
         frames: Sequence[TaskFrame],
         kinds: Mapping[str, str],
+        obstacles: Sequence[ObstacleShape] = (),
     ) -> None:
         self.rec = rec
+        self.obstacles = tuple(obstacles)
+        self._segments: set[str] = set()
         self.kin = Kinematics(model, joints)
         self.joints = tuple(joints)
         self.q_min, self.q_max, self.margin = np.asarray(q_min), np.asarray(q_max), float(margin)
@@ -208,7 +243,7 @@ class RerunScene:
     def log_static(self) -> None:
         """The geoms, the frame axes, the series names: everything that does not move."""
         rec = self.rec
-        rec.send_blueprint(blueprint(*self.camera()))
+        rec.send_blueprint(blueprint(*self.camera(), distances=bool(self.obstacles)))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for g, path in zip(self.geoms, self._geom_paths, strict=True):
             rec.log(path, geom_archetype(g, _rgb255(g.rgba)), static=True)
@@ -218,6 +253,10 @@ class RerunScene:
         rec.log("plots/joints/q", rr.SeriesLines(names=list(self.joints)), static=True)
         rec.log("plots/solve_time", rr.SeriesLines(names=["QP solve [µs]"]), static=True)
         rec.log("plots/joints/closeness", rr.SeriesLines(names=list(self.joints)), static=True)
+        for o in self.obstacles:
+            rec.log(f"world/obstacles/{_part(o.name)}/shape", obstacle_archetype(o), static=True)
+        if self.obstacles:
+            rec.log("plots/closest_distance", rr.SeriesLines(names=["closest distance [mm]"]), static=True)
 
     def camera(self) -> tuple[Array, Array]:
         """(eye, look-at) of the 3-D view (m): from the front-right, above, at a distance that
@@ -229,8 +268,9 @@ class RerunScene:
         return center + radius * np.array([1.15, -1.15, 0.6]), center
 
     def log_obstacle(self, name: str, archetype: Any) -> None:
-        """An obstacle (any rerun 3-D archetype in world coordinates), drawn for the whole run."""
-        self.rec.log(f"world/obstacles/{_part(name)}", archetype, static=True)
+        """A static extra (any rerun 3-D archetype in world coordinates) under
+        ``world/fixtures/<name>``, drawn for the whole run."""
+        self.rec.log(f"world/fixtures/{_part(name)}", archetype, static=True)
 
     # ------------------------------------------------------------------ one frame
     def log(self, fr: ViewFrame) -> None:
@@ -247,6 +287,8 @@ class RerunScene:
             rec.log(f"world/robot/{_part(name)}", pose)
         self._log_colours(fr.q)
         self._log_tasks(fr)
+        for name, T in fr.obstacles.items():
+            self._log_pose(f"world/obstacles/{_part(name)}", np.asarray(T, dtype=np.float64))
         self._log_segments(fr.segments)
         self._log_plots(fr)
         if self._count % self.status_every == 0 or fr.final:
@@ -298,6 +340,12 @@ class RerunScene:
         self.rec.log(path, rr.Transform3D(translation=T[:3, 3], quaternion=rr.Quaternion(xyzw=_xyzw(q))))
 
     def _log_segments(self, segments: Mapping[str, Segment]) -> None:
+        for gone in self._segments - set(segments):
+            self.rec.log(f"world/distances/{_part(gone)}", rr.Clear(recursive=False))
+        self._segments = set(segments)
+        if segments:
+            closest = min(s.distance for s in segments.values())
+            self.rec.log("plots/closest_distance", rr.Scalars(1e3 * closest))
         for name, s in segments.items():
             color = (230, 40, 30) if s.distance <= 0 else (30, 200, 90)
             self.rec.log(
@@ -344,4 +392,7 @@ class RerunScene:
             lines.append(f"| {task} | {text or '—'} |")
         lines += ["", f"**active limits** ({len(fr.active_limits)}): "
                   + (", ".join(f"`{a}`" for a in fr.active_limits) or "none")]
+        if fr.segments:
+            pair, seg = min(fr.segments.items(), key=lambda kv: kv[1].distance)
+            lines += ["", f"**closest pair** `{pair}`: {1e3 * seg.distance:.1f} mm"]
         return "\n".join(lines)

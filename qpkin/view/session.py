@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InvalidInput
 from ..robot import BUILTINS, builtin_model_path
-from .frame import TaskFrame, ViewFrame, position_pose
+from .frame import ObstacleShape, Segment, TaskFrame, ViewFrame, position_pose
 from .publisher import ViewSpec, make_scene, open_stream
 
 #: How a telemetry status (the proto enum) is named in the view (``qpkin.Status`` values).
@@ -56,6 +56,7 @@ def session_spec(info: Any, model: str | Path | None, serve: tuple[int, int], ho
         title=f"session_{info.session_id}",
         serve=serve,
         host=host,
+        obstacles=tuple(ObstacleShape(o.name, o.shape, tuple(o.size)) for o in raw.obstacles),
     ).with_ports()
 
 
@@ -77,6 +78,11 @@ def frame_from_telemetry(msg: Any, dt: float) -> ViewFrame | None:
             T[:3, :3] = convert.quat_to_matrix(convert.quaternion(tt.orientation.rotation, tt.task))
             T[:3, 3] = np.nan
             targets[tt.task] = T
+    segments = {
+        pd.pair: Segment(convert.vector3(pd.point_a, pd.pair), convert.vector3(pd.point_b, pd.pair), pd.distance)
+        for pd in msg.distances
+        if pd.HasField("point_a") and pd.HasField("point_b")
+    }
     return ViewFrame(
         tick=int(msg.tick),
         t=float(msg.tick) * dt,
@@ -86,6 +92,8 @@ def frame_from_telemetry(msg: Any, dt: float) -> ViewFrame | None:
         errors=convert.errors_from_proto(msg.errors),
         targets=targets,
         active_limits=tuple(msg.active_limits),
+        segments=segments,
+        obstacles={o.name: convert.pose_matrix(o.pose, f"obstacles.{o.name}") for o in msg.obstacles},
     )
 
 

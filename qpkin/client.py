@@ -317,7 +317,9 @@ class Client:
                 raise InvalidInput(f"obstacles.{name}", f"unknown obstacle; obstacles: {known}")
             extra = [k for k in kw if k not in ("pose", "twist", "twist_frame")]
             if extra:
-                raise InvalidInput(f"obstacles.{name}.{extra[0]}", "unknown key; takes pose, twist, twist_frame")
+                raise InvalidInput(
+                    f"obstacles.{name}.{extra[0]}", "unknown key; takes pose, twist, twist_frame"
+                )
             out.append(wire.obstacle_to_proto(name, kw.get("pose"), kw.get("twist"), kw.get("twist_frame")))
         return out
 

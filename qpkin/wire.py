@@ -381,7 +381,7 @@ def obstacle_to_proto(
         if V.shape != (6,):
             raise InvalidInput(f"{at}.twist", f"expected 6 values (vx, vy, vz, wx, wy, wz), got {V.size}")
         out.twist.CopyFrom(pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:])))
-        out.twist.frame = OBSTACLE_TWIST_FRAMES[twist_frame or "world"]  # type: ignore[assignment]
+        out.twist.frame = OBSTACLE_TWIST_FRAMES[twist_frame or "world"]
     elif twist_frame is not None:
         raise InvalidInput(f"{at}.twist_frame", "given without a twist")
     return out

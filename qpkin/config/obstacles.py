@@ -15,7 +15,6 @@ collision limit sees the obstacle's own velocity over the step. Two kinds:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

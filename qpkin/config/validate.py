@@ -395,7 +395,8 @@ def _obstacle_problems(cfg: m.ConfigBase) -> list[Problem]:
     for i, o in enumerate(cfg.obstacles):
         at: Path_ = ("obstacles", i)
         if o.name in first:
-            out.append(((*at, "name"), f"obstacle name {o.name!r} is already used by obstacles[{first[o.name]}]"))
+            used = f"obstacle name {o.name!r} is already used by obstacles[{first[o.name]}]"
+            out.append(((*at, "name"), used))
         first.setdefault(o.name, i)
         try:
             Obstacle(o.name, o.shape, o.size, b.obstacle_pose(o))

@@ -59,7 +59,7 @@ def _distances(result: RunResult, ax: Any) -> None:
     """The smallest monitored distance over time against d_safe and d_influence (mm)."""
     log = result.log
     bounds = result.collision
-    assert bounds is not None  # noqa: S101 - only drawn with a collision limit
+    assert bounds is not None
     d = 1e3 * log.min_distance
     ax.plot(log.t, d, color="C0", lw=1.3, label="smallest distance (any monitored pair)")
     ax.axhline(1e3 * bounds.d_safe, color="red", ls="--", lw=1.2, label=f"d_safe {1e3 * bounds.d_safe:g} mm")

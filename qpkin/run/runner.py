@@ -46,6 +46,7 @@ from ..controller import Controller
 from ..errors import QpkinError
 from ..limits import CollisionAvoidanceLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
 from ..limits.collision import PREFIX as COLLISION_PREFIX
+from ..obstacles import Obstacle
 from ..robot import Robot
 from ..se3 import rotation_to_quaternion
 from ..status import Status
@@ -142,7 +143,7 @@ class RunLog:
             path={name: np.zeros((n_ticks, 3)) for name in world_tasks(ctrl)},
             target_path={name: np.full((n_ticks, 3), np.nan) for name in world_tasks(ctrl)},
             min_distance=np.full(n_ticks, np.nan),
-            obstacles={name: np.zeros((n_ticks, 4, 4)) for name in ctrl.scene.obstacles},
+            obstacles={name: np.zeros((n_ticks, 4, 4)) for name in obstacles_of(ctrl)},
             collision_binding=np.zeros(n_ticks, dtype=np.bool_),
         )
 
@@ -216,6 +217,11 @@ class JointBounds:
     margin: float | None
     v_max: Array | None
     a_max: Array | None
+
+
+def obstacles_of(ctrl: Controller) -> dict[str, Obstacle]:
+    """The controller's obstacles by name (empty without a collision scene)."""
+    return ctrl.scene.obstacles if ctrl.scene is not None else {}
 
 
 @dataclass(frozen=True)
@@ -371,7 +377,7 @@ def run(
     motions = build_motions(cfg)
     scene = ctrl.scene
     log = RunLog.empty(ctrl, n_ticks)
-    obstacle_log = [(o, log.obstacles[name]) for name, o in scene.obstacles.items()]
+    obstacle_log = [(o, log.obstacles[name]) for name, o in obstacles_of(ctrl).items()]
     paths = [(log.path[name], log.target_path[name], fid, ctrl.tasks[name])
              for name, fid in world_tasks(ctrl).items()]
     interrupted = False
@@ -614,7 +620,7 @@ def collision_metrics(result: RunResult) -> dict[str, Any]:
     bounds, the ticks with a pair within d_influence, and each pair's minimum."""
     log = result.log
     bounds = result.collision
-    assert bounds is not None  # noqa: S101 - only called with a collision limit
+    assert bounds is not None
     seen = np.isfinite(log.min_distance)
     closest: dict[str, Any] = {"min_distance_m": None, "closest_pair": None, "t_min_s": None}
     if seen.any():

@@ -18,6 +18,7 @@ from ..controller import Controller
 from ..errors import InvalidInput, UnknownTask
 from ..obstacles import UnknownObstacle
 from ..proto.qpkin.v1 import controller_pb2 as pb
+from ..view.frame import segments
 from ..wire import (
     MAX_ABS,
     MAX_TARGETS,
@@ -37,7 +38,6 @@ from ..wire import (
     target_to_proto,
     vector3,
 )
-from ..view.frame import segments
 from .session import ControlInput, ObstacleUpdate, Session, Snapshot, TargetUpdate, TickResult
 
 __all__ = [
@@ -102,7 +102,7 @@ def parse_targets(
 def parse_obstacle(msg: pb.ObstacleUpdate, ctrl: Controller, field: str) -> ObstacleUpdate:
     """Validate one ObstacleUpdate: the obstacle exists, the pose is finite and bounded with a
     unit quaternion, the twist finite and bounded, its frame WORLD, BODY or UNSPECIFIED."""
-    known = ctrl.scene.obstacles
+    known = ctrl.scene.obstacles if ctrl.scene is not None else {}
     if msg.name not in known:
         raise InvalidInput(f"{field}.name", str(UnknownObstacle(msg.name, known)))
     return ObstacleUpdate(msg.name, wire.obstacle_kwargs(msg, field))
@@ -113,7 +113,9 @@ def parse_obstacles(
 ) -> tuple[ObstacleUpdate, ...]:
     """Validate every obstacle update of a message (all or nothing)."""
     if len(msgs) > wire.MAX_OBSTACLES:
-        raise InvalidInput(field, f"{len(msgs)} obstacle updates in one message; at most {wire.MAX_OBSTACLES}")
+        raise InvalidInput(
+            field, f"{len(msgs)} obstacle updates in one message; at most {wire.MAX_OBSTACLES}"
+        )
     return tuple(parse_obstacle(m, ctrl, f"{field}[{i}]") for i, m in enumerate(msgs))
 
 
@@ -180,14 +182,15 @@ def telemetry(r: TickResult, session: Session, now: float) -> pb.Telemetry:
     _fill_errors(out.errors, r.errors)
     out.targets.extend(current_targets(session.ctrl))
     out.active_limits.extend(r.active_limits)
-    witness = segments(session.ctrl.scene, r.distances) if r.distances else {}
+    scene = session.ctrl.scene
+    witness = segments(scene, r.distances) if scene is not None and r.distances else {}
     for pair, d in r.distances.items():
         pd = out.distances.add(pair=pair, distance=d)
         seg = witness.get(pair)
         if seg is not None:
             pd.point_a.CopyFrom(wire.vector3_to_proto(seg.p_a))
             pd.point_b.CopyFrom(wire.vector3_to_proto(seg.p_b))
-    for name, o in session.ctrl.scene.obstacles.items():
+    for name, o in session.obstacles.items():
         out.obstacles.add(name=name, pose=wire.pose_to_proto(o.pose), age_s=session.obstacle_age(name, now))
     return out
 

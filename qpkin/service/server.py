@@ -197,7 +197,7 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         if session.a_max is not None:
             lim.a_max.extend(session.a_max.tolist())
         ages = session.settings.obstacle_max_age_s
-        for name, o in ctrl.scene.obstacles.items():
+        for name, o in session.obstacles.items():
             out.obstacles.add(name=name, shape=o.shape, size=[float(x) for x in o.size],
                               pose=wire.pose_to_proto(o.pose), max_age_s=ages.get(name, 0.0))
         return out

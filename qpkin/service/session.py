@@ -56,6 +56,7 @@ from numpy.typing import NDArray
 from ..controller import Controller
 from ..errors import InvalidInput, QpkinError
 from ..limits import JointAccelerationLimit
+from ..obstacles import Obstacle
 from ..status import Status
 from ..trajectory import ConstantTwist
 from .configs import ServiceSettings, SessionConfig
@@ -379,6 +380,12 @@ class Session:
         return -1.0 if self.target_time is None else now - self.target_time
 
     # ------------------------------------------------------------------ obstacles
+    @property
+    def obstacles(self) -> dict[str, Obstacle]:
+        """The controller's obstacles by name (empty without a collision scene)."""
+        scene = self.ctrl.scene
+        return scene.obstacles if scene is not None else {}
+
     def set_obstacles(self, client_id: str, updates: tuple[ObstacleUpdate, ...], now: float) -> int:
         """Apply validated obstacle updates from a WRITER or COMMANDER; returns the version."""
         c = self.client(client_id, now)
@@ -388,19 +395,19 @@ class Session:
         return self.obstacles_version
 
     def _apply_obstacles(self, updates: tuple[ObstacleUpdate, ...], now: float) -> None:
-        scene = self.ctrl.scene
+        obstacles = self.obstacles
         for u in updates:
             self.ctrl.set_obstacle(u.name, **u.kwargs)
             self.obstacle_time[u.name] = now
-            self._obstacle_anchor[u.name] = scene.obstacles[u.name].pose.copy()
+            self._obstacle_anchor[u.name] = obstacles[u.name].pose.copy()
         self.obstacles_version += 1
 
     def _predict_obstacles(self, now: float) -> None:
         """Move every updated obstacle with its last twist since its update (constant-velocity
         prediction, :class:`qpkin.trajectory.ConstantTwist`) before the controller's step."""
-        scene = self.ctrl.scene
+        obstacles = self.obstacles
         for name, T in self._obstacle_anchor.items():
-            V = scene.obstacles[name].twist
+            V = obstacles[name].twist
             if V.any():
                 pose = ConstantTwist(T, V).sample(now - self.obstacle_time[name]).pose
                 self.ctrl.set_obstacle(name, pose=pose)
@@ -629,7 +636,7 @@ class Session:
             streaming=self.stream is not None,
             obstacles=tuple(
                 (name, o.pose.copy(), self.obstacle_age(name, now))
-                for name, o in self.ctrl.scene.obstacles.items()
+                for name, o in self.obstacles.items()
             ),
             obstacles_version=self.obstacles_version,
         )

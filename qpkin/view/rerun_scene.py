@@ -10,8 +10,8 @@ Entity tree (timelines ``tick`` (sequence) and ``time`` (s)):
   (every :attr:`RerunScene.path_every` frames);
 - ``world/distances/<pair>``: the closest-distance segment of each monitored pair within
   d_influence (collision limits), labelled with its distance in mm, green while positive, red
-  when penetrating, and cleared when the pair leaves; ``world/obstacles/<name>``: each obstacle's pose (every frame),
-  its shape a child logged once (:func:`obstacle_archetype`);
+  when penetrating, and cleared when the pair leaves; ``world/obstacles/<name>``: each
+  obstacle's pose (every frame), its shape a child logged once (:func:`obstacle_archetype`);
 - ``plots/error/<task> <quantity>``: task error norms in mm or mrad;
   ``plots/solve_time``: QP solve time in µs; ``plots/active_limits``: number of active bounds;
   ``plots/closest_distance``: the smallest distance of the frame's segments in mm (obstacles);
@@ -159,7 +159,9 @@ def _thin(points: list[Array]) -> list[Array]:
     return points[::2] if len(points) > MAX_PATH_POINTS else points
 
 
-def blueprint(eye: Array | None = None, look_at: Array | None = None, distances: bool = False) -> rrb.Blueprint:
+def blueprint(
+    eye: Array | None = None, look_at: Array | None = None, distances: bool = False
+) -> rrb.Blueprint:
     """The layout: the 3-D scene on the left (camera at ``eye`` looking at ``look_at``, m);
     status, errors, (with ``distances``) the closest distance, solve time, joints on the right;
     the time panel follows the newest frame."""

@@ -79,7 +79,9 @@ def frame_from_telemetry(msg: Any, dt: float) -> ViewFrame | None:
             T[:3, 3] = np.nan
             targets[tt.task] = T
     segments = {
-        pd.pair: Segment(convert.vector3(pd.point_a, pd.pair), convert.vector3(pd.point_b, pd.pair), pd.distance)
+        pd.pair: Segment(
+            convert.vector3(pd.point_a, pd.pair), convert.vector3(pd.point_b, pd.pair), pd.distance
+        )
         for pd in msg.distances
         if pd.HasField("point_a") and pd.HasField("point_b")
     }

@@ -117,6 +117,8 @@ class Obstacle:
                 f"{where}.size",
                 f"sizes must be {'≥' if self.shape == 'plane' else '>'} 0 m, got {size.tolist()}",
             )
+        if self.shape == "plane" and size.shape[0] == 3 and not size[2] > 0.0:
+            raise InvalidInput(f"{where}.size", f"a plane's grid spacing must be > 0 m, got {size[2]!r}")
         self.size = size.copy()
         self.pose = pose(self.pose, f"{where}.pose").copy()
         self.twist = _twist(self.twist, f"{where}.twist")
@@ -187,6 +189,8 @@ class Scene:
         for o in obstacles:
             size = np.zeros(3)
             size[: len(o.size)] = o.size
+            if o.shape == "plane" and len(o.size) == 2:
+                size[2] = 1.0  # MuJoCo needs a grid spacing > 0; it does not change a distance
             spec.worldbody.add_geom(name=o.name, type=_MJ_TYPE[o.shape], size=size)
             geoms.append(_scene_geom(o.name, -1, 0, int(_MJ_TYPE[o.shape]), size))
         self.model = spec.compile()

@@ -126,13 +126,16 @@ def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
     out: list[str | int] = []
     cur = data
     unions = _unions()
+    tagged = -1  # the length of ``out`` at which a tag was skipped (once per union)
     for el in loc:
         if (
-            _pattern(tuple(out)) in unions
+            tagged != len(out)
+            and _pattern(tuple(out)) in unions
             and isinstance(cur, dict)
             and isinstance(el, str)
             and el == cur.get("kind")
         ):
+            tagged = len(out)
             continue  # the discriminator's tag, not a key of the data
         out.append(el)
         if isinstance(cur, dict):

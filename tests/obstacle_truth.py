@@ -35,16 +35,23 @@ class DistanceTruth:
         spec = mujoco.MjSpec.from_file(str(model_path))
         for name, (shape, size) in obstacles.items():
             padded = list(size) + [0.0] * (3 - len(size))
-            spec.worldbody.add_geom(name=f"truth:{name}", type=_TYPES[shape], size=padded,
-                                    contype=0, conaffinity=0)
+            spec.worldbody.add_geom(
+                name=f"truth:{name}", type=_TYPES[shape], size=padded, contype=0, conaffinity=0
+            )
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self.obstacle_ids = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"truth:{name}")
-                             for name in obstacles}
+        self.obstacle_ids = {
+            name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"truth:{name}") for name in obstacles
+        }
         ids = set(self.obstacle_ids.values())
-        self.robot_geoms = [g for g in range(m.ngeom) if g not in ids and int(m.geom_bodyid[g]) != 0
-                            and (int(m.geom_contype[g]) or int(m.geom_conaffinity[g]))]
+        self.robot_geoms = [
+            g
+            for g in range(m.ngeom)
+            if g not in ids
+            and int(m.geom_bodyid[g]) != 0
+            and (int(m.geom_contype[g]) or int(m.geom_conaffinity[g]))
+        ]
         assert self.robot_geoms, f"{model_path} has no collision geoms"
         self.qpos_adr = np.array([int(m.joint(j).qposadr[0]) for j in joints])
 
@@ -58,8 +65,11 @@ class DistanceTruth:
             d.geom_xpos[g] = T[:3, 3]
             d.geom_xmat[g] = T[:3, :3].ravel()
         fromto = np.zeros(6)
-        return {(a, name): float(mujoco.mj_geomDistance(m, d, a, b, 10.0, fromto))
-                for name, b in self.obstacle_ids.items() for a in self.robot_geoms}
+        return {
+            (a, name): float(mujoco.mj_geomDistance(m, d, a, b, 10.0, fromto))
+            for name, b in self.obstacle_ids.items()
+            for a in self.robot_geoms
+        }
 
     def min_distance(self, q: Array, poses: Mapping[str, Array]) -> float:
         """The smallest robot–obstacle distance (m) at θ = q."""

@@ -48,8 +48,10 @@ def problems(text: str) -> list[str]:
     ("rotation", "expected"),
     [
         ({}, np.eye(3)),
-        ({"quaternion": [0.9238795325, 0.0, 0.3826834324, 0.0]},
-         Rotation.from_quat([0.0, 0.3826834324, 0.0, 0.9238795325]).as_matrix()),
+        (
+            {"quaternion": [0.9238795325, 0.0, 0.3826834324, 0.0]},
+            Rotation.from_quat([0.0, 0.3826834324, 0.0, 0.9238795325]).as_matrix(),
+        ),
         ({"rpy": [0.1, -0.2, 0.3]}, Rotation.from_euler("xyz", [0.1, -0.2, 0.3]).as_matrix()),
     ],
 )
@@ -75,17 +77,32 @@ def test_the_pose_is_position_plus_quaternion_or_rpy(rotation: dict[str, Any], e
         ({"shape": "sphere", "size": "big"}, "obstacles[0].size", "list of 1 to 3"),
         ({"shape": "sphere", "size": [0.05], "position": [0, 0]}, "obstacles[0].position", "3 numbers"),
         ({"shape": "sphere", "size": [0.05], "quaternion": [1, 0, 0, 1]}, "obstacles[0]", "norm"),
-        ({"shape": "sphere", "size": [0.05], "rpy": [0, 0, 0], "quaternion": [1, 0, 0, 0]},
-         "obstacles[0]", "at most one"),
+        (
+            {"shape": "sphere", "size": [0.05], "rpy": [0, 0, 0], "quaternion": [1, 0, 0, 0]},
+            "obstacles[0]",
+            "at most one",
+        ),
         ({"shape": "sphere", "size": [0.05], "colour": "red"}, "obstacles[0].colour", "unknown key"),
         ({"shape": "sphere", "size": [0.05], "max_age_s": 0}, "obstacles[0].max_age_s", "greater than 0"),
-        ({"shape": "sphere", "size": [0.05], "motion": {"kind": "spin"}}, "obstacles[0].motion.kind",
-         "twist, waypoints"),
-        ({"shape": "sphere", "size": [0.05], "motion": {"kind": "twist", "twist": [0, 0, 1]}},
-         "obstacles[0].motion.twist", "6 numbers"),
-        ({"shape": "sphere", "size": [0.05],
-          "motion": {"kind": "waypoints", "points": [{"t": 0.0, "position": [0, 0, 1]}]}},
-         "obstacles[0].motion.points[0].t", "after the start"),
+        (
+            {"shape": "sphere", "size": [0.05], "motion": {"kind": "spin"}},
+            "obstacles[0].motion.kind",
+            "twist, waypoints",
+        ),
+        (
+            {"shape": "sphere", "size": [0.05], "motion": {"kind": "twist", "twist": [0, 0, 1]}},
+            "obstacles[0].motion.twist",
+            "6 numbers",
+        ),
+        (
+            {
+                "shape": "sphere",
+                "size": [0.05],
+                "motion": {"kind": "waypoints", "points": [{"t": 0.0, "position": [0, 0, 1]}]},
+            },
+            "obstacles[0].motion.points[0].t",
+            "after the start",
+        ),
     ],
 )
 def test_a_bad_entry_is_an_error_naming_its_field(entry: dict[str, Any], where: str, words: str) -> None:
@@ -111,14 +128,22 @@ def test_an_obstacle_named_after_a_robot_geom_is_refused() -> None:
 # ---------------------------------------------------------------------- motions
 def test_a_twist_motion_is_the_closed_form_and_its_twist_the_derivative() -> None:
     V = np.array([0.1, -0.3, 0.05, 0.2, -0.1, 0.4])
-    motion = ConstantTwist(qpkin.se3.make_pose(Rotation.from_euler("xyz", [0.3, 0.1, -0.2]).as_matrix(),
-                                               np.array([0.5, 0.2, 0.4])), V, t0=0.5, duration=2.0)
+    motion = ConstantTwist(
+        qpkin.se3.make_pose(
+            Rotation.from_euler("xyz", [0.3, 0.1, -0.2]).as_matrix(), np.array([0.5, 0.2, 0.4])
+        ),
+        V,
+        t0=0.5,
+        duration=2.0,
+    )
     R0, p0 = motion.start[:3, :3], motion.start[:3, 3]
     for t in (0.0, 0.4, 0.5, 1.3, 2.49, 2.5, 4.0):
         tau = min(max(t - 0.5, 0.0), 2.0)
         s = motion.sample(t)
         np.testing.assert_allclose(s.pose[:3, 3], p0 + V[:3] * tau, atol=1e-12)
-        np.testing.assert_allclose(s.pose[:3, :3], Rotation.from_rotvec(V[3:] * tau).as_matrix() @ R0, atol=1e-12)
+        np.testing.assert_allclose(
+            s.pose[:3, :3], Rotation.from_rotvec(V[3:] * tau).as_matrix() @ R0, atol=1e-12
+        )
         np.testing.assert_array_equal(s.twist, V if 0.5 <= t < 2.5 else np.zeros(6))
     h = 1e-6
     for t in (0.8, 1.7):  # inside the window: the twist is the world-aligned derivative
@@ -130,9 +155,16 @@ def test_a_twist_motion_is_the_closed_form_and_its_twist_the_derivative() -> Non
 
 
 def test_a_waypoints_motion_starts_at_the_pose_and_passes_its_points() -> None:
-    entry = {"name": "ball", "shape": "sphere", "size": [0.05], "position": [0.5, 0.0, 0.5],
-             "motion": {"kind": "waypoints", "points": [{"t": 1.0, "position": [0.5, 0.2, 0.5]},
-                                                        {"t": 2.0, "position": [0.4, 0.2, 0.6]}]}}
+    entry = {
+        "name": "ball",
+        "shape": "sphere",
+        "size": [0.05],
+        "position": [0.5, 0.0, 0.5],
+        "motion": {
+            "kind": "waypoints",
+            "points": [{"t": 1.0, "position": [0.5, 0.2, 0.5]}, {"t": 2.0, "position": [0.4, 0.2, 0.6]}],
+        },
+    }
     (motion,) = build_motions(qc.loads(config([entry])))
     np.testing.assert_allclose(motion.sample(0.0).pose[:3, 3], [0.5, 0.0, 0.5], atol=1e-12)
     np.testing.assert_allclose(motion.sample(1.0).pose[:3, 3], [0.5, 0.2, 0.5], atol=1e-12)
@@ -147,8 +179,13 @@ def test_a_waypoints_motion_starts_at_the_pose_and_passes_its_points() -> None:
 def test_the_runner_moves_the_obstacle_the_controller_sees() -> None:
     from qpkin.run.runner import run
 
-    entry = {"name": "ball", "shape": "sphere", "size": [0.05], "position": [0.6, 0.6, 0.5],
-             "motion": {"kind": "twist", "twist": [0.0, -0.2, 0.0, 0.0, 0.0, 0.0]}}
+    entry = {
+        "name": "ball",
+        "shape": "sphere",
+        "size": [0.05],
+        "position": [0.6, 0.6, 0.5],
+        "motion": {"kind": "twist", "twist": [0.0, -0.2, 0.0, 0.0, 0.0, 0.0]},
+    }
     cfg = qc.loads(config([entry], [{"kind": "collision", "obstacles": ["ball"]}]))
     result = run(cfg, duration=0.1)
     poses = result.log.obstacles["ball"]
@@ -158,8 +195,13 @@ def test_the_runner_moves_the_obstacle_the_controller_sees() -> None:
 
 # ---------------------------------------------------------------------- property test
 #: How many size values each shape takes and which may be 0 (MuJoCo's geom sizes).
-SIZE_RULES = {"sphere": ((1,), ()), "capsule": ((2,), ()), "cylinder": ((2,), ()), "box": ((3,), ()),
-              "plane": ((2, 3), (0, 1))}
+SIZE_RULES = {
+    "sphere": ((1,), ()),
+    "capsule": ((2,), ()),
+    "cylinder": ((2,), ()),
+    "box": ((3,), ()),
+    "plane": ((2, 3), (0, 1)),
+}
 NUMBER = st.one_of(
     st.floats(min_value=-0.5, max_value=2.0, allow_nan=False, allow_infinity=False),
     st.sampled_from([0.0, math.nan, math.inf]),

@@ -31,8 +31,21 @@ DURATION = 3.6  # s: the ball's closest approach to the arm is near t = 3.1 s
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("dodge")
     proc = subprocess.run(
-        [sys.executable, "-m", "qpkin.cli", "run", "panda_dodge", "--duration", str(DURATION), "--out", str(out)],
-        capture_output=True, text=True, timeout=600, check=False,
+        [
+            sys.executable,
+            "-m",
+            "qpkin.cli",
+            "run",
+            "panda_dodge",
+            "--duration",
+            str(DURATION),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "closest distance" in proc.stdout

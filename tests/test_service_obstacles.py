@@ -104,7 +104,9 @@ def test_an_update_moves_the_obstacle_and_the_reply_carries_its_distances() -> N
     r = rig.tick([update(T)])
     np.testing.assert_array_equal(rig.ball(), T)
     assert r.status in (Status.OK, Status.CONSTRAINED)
-    truth = DistanceTruth(builtin_model_path("panda"), rig.ctrl.robot.joint_names, {"ball": ("sphere", [0.05])})
+    truth = DistanceTruth(
+        builtin_model_path("panda"), rig.ctrl.robot.joint_names, {"ball": ("sphere", [0.05])}
+    )
     ball_pairs = {k: v for k, v in r.distances.items() if k.endswith("|ball")}
     assert ball_pairs, r.distances
     # the reply's distance of the closest ball pair is the independent one at the measured q
@@ -170,20 +172,45 @@ def test_between_updates_the_obstacle_moves_with_its_last_twist() -> None:
 @pytest.mark.parametrize(
     ("msg", "field", "words"),
     [
-        (pb.ObstacleUpdate(name="bal", pose=pb.Pose(position=pb.Vector3(x=0.1), orientation=pb.Quaternion(w=1))),
-         "obstacles[0].name", "unknown obstacle 'bal'"),
-        (pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=float("nan")),
-                                                     orientation=pb.Quaternion(w=1))),
-         "obstacles[0].pose.position.x", "NaN"),
-        (pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=0.1), orientation=pb.Quaternion(w=0.9))),
-         "obstacles[0].pose.orientation", "unit quaternion"),
-        (pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=0.1))),
-         "obstacles[0].pose.orientation", "missing"),
-        (pb.ObstacleUpdate(name="ball", twist=pb.Twist(linear=pb.Vector3(y=float("inf")))),
-         "obstacles[0].twist.linear.y", "NaN or Inf"),
+        (
+            pb.ObstacleUpdate(
+                name="bal", pose=pb.Pose(position=pb.Vector3(x=0.1), orientation=pb.Quaternion(w=1))
+            ),
+            "obstacles[0].name",
+            "unknown obstacle 'bal'",
+        ),
+        (
+            pb.ObstacleUpdate(
+                name="ball", pose=pb.Pose(position=pb.Vector3(x=float("nan")), orientation=pb.Quaternion(w=1))
+            ),
+            "obstacles[0].pose.position.x",
+            "NaN",
+        ),
+        (
+            pb.ObstacleUpdate(
+                name="ball", pose=pb.Pose(position=pb.Vector3(x=0.1), orientation=pb.Quaternion(w=0.9))
+            ),
+            "obstacles[0].pose.orientation",
+            "unit quaternion",
+        ),
+        (
+            pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=0.1))),
+            "obstacles[0].pose.orientation",
+            "missing",
+        ),
+        (
+            pb.ObstacleUpdate(name="ball", twist=pb.Twist(linear=pb.Vector3(y=float("inf")))),
+            "obstacles[0].twist.linear.y",
+            "NaN or Inf",
+        ),
         (pb.ObstacleUpdate(name="ball", twist=pb.Twist(frame=7)), "obstacles[0].twist.frame", "unknown"),
-        (pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=5e3), orientation=pb.Quaternion(w=1))),
-         "obstacles[0].pose.position.x", "exceeds"),
+        (
+            pb.ObstacleUpdate(
+                name="ball", pose=pb.Pose(position=pb.Vector3(x=5e3), orientation=pb.Quaternion(w=1))
+            ),
+            "obstacles[0].pose.position.x",
+            "exceeds",
+        ),
     ],
 )
 def test_a_bad_update_is_invalid_input_naming_the_field_and_changes_nothing(
@@ -195,7 +222,10 @@ def test_a_bad_update_is_invalid_input_naming_the_field_and_changes_nothing(
     version, stamp = rig.session.obstacles_version, rig.session.obstacle_time["ball"]
     r = rig.tick([update(pose_at([0.5, 0.5, 0.5])), msg])  # all or nothing: the good one neither
     in_tick = field.replace("obstacles[0]", "obstacles[1]")
-    assert r.status is Status.INVALID_INPUT and r.field == in_tick and words in r.message, (r.field, r.message)
+    assert r.status is Status.INVALID_INPUT and r.field == in_tick and words in r.message, (
+        r.field,
+        r.message,
+    )
     np.testing.assert_array_equal(r.qdot, np.zeros(7))
     np.testing.assert_array_equal(rig.ball(), T)
     assert rig.session.obstacles_version == version and rig.session.obstacle_time["ball"] == stamp
@@ -223,7 +253,9 @@ def test_an_observer_may_not_move_obstacles() -> None:
 )
 def test_the_client_refuses_a_wrong_shape_naming_the_field(kwargs: dict[str, Any], field: str) -> None:
     with pytest.raises(qpkin.InvalidInput) as info:
-        qpkin.wire.obstacle_to_proto("ball", kwargs.get("pose"), kwargs.get("twist"), kwargs.get("twist_frame"))
+        qpkin.wire.obstacle_to_proto(
+            "ball", kwargs.get("pose"), kwargs.get("twist"), kwargs.get("twist_frame")
+        )
     assert info.value.field == field
 
 
@@ -275,15 +307,22 @@ def drive(writer: Client, commander: Client | None, note: str) -> float:
 
 @pytest.mark.parametrize("transport", ["grpc", "udp"])
 def test_a_moving_ball_over_the_service_stays_beyond_d_safe(server: ServerProcess, transport: str) -> None:
-    with Client(server.address, config_yaml=E2E_YAML, transport=transport, tick_timeout=2.0,
-                name=f"driver-{transport}") as writer:
+    with Client(
+        server.address,
+        config_yaml=E2E_YAML,
+        transport=transport,
+        tick_timeout=2.0,
+        name=f"driver-{transport}",
+    ) as writer:
         assert writer.info.obstacles == {"ball": ("sphere", (0.05,), 10.0)}
         drive(writer, None, transport)
 
 
 def test_a_commander_moves_the_ball_with_set_obstacles(server: ServerProcess) -> None:
-    with Client(server.address, config_yaml=E2E_YAML, name="driver") as writer, \
-            Client(server.address, session_id=writer.session_id, role="commander", name="perception") as cmdr:
+    with (
+        Client(server.address, config_yaml=E2E_YAML, name="driver") as writer,
+        Client(server.address, session_id=writer.session_id, role="commander", name="perception") as cmdr,
+    ):
         drive(writer, cmdr, "commander")
         version = cmdr.set_obstacle("ball", pose=pose_at([-0.2, 0.6, 0.78]))
         assert version == TICKS + 1
@@ -292,8 +331,15 @@ def test_a_commander_moves_the_ball_with_set_obstacles(server: ServerProcess) ->
         (ball,) = status.obstacles
         assert ball.name == "ball" and ball.pose.position.y == pytest.approx(0.6) and 0 <= ball.age_s < 10.0
         # bad updates are refused naming the field, and change nothing
-        bad = pb.SetObstaclesRequest(session_id=cmdr.session_id, client_id=cmdr.client_id, obstacles=[
-            pb.ObstacleUpdate(name="ball", pose=pb.Pose(position=pb.Vector3(x=0.3), orientation=pb.Quaternion(w=2)))])
+        bad = pb.SetObstaclesRequest(
+            session_id=cmdr.session_id,
+            client_id=cmdr.client_id,
+            obstacles=[
+                pb.ObstacleUpdate(
+                    name="ball", pose=pb.Pose(position=pb.Vector3(x=0.3), orientation=pb.Quaternion(w=2))
+                )
+            ],
+        )
         r = cmdr._unary("SetObstacles", bad)
         assert r.status == pb.STATUS_INVALID_INPUT and r.field == "obstacles[0].pose.orientation", r
         bad.obstacles[0].name = "bal"
@@ -308,8 +354,10 @@ def test_a_commander_moves_the_ball_with_set_obstacles(server: ServerProcess) ->
 
 
 def test_telemetry_carries_distances_witness_points_and_obstacle_poses(server: ServerProcess) -> None:
-    with Client(server.address, config_yaml=E2E_YAML, name="driver") as writer, \
-            Client(server.address, session_id=writer.session_id, role="observer", name="viewer") as obs:
+    with (
+        Client(server.address, config_yaml=E2E_YAML, name="driver") as writer,
+        Client(server.address, session_id=writer.session_id, role="observer", name="viewer") as obs,
+    ):
         T = pose_at([-0.2, 0.12, 0.78])
         q = qc.loads(E2E_YAML).build_robot().q_home
         frames: list[Any] = []

@@ -159,11 +159,10 @@ def test_between_updates_the_obstacle_moves_with_its_last_twist() -> None:
     rig = Rig(max_age=1.0)
     T0 = pose_at([-0.2, 0.6, 0.78])
     V = np.array([0.0, -0.3, 0.0, 0.0, 0.0, 0.5])
-    rig.tick([update(T0, V)])
-    t_update = rig.now
-    for _ in range(15):
-        rig.tick()
-        tau = rig.now - t_update
+    rig.tick([update(T0, V)])  # applied before this tick: τ = 0 at it
+    for k in range(1, 16):
+        rig.tick(advance=DT * (1 + k % 3))  # the server clock's jitter does not matter
+        tau = k * DT  # the ticks since the update, times Δt
         expected = ConstantTwist(T0, V).sample(tau).pose  # p0 + v τ, exp([ω] τ) R0
         np.testing.assert_allclose(rig.ball()[:3, 3], T0[:3, 3] + V[:3] * tau, atol=1e-12)
         np.testing.assert_allclose(rig.ball(), expected, atol=1e-12)
@@ -269,10 +268,15 @@ def server() -> Iterator[ServerProcess]:
 TICKS = 1750  # 3.5 s: the ball passes the elbow (closest near t = 3.1 s)
 
 
+#: A commander's updates come every this many ticks (31 Hz at 500 Hz), the session predicts between.
+COMMANDER_EVERY = 16
+
+
 def drive(writer: Client, commander: Client | None, note: str) -> float:
     """Tick the writer in lockstep (an ideal plant: θ ← q_next) while the ball moves; the ball's
-    pose and twist at t go in the tick (or from the commander just before it). Returns the
-    smallest independent distance after any step."""
+    pose and twist at t go in every tick, or from the commander every
+    :data:`COMMANDER_EVERY` ticks just before one. Returns the smallest independent distance
+    after any step."""
     motion = ball_motion()
     ctrl = qc.loads(dodge_yaml()).build_controller()
     truth = DistanceTruth(builtin_model_path("panda"), ctrl.robot.joint_names, {"ball": ("sphere", [0.05])})
@@ -287,7 +291,8 @@ def drive(writer: Client, commander: Client | None, note: str) -> float:
         assert d >= lim.d_safe - SLACK, f"{note}, tick {k}: {d} m < d_safe {lim.d_safe} m"
         update_ = {"ball": {"pose": s.pose, "twist": s.twist, "twist_frame": "world"}}
         if commander is not None:
-            commander.set_obstacles(update_)
+            if k % COMMANDER_EVERY == 0:
+                commander.set_obstacles(update_)
             cmd = writer.tick(q)
         else:
             cmd = writer.tick(q, obstacles=update_)
@@ -297,11 +302,7 @@ def drive(writer: Client, commander: Client | None, note: str) -> float:
             reported = min(reported, min(ball))
         q = cmd.q_next
     assert closest < lim.d_safe + 0.005, closest  # the limit had to act
-    if commander is None:
-        # the distances the server reports are at the ball it saw; from a commander, that ball
-        # was predicted forward by the wall time since its update (not this test's clock), so
-        # only an update carried in the tick matches the test's ball exactly
-        assert reported >= lim.d_safe - SLACK
+    assert reported >= lim.d_safe - SLACK  # the server's own distances agree
     return closest
 
 
@@ -325,7 +326,7 @@ def test_a_commander_moves_the_ball_with_set_obstacles(server: ServerProcess) ->
     ):
         drive(writer, cmdr, "commander")
         version = cmdr.set_obstacle("ball", pose=pose_at([-0.2, 0.6, 0.78]))
-        assert version == TICKS + 1
+        assert version == -(-TICKS // COMMANDER_EVERY) + 1
         status = writer.status()
         assert status.obstacles_version == version
         (ball,) = status.obstacles

@@ -31,8 +31,9 @@ lease or gets :class:`LeaseLost`.
    |θ̇_k,i − θ̇_{k−1,i}| ≤ θ̈_max,i Δt on every joint (the joint-space direction is kept, |θ̇|
    reaches exactly 0 in finite time), q_next = θ_base + θ̇ Δt clipped to the range;
 7. otherwise the controller's step, after moving every obstacle that was updated by its last
-   twist since that update (a constant-velocity prediction:
-   :class:`~qpkin.trajectory.ConstantTwist`; a commander at 30 Hz and a tick at 500 Hz).
+   twist for the ticks since that update, τ = (ticks since) × Δt (a constant-velocity
+   prediction, :class:`~qpkin.trajectory.ConstantTwist`: a commander at 30 Hz, a tick at
+   500 Hz). The clock of the prediction is the tick's, as the collision limit's is.
 
 A *hold* is θ̇ = 0 and q_next = the measured q clipped to the range (the last valid measured q
 when this message's q is itself malformed; empty if there never was one). After a hold the
@@ -251,8 +252,9 @@ class Session:
         self.targets_version = 0
         #: Obstacle name → when it was last updated (server clock, s); absent: never.
         self.obstacle_time: dict[str, float] = {}
-        #: Obstacle name → its pose (4×4) when it was last updated: the prediction's start.
-        self._obstacle_anchor: dict[str, Array] = {}
+        #: Obstacle name → (its pose 4×4 when it was last updated, the tick count then): where
+        #: the prediction starts.
+        self._obstacle_anchor: dict[str, tuple[Array, int]] = {}
         self.obstacles_version = 0
         self.watchdog_trips = 0
         self._decelerating = False
@@ -399,17 +401,18 @@ class Session:
         for u in updates:
             self.ctrl.set_obstacle(u.name, **u.kwargs)
             self.obstacle_time[u.name] = now
-            self._obstacle_anchor[u.name] = obstacles[u.name].pose.copy()
+            self._obstacle_anchor[u.name] = (obstacles[u.name].pose.copy(), self.tick_count)
         self.obstacles_version += 1
 
-    def _predict_obstacles(self, now: float) -> None:
-        """Move every updated obstacle with its last twist since its update (constant-velocity
-        prediction, :class:`qpkin.trajectory.ConstantTwist`) before the controller's step."""
-        obstacles = self.obstacles
-        for name, T in self._obstacle_anchor.items():
+    def _predict_obstacles(self) -> None:
+        """Move every updated obstacle with its last twist for the ticks since its update,
+        τ = (ticks since) × Δt (constant-velocity prediction, :class:`qpkin.trajectory.ConstantTwist`),
+        before the controller's step: the motion the collision limit assumes over each step."""
+        obstacles, dt = self.obstacles, self.ctrl.dt
+        for name, (T, tick) in self._obstacle_anchor.items():
             V = obstacles[name].twist
             if V.any():
-                pose = ConstantTwist(T, V).sample(now - self.obstacle_time[name]).pose
+                pose = ConstantTwist(T, V).sample((self.tick_count - tick) * dt).pose
                 self.ctrl.set_obstacle(name, pose=pose)
 
     def obstacle_age(self, name: str, now: float) -> float:
@@ -474,7 +477,7 @@ class Session:
                 why = f"no targets for {age:.3f} s (target_timeout {self.settings.target_timeout_s:g} s)"
                 return self._finish(self._decelerate(inp.seq, q, why, "stale_target"))
             self._decelerating = False
-            self._predict_obstacles(now)
+            self._predict_obstacles()
             cmd = self.ctrl.step(q)
         except QpkinError as exc:  # a target the pre-validation let through, or a bad q
             fld = exc.field if isinstance(exc, InvalidInput) else "targets"

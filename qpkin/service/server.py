@@ -19,6 +19,7 @@ import asyncio
 import contextlib
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -356,55 +357,53 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
         elif r.status is Status.FALLBACK:
             self.log.warning(f"fallback:{sid}", "fallback", session=sid, seq=r.seq, detail=r.message)
 
-    # ------------------------------------------------------------------ SetTargets
-    async def SetTargets(self, request: pb.SetTargetsRequest, context: Any) -> pb.SetTargetsResponse:
+    # ------------------------------------------------------------------ SetTargets, SetObstacles
+    def _latest_values(
+        self, request: Any, what: str, apply: Callable[[Session, float], int]
+    ) -> tuple[int, int, str, str]:
+        """A latest-value update (targets or obstacles): ``apply(session, now)`` parses and
+        applies it (all or nothing) and returns the new version. Returns (status, version,
+        message, field): STATUS_OK, or STATUS_INVALID_INPUT naming the field when the update
+        is bad (nothing applied; counted and logged). Raises ServiceError for a fault."""
         now = time.monotonic()
+        with self.lock:
+            session, _client = self._resolve(request.session_id, request.client_id, now)
         try:
             with self.lock:
-                session, _client = self._resolve(request.session_id, request.client_id, now)
-            try:
-                with self.lock:
-                    updates = convert.parse_targets(request.targets, session.ctrl)
-                    version = session.set_targets(request.client_id, updates, now)
-            except ServiceError:
-                raise
-            except QpkinError as exc:  # InvalidInput, UnknownTask: bad targets, not a fault
-                fld = exc.field if isinstance(exc, InvalidInput) else "targets"
-                self.metrics.rejected_input(fld)
-                self.log.warning(f"invalid_targets:{session.session_id}", "invalid_input",
-                                 session=session.session_id, field=fld, detail=str(exc))
-                return pb.SetTargetsResponse(
-                    status=pb.STATUS_INVALID_INPUT, message=str(exc), field=fld,
-                    targets_version=session.targets_version,
-                )
+                return pb.STATUS_OK, apply(session, now), "", ""
+        except ServiceError:
+            raise
+        except QpkinError as exc:  # InvalidInput, UnknownTask: a bad update, not a fault
+            fld = exc.field if isinstance(exc, InvalidInput) else what
+            self.metrics.rejected_input(fld)
+            self.log.warning(f"invalid_{what}:{session.session_id}", "invalid_input",
+                             session=session.session_id, field=fld, detail=str(exc))
+            version = session.targets_version if what == "targets" else session.obstacles_version
+            return pb.STATUS_INVALID_INPUT, version, str(exc), fld
+
+    async def SetTargets(self, request: pb.SetTargetsRequest, context: Any) -> pb.SetTargetsResponse:
+        def apply(session: Session, now: float) -> int:
+            updates = convert.parse_targets(request.targets, session.ctrl)
+            return session.set_targets(request.client_id, updates, now)
+
+        try:
+            status, version, message, fld = self._latest_values(request, "targets", apply)
         except ServiceError as exc:
             await self._abort(context, "SetTargets", exc)
-        return pb.SetTargetsResponse(status=pb.STATUS_OK, targets_version=version)
+        return pb.SetTargetsResponse(status=status, message=message, field=fld,  # type: ignore[arg-type]
+                                     targets_version=version)
 
-    # ------------------------------------------------------------------ SetObstacles
     async def SetObstacles(self, request: pb.SetObstaclesRequest, context: Any) -> pb.SetObstaclesResponse:
-        now = time.monotonic()
+        def apply(session: Session, now: float) -> int:
+            updates = convert.parse_obstacles(request.obstacles, session.ctrl)
+            return session.set_obstacles(request.client_id, updates, now)
+
         try:
-            with self.lock:
-                session, _client = self._resolve(request.session_id, request.client_id, now)
-            try:
-                with self.lock:
-                    updates = convert.parse_obstacles(request.obstacles, session.ctrl)
-                    version = session.set_obstacles(request.client_id, updates, now)
-            except ServiceError:
-                raise
-            except QpkinError as exc:  # InvalidInput: a bad update, not a fault; nothing applied
-                fld = exc.field if isinstance(exc, InvalidInput) else "obstacles"
-                self.metrics.rejected_input(fld)
-                self.log.warning(f"invalid_obstacles:{session.session_id}", "invalid_input",
-                                 session=session.session_id, field=fld, detail=str(exc))
-                return pb.SetObstaclesResponse(
-                    status=pb.STATUS_INVALID_INPUT, message=str(exc), field=fld,
-                    obstacles_version=session.obstacles_version,
-                )
+            status, version, message, fld = self._latest_values(request, "obstacles", apply)
         except ServiceError as exc:
             await self._abort(context, "SetObstacles", exc)
-        return pb.SetObstaclesResponse(status=pb.STATUS_OK, obstacles_version=version)
+        return pb.SetObstaclesResponse(status=status, message=message, field=fld,  # type: ignore[arg-type]
+                                       obstacles_version=version)
 
     # ------------------------------------------------------------------ GetStatus
     async def GetStatus(self, request: pb.GetStatusRequest, context: Any) -> pb.GetStatusResponse:

@@ -24,7 +24,7 @@ from qpkin.trajectory import Circle
 ROOT = Path(__file__).resolve().parents[1]
 BROKEN = Path(__file__).parent / "broken_configs"
 MESSAGE = re.compile(r"^\S+( \(line \d+\))?: \S")
-EXPECTED_PACKAGED = ("iiwa_nullspace", "panda_circle", "panda_pose", "planar3r", "ur5e_square")
+EXPECTED_PACKAGED = ("iiwa_nullspace", "panda_circle", "panda_dodge", "panda_pose", "planar3r", "ur5e_square")
 
 # Each deliberately broken file and the fragments its messages must contain (field path and
 # line first). One fault per file except several_problems.yaml (three messages).
@@ -72,7 +72,7 @@ BROKEN_CASES: dict[str, list[str]] = {
 # ----------------------------------------------------------------------------- packaged configs
 
 
-def test_packaged_configs_are_the_five_of_the_issue() -> None:
+def test_packaged_configs_are_the_expected_ones() -> None:
     assert qc.PACKAGED == EXPECTED_PACKAGED
     assert qc.packaged("panda_circle") == qc.packaged("panda_circle.yaml")
     assert qc.packaged("panda_circle").is_file()

@@ -27,7 +27,7 @@ tasks:
   - name: tcp
     kind: frame
     frame: tcp
-    gain: 25.0             # 1/s; no target: it holds the pose of the first tick
+    gain: 25.0             # 1/s
     priority: 0
   - name: posture
     kind: posture
@@ -57,6 +57,11 @@ obstacles:
       t0: 0.5              # s: starts moving at 0.5 s ...
       duration: 4.0        # ... for 4 s (1.2 m), then rests
     # max_age_s: 0.1       # `qpkin serve`: an update older than this stops the robot
+
+# The tcp holds the pose it starts at (for `qpkin run`; the service's targets come from a commander).
+trajectory:
+  task: tcp
+  kind: hold
 
 plant:
   kind: ideal

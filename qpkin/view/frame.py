@@ -65,14 +65,19 @@ class ObstacleShape:
 
 
 def obstacle_shapes(scene: Any) -> tuple[ObstacleShape, ...]:
-    """The obstacles of a controller's scene (``Controller.scene``), as the view draws them."""
+    """The obstacles of a controller's scene (``Controller.scene``; None: no obstacles), as the
+    view draws them."""
+    if scene is None:
+        return ()
     return tuple(
         ObstacleShape(name, o.shape, tuple(float(x) for x in o.size)) for name, o in scene.obstacles.items()
     )
 
 
 def obstacle_poses(scene: Any) -> dict[str, Array]:
-    """Obstacle name → its current pose T_wo (a copy), from a controller's scene."""
+    """Obstacle name → its current pose T_wo (a copy), from a controller's scene (None: none)."""
+    if scene is None:
+        return {}
     return {name: np.array(o.pose, dtype=np.float64) for name, o in scene.obstacles.items()}
 
 

@@ -85,9 +85,15 @@ def test_the_drawn_frames_are_qpkins_forward_kinematics(name: str, u: list[float
 def test_every_visual_geom_of_a_builtin_is_drawn() -> None:
     robot = qpkin.Robot.builtin("panda")
     m = robot.model
-    drawable = [g for g in range(m.ngeom) if int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)]
+    # the visual geoms are contype 0 (the bounding collision capsules, contype 2 in group 3, are
+    # qpkin's collision model, not the robot's look)
+    drawable = [g for g in range(m.ngeom) if int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+                and int(m.geom_contype[g]) == 0]
+    collision = [g for g in range(m.ngeom) if int(m.geom_contype[g]) != 0]
     geoms = robot_geoms(m)
     assert len(geoms) == len(drawable) > 10
+    assert collision and not {g.name for g in geoms} & {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, c)
+                                                       for c in collision}
     assert {g.kind for g in geoms} <= {"capsule", "cylinder", "box", "sphere", "ellipsoid", "mesh"}
 
 

@@ -1,10 +1,11 @@
 """Unreachable targets: residual joint speed and sign changes, qpkin against mink, in one run.
 
 Every builtin robot, the four targets of tests/test_convergence.py (1.5 m further out, 2 m up,
-1.5 m behind the base, the tool turned by π/2 about its y axis), 10 s at Δt = 2 ms from the
-home pose, ideal integrator plant. Per run: max_i |θ̇_i| over the last 2 s (rad/s), the number
-of sign changes of the joint velocities over the last 2 s (values with |θ̇| ≤ 1e-6 rad/s are
-round-off and not counted), and the tcp position error at the end (mm).
+1.5 m behind the base, a reachable position with an orientation the wrist cannot reach; see
+:func:`targets`), 10 s at Δt = 2 ms from the home pose, ideal integrator plant. Per run: max_i
+|θ̇_i| over the last 2 s (rad/s), the number of sign changes of the joint velocities over the
+last 2 s (values with |θ̇| ≤ 1e-6 rad/s are round-off and not counted), and the tcp position
+error at the end (mm).
 
 Stacks (the same tasks and gains in both libraries, as far as each can express them):
 
@@ -26,11 +27,14 @@ import argparse
 import json
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR, Array, machine
+
+if TYPE_CHECKING:
+    from qpkin import Robot
 
 DT = 0.002
 SECONDS = 10.0
@@ -41,12 +45,46 @@ ROBOTS = ("panda", "iiwa14", "ur5e", "planar3r")
 TARGETS = ("out", "up", "behind", "wrist")
 
 
-def targets(T0: Array) -> dict[str, Array]:
-    """The four unreachable targets from the tcp pose at home (as tests/test_convergence.py)."""
+#: How far the tcp reaches (m) along the horizontal ray from the base axis through the tcp at
+#: home, at the height of the tcp at home, with its orientation free and the joints inside the
+#: 0.05 rad margins: the largest d·(p(q) − c) over the joint box with the tcp on the ray, from 32
+#: seeds (L-BFGS-B), rounded down to the cm. The wrist target sits WRIST_INSET inside it.
+REACH_ALONG_RAY = {"panda": 0.93, "iiwa14": 0.92, "ur5e": 0.91, "planar3r": 0.90}
+#: The wrist target's position lies this far (m) inside REACH_ALONG_RAY.
+WRIST_INSET = 0.10
+
+
+def _rotation_onto(a: Array, b: Array) -> Array:
+    """The smallest rotation taking the unit vector a onto the unit vector b (a ≠ ±b)."""
     from qpkin import se3
 
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    return se3.so3_exp(axis / s * np.arctan2(s, float(a @ b)))
+
+
+def approach_axis(robot: Robot) -> int:
+    """The tcp axis (0: x, 2: z) that points from the wrist to the tcp: z on the spatial arms,
+    x (along the last link) on the planar arm, whose tool z is normal to its plane."""
+    return 0 if robot.n == 3 else 2
+
+
+def targets(robot: Robot) -> dict[str, Array]:
+    """The four unreachable targets, from the tcp pose at home (as tests/test_convergence.py).
+
+    - ``out``: 1.5 m further out along the horizontal radial direction d;
+    - ``up``: 2 m up;
+    - ``behind``: 1.5 m beyond the reach on the far side of the base;
+    - ``wrist``: a reachable position with an orientation that is not: the tcp WRIST_INSET inside
+      the reach along d, its approach axis turned (the smallest rotation) to point back at the
+      base, −d. The wrist would have to lie beyond the tcp, further out than the arm reaches
+      (the wrist-to-tcp offset is ≥ 0.1 m on every builtin arm, so ≥ 2·0.1 m would be needed).
+      tests/test_convergence.py checks that the position alone is reachable and the pose is not.
+    """
+    T0 = robot.fk(robot.q_home, "tcp")
     p = T0[:3, 3]
     radial = p[:2] / np.linalg.norm(p[:2])
+    d = np.r_[radial, 0.0]
     out = T0.copy()
     out[:2, 3] += 1.5 * radial
     up = T0.copy()
@@ -54,7 +92,8 @@ def targets(T0: Array) -> dict[str, Array]:
     behind = T0.copy()
     behind[:2, 3] = -(np.linalg.norm(p[:2]) + 1.5) * radial
     wrist = T0.copy()
-    wrist[:3, :3] = T0[:3, :3] @ se3.so3_exp(np.array([0.0, np.pi / 2, 0.0]))
+    wrist[:3, :3] = _rotation_onto(T0[:3, approach_axis(robot)], -d) @ T0[:3, :3]
+    wrist[:3, 3] = np.r_[0.0, 0.0, p[2]] + (REACH_ALONG_RAY[robot.name] - WRIST_INSET) * d
     return {"out": out, "up": up, "behind": behind, "wrist": wrist}
 
 
@@ -62,7 +101,7 @@ Tick = Callable[[], tuple[Array, Array]]  # one tick: (θ̇ in rad/s, tcp positi
 Start = Callable[[Array], Tick]  # a fresh controller at home with the target T
 
 
-def qpkin_runner(name: str, legacy: bool) -> tuple[Array, Start]:
+def qpkin_runner(name: str, legacy: bool) -> tuple[Robot, Start]:
     import qpkin
     from qpkin import limits, tasks
 
@@ -88,10 +127,10 @@ def qpkin_runner(name: str, legacy: bool) -> tuple[Array, Start]:
 
         return tick
 
-    return robot.fk(robot.q_home, "tcp"), start
+    return robot, start
 
 
-def mink_runner(name: str, lm_damping: float) -> tuple[Array, Start]:
+def mink_runner(name: str, lm_damping: float) -> tuple[Robot, Start]:
     import mink
     import mujoco
 
@@ -124,7 +163,7 @@ def mink_runner(name: str, lm_damping: float) -> tuple[Array, Start]:
 
         return tick
 
-    return robot.fk(robot.q_home, "tcp"), start
+    return robot, start
 
 
 def sign_changes(qdot: Array) -> int:
@@ -150,7 +189,7 @@ def measure(start: Start, T: Array, seconds: float = SECONDS) -> dict[str, float
             "final_error_mm": float(np.linalg.norm(T[:3, 3] - p) * 1e3), "wall_s": wall}
 
 
-STACKS: dict[str, Callable[[str], tuple[Array, Start]]] = {
+STACKS: dict[str, Callable[[str], tuple[Robot, Start]]] = {
     "qpkin": lambda name: qpkin_runner(name, legacy=False),
     "qpkin-legacy": lambda name: qpkin_runner(name, legacy=True),
     "mink-lm0": lambda name: mink_runner(name, 0.0),
@@ -169,8 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'robot':9s} {'target':7s} " + " ".join(f"{s:>24s}" for s in STACKS))
     for name in args.robots.split(","):
         made = {label: make(name) for label, make in STACKS.items()}
-        T0 = made["qpkin"][0]
-        for tname, T in targets(T0).items():
+        for tname, T in targets(made["qpkin"][0]).items():
             row = {}
             for label, (_, start) in made.items():
                 row[label] = measure(start, T, args.seconds)

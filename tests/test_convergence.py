@@ -4,8 +4,10 @@ The default stack of the README and ``panda_circle``: FrameTask(gain 25/s) at pr
 PostureTask(gain 1/s) at priority 1, JointPositionLimit(margin 0.05 rad), JointVelocityLimit(),
 JointAccelerationLimit(20 rad/s²), Δt = 2 ms, an ideal integrator plant (q ← q_next).
 
-- Unreachable targets (1.5 m further out, 2 m up, 1.5 m behind the base, a tool orientation
-  turned by π/2 about its y axis) on every builtin robot: max |θ̇| < 1e-2 rad/s over the last 2 s of
+- Unreachable targets (1.5 m further out, 2 m up, 1.5 m behind the base, and a reachable
+  position near the edge of the workspace with the tool's approach axis pointing back at the
+  base, which the wrist cannot reach there: checked apart from the controller by many-start
+  least squares and Newton–Raphson IK) on every builtin robot: max |θ̇| < 1e-2 rad/s over the last 2 s of
   10 s, no sign change there (of a joint velocity above the 1e-6 rad/s noise floor), and the
   final pose is the closest reachable one: the law's first-order condition Aᵀ W² e = 0 holds on
   the joints off their limits, and ‖e‖ is within 3 % of a local minimum of ‖log(T⁻¹T_d)‖ found
@@ -75,7 +77,7 @@ def default_stack(robot: qpkin.Robot, acceleration: bool = True, legacy: bool = 
 
 def unreachable_targets(robot: qpkin.Robot) -> dict[str, np.ndarray]:
     """The four targets of the issue, from the tcp pose at home (the benchmark's own)."""
-    return targets(robot.fk(robot.q_home, "tcp"))
+    return targets(robot)
 
 
 def sign_changes(qdot: np.ndarray, floor: float = NOISE_FLOOR) -> np.ndarray:
@@ -140,6 +142,51 @@ def test_unreachable_target_comes_to_rest_at_the_closest_pose(name: str, target:
         assert "no progress: tcp" in cmd.message, msg
     else:
         assert "tcp" not in cmd.stalled, msg
+
+
+#: The wrist target's pose must stay at least this far (‖log(T⁻¹T_d)‖, m and rad mixed) from
+#: every pose the joint box reaches, from any seed (measured min over 48 seeds: panda 0.32,
+#: iiwa14 0.32, ur5e 0.11, planar3r 0.32) ...
+WRIST_UNREACHABLE = 0.05
+#: ... while its position alone is reached exactly (m), inside the 0.05 rad margins.
+WRIST_POSITION_REACHED = 1e-8
+
+
+@pytest.mark.parametrize("name", qpkin.robot.BUILTINS)
+def test_the_wrist_target_has_a_reachable_position_and_an_unreachable_orientation(name: str) -> None:
+    """Independent of the controller: scipy least squares over the joint box from seeded random
+    starts reaches the position of the ``wrist`` target exactly, but not its pose (over the full
+    joint range, margins ignored), and Newton–Raphson IK (qpkin.laws, no limits) converges from
+    none of the same number of starts to a pose inside the joint range."""
+    from scipy.optimize import least_squares
+
+    from qpkin import laws
+
+    robot = qpkin.Robot.builtin(name)
+    T = unreachable_targets(robot)["wrist"]
+    rng = np.random.default_rng(16)
+    lo, hi = robot.q_min + 0.05, robot.q_max - 0.05
+    position = min(
+        float(np.linalg.norm(least_squares(lambda q: robot.fk(q, "tcp")[:3, 3] - T[:3, 3],
+                                           rng.uniform(lo, hi), bounds=(lo, hi)).fun))
+        for _ in range(8)
+    )
+    pose = [float(np.linalg.norm(least_squares(lambda q: body_error(robot, q, T),
+                                               rng.uniform(robot.q_min, robot.q_max),
+                                               bounds=(robot.q_min, robot.q_max)).fun))
+            for _ in range(48)]
+    inside = 0
+    for _ in range(48):
+        q, ok = laws.newton_raphson_ik(lambda q: robot.fk(q, "tcp"),
+                                       lambda q: robot.jacobian(q, "tcp", "body"), T,
+                                       rng.uniform(robot.q_min, robot.q_max))
+        inside += ok and bool(np.all((robot.q_min <= q) & (q <= robot.q_max)))
+    msg = (f"{name} wrist: position residual {position:.1e} m, pose ‖e‖ min over 48 starts "
+           f"{min(pose):.4f}, Newton-Raphson solutions inside the range {inside}")
+    print(msg)
+    assert position < WRIST_POSITION_REACHED, msg
+    assert min(pose) > WRIST_UNREACHABLE, msg
+    assert inside == 0, msg
 
 
 def test_the_legacy_options_restore_the_swinging() -> None:

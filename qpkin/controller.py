@@ -27,6 +27,7 @@ Integration (``integrate_from``):
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,7 +44,7 @@ from .qp import ACTIVE_TOL, Array, Solution
 from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
 from .solvers import Solver, make
-from .status import Status
+from .status import Status, stall_message
 from .tasks import PoseReferenced, Task
 from .tasks import kernels as task_kernels
 from .validation import positive
@@ -58,6 +59,13 @@ RESIDUAL_TOL = 1e-6
 STALL_RATIO = 0.5
 #: ... and ‖w ⊙ b‖ is above this floor (task units/s), so that a met target is never stalled.
 STALL_FLOOR = 1e-6
+#: Default of ``Controller(stall_after=…)``: a task is reported stalled once its residual has
+#: exceeded STALL_RATIO for this long (s), so that a start or a step held for a few ticks by the
+#: acceleration bound is not reported as a task that cannot make progress.
+STALL_AFTER = 0.05
+#: The residual that sets the next tick's residual damping falls by at most this factor a tick:
+#: ‖r̃_k‖ = max(‖r_k‖, RESIDUAL_MEMORY ‖r̃_{k−1}‖) (docs/derivations.md §9, "Leaving the boundary").
+RESIDUAL_MEMORY = 0.5
 _new_command = object.__new__
 
 
@@ -68,9 +76,11 @@ class Command:
     ``qdot`` (rad/s) and ``q_next`` (rad) are always finite and within the limits. ``errors``
     maps each task to its full error vector at the measured state (m, rad). ``active_limits``
     names each bound that holds with equality (e.g. ``"joint_velocity:joint3:upper"``).
-    ``stalled`` maps each Cartesian task that cannot make progress this tick to why: ``"unreachable"``
+    ``stalled`` maps each Cartesian task that cannot make progress to why: ``"unreachable"``
     (its rows are not met and no limit is active: the target is out of reach or at a
-    singularity) or ``"held by <active limits>"`` (:data:`STALL_RATIO`).
+    singularity) or ``"held by <active limits>"``; a task is in it once it has achieved less
+    than half of what it asks for (:data:`STALL_RATIO`) for the controller's ``stall_after``
+    seconds in a row.
     """
 
     qdot: Array
@@ -109,6 +119,8 @@ class Controller:
             ``False``: the plain numerical null space.
         obstacles: :class:`qpkin.Obstacle` values, watched by the collision limits (moved with
             :meth:`set_obstacle`; :mod:`qpkin.obstacles`).
+        stall_after: s (≥ 0); a Cartesian task is reported in ``Command.stalled`` once it has
+            made no progress for this long (:data:`STALL_AFTER`; 0: from the first such tick).
     """
 
     def __init__(
@@ -124,6 +136,7 @@ class Controller:
         shortcut: bool = True,
         null_space_fade: bool = True,
         obstacles: Sequence[Obstacle] = (),
+        stall_after: float = STALL_AFTER,
     ) -> None:
         self.robot = robot
         self.dt = positive(dt, "dt")
@@ -158,6 +171,9 @@ class Controller:
         if not isinstance(null_space_fade, (bool, np.bool_)):
             raise InvalidInput("null_space_fade", f"must be true or false, got {null_space_fade!r}")
         self.null_space_fade = bool(null_space_fade)
+        self.stall_after = positive(stall_after, "stall_after", allow_zero=True)
+        #: ticks in a row a task must be stalled before it is reported (at least 1)
+        self._stall_ticks = max(1, math.ceil(self.stall_after / self.dt - 1e-9))
         n_levels = len({t.priority for t in tasks})
         self._solvers: list[Solver] = [make(solver) for _ in range(n_levels)]
         top = min(t.priority for t in tasks)
@@ -216,6 +232,9 @@ class Controller:
         self._top_rows = np.array(top, dtype=np.int64).reshape(len(top), 2)
         self._residual_norms = np.zeros(len(watched))
         self._stall_flags = np.zeros(len(watched), dtype=np.bool_)
+        #: ticks in a row each watched task has been stalled (counted while any is, or was)
+        self._stall_run = np.zeros(len(watched), dtype=np.int64)
+        self._stall_counting = False
         self._feedback = bool(watched or top)
         #: the rank floor of the lower levels is kept (null_space_fade) and there are lower levels
         self._rank_floor = self.null_space_fade and len(order) > 1
@@ -301,6 +320,8 @@ class Controller:
         self.qdot_prev = np.zeros(self.robot.n)
         self.q_ref = None if q is None else self.robot.check_q(q, "q")
         self._residual_norms.fill(0.0)  # and so no residual damping (no kernel call: reset
+        self._stall_run.fill(0)
+        self._stall_counting = False
         self._problem.extra_damping.fill(0.0)  # compiles nothing)
         floor = self._problem.min_rank_above
         for lv in range(len(floor)):
@@ -390,7 +411,7 @@ class Controller:
             feedback = task_kernels.tick_feedback(
                 prob.A, prob.Aw, prob.bw, qdot, self._watched, self._kappa, dt, STALL_RATIO,
                 STALL_FLOOR, self._top_rows, self.singular_threshold, self._residual_norms,
-                prob.extra_damping, self._stall_flags,
+                prob.extra_damping, self._stall_flags, RESIDUAL_MEMORY,
             )  # fmt: skip
         if status is Status.OK:
             if active:
@@ -404,10 +425,10 @@ class Controller:
         if status is Status.FALLBACK and distances:
             message += self._collision_message(x_fallback, G, h)
         stalled: dict[str, str] = {}
-        if feedback & 2:
+        if feedback & 2 or self._stall_counting:
             stalled = self._stall_reasons(active)
-            if not message:
-                message = "no progress: " + "; ".join(f"{k} ({v})" for k, v in stalled.items())
+            if stalled and not message:
+                message = stall_message(stalled)
         self.qdot_prev = qdot
         self.q_ref = q_next
         self.ticks += 1
@@ -461,7 +482,11 @@ class Controller:
         return f"; collision rows cannot hold with the other limits ({', '.join(pairs)}): stopping"
 
     def _stall_reasons(self, active: tuple[str, ...]) -> dict[str, str]:
-        """Each stalled task of the last tick and why (:data:`STALL_RATIO`)."""
+        """Each task stalled (:data:`STALL_RATIO`) on the last ``stall_after`` s of ticks in a row,
+        this one included, and why; counts the runs of stalled ticks per task."""
+        run = self._stall_run
+        run[:] = np.where(self._stall_flags, run + 1, 0)
+        self._stall_counting = bool(run.any())
         why = "held by " + ", ".join(active) if active else "unreachable"
-        return {t.name: why for t, stuck in zip(self._damped, self._stall_flags.tolist(), strict=True)
-                if stuck}
+        need = self._stall_ticks
+        return {t.name: why for t, n in zip(self._damped, run.tolist(), strict=True) if n >= need}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 
 
 class Status(enum.Enum):
@@ -24,3 +25,25 @@ class Status(enum.Enum):
     STALE_TARGET = "stale_target"
     STALE_STATE = "stale_state"
     INVALID_INPUT = "invalid_input"
+
+
+#: How Command.message starts when a task makes no progress (and nothing else is to be said).
+NO_PROGRESS = "no progress: "
+
+
+def stall_message(stalled: Mapping[str, str]) -> str:
+    """``Command.message`` for the stalled tasks: ``"no progress: tcp (unreachable); …"``."""
+    return NO_PROGRESS + "; ".join(f"{name} ({why})" for name, why in stalled.items())
+
+
+def stalled_from_message(message: str) -> dict[str, str]:
+    """The stalled tasks a :func:`stall_message` names (task → reason), for readers of the wire
+    (the service sends the message, not the mapping); {} for any other message."""
+    if not message.startswith(NO_PROGRESS):
+        return {}
+    out: dict[str, str] = {}
+    for part in message[len(NO_PROGRESS):].split("; "):
+        name, sep, why = part.partition(" (")
+        if sep and why.endswith(")"):
+            out[name] = why[:-1]
+    return out

@@ -25,6 +25,7 @@ JointAccelerationLimit(20 rad/s²), Δt = 2 ms, an ideal integrator plant (q ←
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +190,47 @@ def test_the_wrist_target_has_a_reachable_position_and_an_unreachable_orientatio
     assert inside == 0, msg
 
 
+def curvature(robot: qpkin.Robot, q: np.ndarray, ref: str, rows: slice,
+              rng: np.random.Generator, samples: int = 2000, h: float = 1e-6) -> float:
+    """max over unit v of ‖∂A/∂q[v, v]‖ at q, A = rows of the tcp Jacobian in ``ref``: central
+    differences of A along each joint, the largest of ``samples`` random unit v, then ascent on
+    the sphere from the best one."""
+    n = robot.n
+    H = np.empty((6, n, n))  # H[:, j, k] = ∂A[:, j]/∂q_k
+    for k in range(n):
+        dq = np.zeros(n)
+        dq[k] = h
+        H[:, :, k] = (robot.jacobian(q + dq, "tcp", ref) - robot.jacobian(q - dq, "tcp", ref)) / (2 * h)
+    H = H[rows]
+    V = rng.normal(size=(samples, n))
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    vals = np.linalg.norm(np.einsum("ijk,sj,sk->si", H, V, V), axis=1)
+    v = V[int(np.argmax(vals))]
+    for _ in range(100):
+        a = np.einsum("ijk,j,k->i", H, v, v)
+        g = np.einsum("i,ijk,k->j", a, H + H.transpose(0, 2, 1), v) / max(float(np.linalg.norm(a)), 1e-12)
+        v = v + 0.05 * (g - (g @ v) * v)
+        v /= np.linalg.norm(v)
+    return max(float(vals.max()), float(np.linalg.norm(np.einsum("ijk,j,k->i", H, v, v))))
+
+
+#: The curvature of the frame task's rows, max over 40 seeded random configurations per arm, must
+#: stay below 2κ: docs/derivations.md §9 (μ = 1 − KΔt c/λ ≥ 1 − κ_true/(2κ) > 0 at rest).
+#: Measured: body pose rows ≤ 1.50, space pose rows ≤ 1.62, world-aligned position rows ≤ 1.46.
+@pytest.mark.parametrize("name", qpkin.robot.BUILTINS)
+def test_the_curvature_bound_holds(name: str) -> None:
+    robot = qpkin.Robot.builtin(name)
+    kappa = tasks.FrameTask.RESIDUAL_DAMPING
+    rng = np.random.default_rng(16)
+    Q = rng.uniform(robot.q_min, robot.q_max, size=(40, robot.n))
+    got = {(ref, label): max(curvature(robot, q, ref, rows, rng) for q in Q)
+           for ref, label, rows in (("body", "pose", slice(0, 6)), ("space", "pose", slice(0, 6)),
+                                    ("world_aligned", "position", slice(0, 3)))}
+    print(name, {f"{r} {lab}": round(v, 3) for (r, lab), v in got.items()})
+    assert max(got.values()) < 2 * kappa, got
+    assert max(got.values()) > 0.3  # the check sees curvature at all (an arm, not a line)
+
+
 def test_the_legacy_options_restore_the_swinging() -> None:
     """The round-1 behaviour is one set of options away (and it is what the issue measured)."""
     robot = qpkin.Robot.builtin("panda")
@@ -199,9 +241,12 @@ def test_the_legacy_options_restore_the_swinging() -> None:
 
 
 def out_and_back(robot: qpkin.Robot, acceleration: bool
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The target moves radially out at 0.2 m/s for 4 s, back for 4 s, then holds 4 s (with
-    feedforward). Returns θ̇ per tick, the tcp position error (m) and the stalled flags."""
+    feedforward). Returns θ̇ per tick, the tcp position error after the tick (m: against the
+    target at the next tick, p_d + ṗ_d Δt), the mask of the ticks at which the target lies
+    beyond the reach (more than 1 mm further out along the ray than the tcp ever gets in the
+    run) and the stalled flags."""
     ctrl = default_stack(robot, acceleration)
     q = robot.q_home.copy()
     T0 = robot.fk(q, "tcp")
@@ -209,6 +254,7 @@ def out_and_back(robot: qpkin.Robot, acceleration: bool
     d = np.r_[p[:2] / np.linalg.norm(p[:2]), 0.0]
     n = 6000
     QD, err, stalled = np.empty((n, robot.n)), np.empty(n), np.zeros(n, dtype=bool)
+    s_target, s_tcp = np.empty(n), np.empty(n)
     for k in range(n):
         t = k * DT
         s = 0.2 * min(t, 4.0) - 0.2 * min(max(t - 4.0, 0.0), 4.0)
@@ -220,29 +266,50 @@ def out_and_back(robot: qpkin.Robot, acceleration: bool
         cmd = ctrl.step(q)
         q = cmd.q_next
         QD[k], stalled[k] = cmd.qdot, "tcp" in cmd.stalled
-        err[k] = np.linalg.norm(T[:3, 3] - robot.fk(q, "tcp")[:3, 3] - V[:3] * DT)
-    return QD, err, stalled
+        p_tcp = robot.fk(q, "tcp")[:3, 3]
+        err[k] = np.linalg.norm(T[:3, 3] + V[:3] * DT - p_tcp)
+        s_target[k], s_tcp[k] = d @ (T[:3, 3] + V[:3] * DT - p), d @ (p_tcp - p)
+    beyond = s_target > s_tcp.max() + 1e-3
+    return QD, err, beyond, stalled
+
+
+def runs_of(mask: np.ndarray) -> list[slice]:
+    """The maximal runs of consecutive True in a 1-D mask, as slices."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 #: At most this many sign changes per joint while the target is out of reach ("a handful").
-OUT_AND_BACK_FLIPS = 8
+#: Measured: 5 on panda joint 4 with the acceleration bound (two zero crossings below 1e-5
+#: rad/s, the reversal the target's own reversal asks for, and two within 40 ms after it, while
+#: the acceleration bound holds joints 2 and 6), ≤ 3 in the other cases (docs/derivations.md §9).
+OUT_AND_BACK_FLIPS = 5
+#: Within one stretch of ticks where the tcp lags its target by more than 1 mm (the target
+#: starting, stopping, or reaching the boundary faster than the velocity limits allow, and the
+#: way out of the stretched pose on the way back), at most this many (measured ≤ 7).
+LAGGING_FLIPS = 8
 
 
 @pytest.mark.parametrize("acceleration", [True, False])
 @pytest.mark.parametrize("name", ["panda", "iiwa14", "ur5e"])
 def test_out_through_the_boundary_and_back(name: str, acceleration: bool) -> None:
     robot = qpkin.Robot.builtin(name)
-    QD, err, stalled = out_and_back(robot, acceleration)
-    out = err > 1e-3  # out of reach: the tcp is more than 1 mm behind its target
-    assert out.sum() > 500, "the target never left the workspace"
+    QD, err, beyond, stalled = out_and_back(robot, acceleration)
+    assert beyond.sum() > 500, "the target never left the workspace"
+    (out,) = runs_of(beyond)  # one stretch: out, then back
     flips = sign_changes(QD[out])
+    lagging = [sign_changes(QD[r]) for r in runs_of(err > 1e-3)]
+    per_stretch = np.max(lagging, axis=0)
     back = err[-1000:]  # the last 2 s, target at rest inside the workspace
-    msg = (f"{name} acc={acceleration}: {out.sum()} ticks out of reach, sign changes per joint "
-           f"{flips.tolist()}, max error last 2 s {back.max() * 1e3:.4f} mm")
+    msg = (f"{name} acc={acceleration}: target beyond the reach {out.start * DT:.3f}-"
+           f"{out.stop * DT:.3f} s, sign changes per joint there {flips.tolist()}; "
+           f"{len(lagging)} stretches with the tcp > 1 mm behind, most sign changes per joint in "
+           f"one {per_stretch.tolist()}; max error last 2 s {back.max() * 1e3:.5f} mm")
     print(msg)
     assert flips.max() <= OUT_AND_BACK_FLIPS, msg
+    assert per_stretch.max() <= LAGGING_FLIPS, msg
     assert back.max() < 1e-4, msg
-    assert stalled[out].mean() > 0.9 and not stalled[-1000:].any(), msg
+    assert stalled[out].all() and not stalled[-1000:].any(), msg
 
 
 def drive_into_limit(joint: int, upper: bool, gain: float, overshoot: float, a_max: float,
@@ -331,7 +398,8 @@ run: {duration: 3.0}
 
 
 def test_the_run_summary_counts_the_ticks_without_progress(tmp_path: Path) -> None:
-    """YAML → runner → metrics.json and the console table: the unreachable tcp is reported."""
+    """YAML → runner → metrics.json, the console table and the report's title: the unreachable
+    tcp is reported."""
     import json
 
     from qpkin import config
@@ -347,6 +415,33 @@ def test_the_run_summary_counts_the_ticks_without_progress(tmp_path: Path) -> No
     rows = [str(cell) for table in summary_tables(result.metrics) for col in table.columns
             for cell in col._cells]
     assert any(r.startswith("no progress: tcp unreachable") for r in rows)
+    assert f"no progress: tcp {sum(stalled['tcp'].values())}" in report.report_title(result)
+
+
+def test_qpkin_run_tells_which_task_makes_no_progress(tmp_path: Path) -> None:
+    """The command line end to end: `qpkin run` of the unreachable YAML prints the stalled task
+    in its summary and writes it to metrics.json; the packaged panda_circle (reachable, its
+    start held by the acceleration bound for a few ticks) reports none."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from qpkin import cli
+
+    path = tmp_path / "unreachable.yaml"
+    path.write_text(UNREACHABLE_YAML)
+    runner = CliRunner()
+    res = runner.invoke(cli.app, ["run", str(path), "--out", str(tmp_path / "u"), "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert "no progress: tcp unreachable" in res.output
+    metrics = json.loads((tmp_path / "u" / "metrics.json").read_text())
+    assert metrics["stalled"]["tcp"]["unreachable"] > 500
+    assert (tmp_path / "u" / "report.png").is_file()
+    res = runner.invoke(cli.app, ["run", "panda_circle", "--duration", "2", "--out",
+                                  str(tmp_path / "c"), "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "c" / "metrics.json").read_text())["stalled"] == {}
+    assert "no progress" not in res.output
 
 
 def test_yaml_restores_the_round_1_behaviour() -> None:
@@ -390,6 +485,99 @@ def test_the_service_reply_says_which_task_makes_no_progress() -> None:
     assert max(abs(v) for v in reply.qdot) < REST_SPEED
 
 
+def test_a_served_session_tells_which_task_makes_no_progress() -> None:
+    """A real server process, a gRPC client driving the packaged panda_circle stack toward a tcp
+    target 1.5 m out of reach for 2 s, and an observer: the reply, the telemetry and GetStatus all
+    carry "no progress: tcp (unreachable)" once the arm rests on the boundary, and not at the
+    start (the flag needs stall_after = 50 ms of ticks without progress)."""
+    import threading
+    from typing import Any
+
+    from qpkin.client import Client
+    from qpkin.service.process import ServerProcess
+    from qpkin.view.session import frame_from_telemetry
+
+    robot = qpkin.Robot.builtin("panda")
+    T = unreachable_targets(robot)["out"]
+    with ServerProcess() as srv, Client(srv.address, config_name="panda_circle", name="driver") as w:
+        frames: list[Any] = []
+        subscribed = threading.Event()
+
+        def observe() -> None:  # its own client, on its own thread (a Client is per thread)
+            with Client(srv.address, session_id=w.session_id, role="observer", name="viewer") as obs:
+                stream = obs.telemetry(decimation=50, max_frames=20)
+                subscribed.set()
+                frames.extend(stream)
+
+        th = threading.Thread(target=observe, daemon=True)
+        th.start()
+        assert subscribed.wait(30)
+        time.sleep(0.5)  # the WatchTelemetry stream opens on the first read
+        q = robot.q_home.copy()
+        replies = []
+        for _ in range(1001):
+            cmd = w.tick(q, targets={"tcp": {"pose": T}})
+            q = cmd.q_next
+            replies.append(cmd)
+        th.join(30)
+        status = w.status()
+    early = [r.message for r in replies[1:20]]  # the first reply is the stream's first-tick note
+    assert not any("no progress" in m for m in early), early
+    assert replies[-1].message == "no progress: tcp (unreachable)", replies[-1].message
+    assert max(abs(v) for v in replies[-1].qdot) < REST_SPEED
+    assert status.last_message == "no progress: tcp (unreachable)", status.last_message
+    late = [f for f in frames if f.tick >= 750]
+    assert late and all(f.message == "no progress: tcp (unreachable)" for f in late), \
+        [(f.tick, f.message) for f in frames]
+    # the live view of the session reads the same back into its status panel
+    assert all(frame_from_telemetry(f, DT).stalled == {"tcp": "unreachable"} for f in late)
+
+
+def test_the_stall_flag_needs_stall_after_seconds_without_progress() -> None:
+    """stall_after = 50 ms at Δt = 2 ms: an unreachable tcp is flagged from its 25th tick in a row
+    without progress on; the start of the feedforward circle (held by the acceleration bound for
+    8 ticks) never. stall_after = 0 flags those ticks too (the immediate rule)."""
+    robot = qpkin.Robot.builtin("panda")
+    T_out = unreachable_targets(robot)["out"]
+    T0 = robot.fk(robot.q_home, "tcp")
+
+    def circle(k: int) -> dict[str, np.ndarray]:
+        t, r, w = k * DT, 0.1, 3.1
+        T = T0.copy()
+        T[:2, 3] += r * np.array([np.cos(w * t) - 1.0, np.sin(w * t)])
+        V = np.zeros(6)
+        V[:2] = r * w * np.array([-np.sin(w * t), np.cos(w * t)])
+        return {"pose": T, "twist": V}
+
+    def flags(ctrl: qpkin.Controller, moving: bool, ticks: int) -> np.ndarray:
+        q = robot.q_home.copy()
+        out = np.zeros(ticks, dtype=bool)
+        for k in range(ticks):
+            ctrl.set_target("tcp", **(circle(k) if moving else {"pose": T_out}))
+            cmd = ctrl.step(q)
+            q = cmd.q_next
+            out[k] = "tcp" in cmd.stalled
+        return out
+
+    def stack(stall_after: float) -> qpkin.Controller:
+        return qpkin.Controller(
+            robot, [tasks.FrameTask("tcp", frame="tcp", gain=25.0),
+                    tasks.PostureTask("posture", gain=1.0, priority=1)],
+            [limits.JointPositionLimit(margin=0.05), limits.JointVelocityLimit(),
+             limits.JointAccelerationLimit(20.0)], dt=DT, stall_after=stall_after)
+
+    start = flags(stack(0.0), True, 200)
+    assert start.any() and np.flatnonzero(start).max() < 25, np.flatnonzero(start)
+    assert not flags(stack(0.05), True, 200).any()
+    at_once, held = flags(stack(0.0), False, 300), flags(stack(0.05), False, 300)
+    # from the first tick without progress on, the target stays out of reach
+    first = int(np.argmax(at_once))
+    assert at_once[first:].all(), np.flatnonzero(~at_once[first:])
+    assert held[first + 24:].all() and not held[:first + 24].any()
+    with pytest.raises(qpkin.InvalidInput, match="stall_after"):
+        stack(-1.0)
+
+
 #: The feedforward circle's RMS position error with the default stack must stay below this (m);
 #: 0.0395 mm measured before and after the residual damping (the first 0.2 s, five time
 #: constants 1/K of the start-up transient under the acceleration bound, left out).
@@ -415,7 +603,7 @@ def test_feedforward_circle_keeps_its_precision() -> None:
         q = cmd.q_next
         p_next = T[:3, 3] + np.r_[r * w * np.array([-np.sin(w * t), np.cos(w * t)]), 0.0] * DT
         err.append(np.linalg.norm(robot.fk(q, "tcp")[:3, 3] - p_next))
-        stalled += k >= 100 and "tcp" in cmd.stalled
+        stalled += "tcp" in cmd.stalled  # the start, held by the acceleration bound, included
     rms = float(np.sqrt(np.mean(np.square(err[100:]))))
     print(f"panda feedforward circle, default stack: {rms * 1e3:.4f} mm RMS")
     assert rms <= CIRCLE_RMS

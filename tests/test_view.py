@@ -20,7 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 import qpkin
@@ -237,3 +237,40 @@ def test_the_status_panel_names_status_errors_and_active_limits() -> None:
     assert "position 1 mm" in text and "orientation 2 mrad" in text
     assert "joint_velocity:joint3:upper" in text
 
+    assert "| tcp | position 1 mm, orientation 2 mrad | — |" in text  # making progress
+
+
+def test_the_status_panel_shows_the_tasks_that_make_no_progress() -> None:
+    """A run's frames carry Command.stalled; the panel marks the task and says why, and a served
+    session's telemetry message (status.stall_message) gives the same mapping back."""
+    from qpkin import config, status
+    from qpkin.view.frame import ViewFrame
+    from qpkin.view.publisher import make_scene, spec_for_config
+
+    scene = make_scene(spec_for_config(config.load(config.packaged("panda_circle"))),
+                       rr.RecordingStream("qpkin_test"))
+    stalled = {"tcp": "held by joint_position_damper:joint4:upper, joint_velocity:joint2:lower"}
+    fr = ViewFrame(tick=9, t=0.018, q=np.zeros(7), status="constrained", solve_time_s=1e-5,
+                   errors={"tcp": np.array([0.5, 0, 0, 0, 0, 0]), "posture": np.zeros(7)},
+                   targets={}, stalled=stalled)
+    text = scene.status_markdown(fr)
+    assert f"| tcp | position 500 mm, orientation 0 mrad | **none: {stalled['tcp']}** |" in text, text
+    assert "| posture |" in text and text.count("**none:") == 1
+    assert status.stalled_from_message(status.stall_message(stalled)) == stalled
+    assert status.stalled_from_message("solver daqp failed at level 0: failed") == {}
+
+
+@seed(16)
+@settings(max_examples=60, deadline=None)
+@given(st.dictionaries(
+    st.text(st.characters(exclude_characters="(;"), min_size=1, max_size=12).filter(
+        lambda s: s == s.strip()),
+    st.sampled_from(["unreachable", "held by joint_velocity:joint1:upper",
+                     "held by joint_position_damper:joint4:upper, joint_velocity:joint2:lower"]),
+    max_size=4))
+def test_the_stall_message_reads_back_for_any_task_names(stalled: dict[str, str]) -> None:
+    """Task names are the user's (YAML): the message the service sends gives the mapping back."""
+    from qpkin import status
+
+    message = status.stall_message(stalled)
+    assert status.stalled_from_message(message) == (stalled or {})

@@ -189,6 +189,7 @@ def build_controller(cfg: m.ConfigBase, robot: Robot | None = None) -> Controlle
         singular_threshold=c.singular_threshold,
         null_space_fade=c.null_space_fade,
         obstacles=build_obstacles(cfg),
+        stall_after=c.stall_after,
     )
     q0 = initial_q(cfg, robot)
     for spec in cfg.tasks:

@@ -364,6 +364,13 @@ class ControllerSpec(_Model):
         description="Lower levels do not gain the directions a singularity of the levels above "
         "frees, and fade out near it (docs/derivations.md §9); false: the plain null space.",
     )
+    stall_after: float = Field(
+        default=_CTRL["stall_after"].default,
+        ge=0,
+        le=60.0,
+        description="Seconds (0 to 60) a Cartesian task must make no progress (achieve less than "
+        "half the velocity it asks for) before the command reports it stalled; 0: at once.",
+    )
 
     @field_validator("solver")
     @classmethod

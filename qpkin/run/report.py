@@ -115,6 +115,22 @@ def _paths(result: RunResult, axes: list[Any], t_tr: float) -> None:
             ax.text(0.5, 0.5, "no Cartesian task", ha="center", va="center", transform=ax.transAxes)
 
 
+def report_title(result: RunResult) -> str:
+    """The report's title: config, plant, dt, simulated time, ticks per status and, per task that
+    made no progress on some ticks, how many (per reason in metrics.json and the summary)."""
+    log, cfg = result.log, result.config
+    counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
+    stalled = result.metrics.get("stalled", {})
+    if stalled:
+        counts += "; no progress: " + ", ".join(f"{k} {sum(v.values())}" for k, v in stalled.items())
+    state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
+    return (
+        f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"
+        f"{f' ({result.servo} servo)' if result.servo else ''}, "
+        f"dt {log.dt * 1e3:g} ms, {log.ticks * log.dt:.2f} s simulated; status: {counts}"
+    )
+
+
 def write_report(result: RunResult, path: Path) -> None:
     """Draw the report of ``result`` into ``path`` (PNG)."""
     log = result.log
@@ -122,19 +138,8 @@ def write_report(result: RunResult, path: Path) -> None:
     n = len(names)
     fig, ax_err, ax_hist, ax_path, ax_q, ax_v, ax_dist = _figure(n, result.collision is not None)
     t = log.t
-    cfg = result.config
     t_tr = float(result.metrics.get("run", {}).get("transient_s") or 0.0)
-    counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
-    stalled = result.metrics.get("stalled", {})
-    if stalled:  # per reason in metrics.json and the summary table; here the total per task
-        counts += "; no progress: " + ", ".join(f"{k} {sum(v.values())}" for k, v in stalled.items())
-    state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
-    fig.suptitle(
-        f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"
-        f"{f' ({result.servo} servo)' if result.servo else ''}, "
-        f"dt {log.dt * 1e3:g} ms, {log.ticks * log.dt:.2f} s simulated; status: {counts}",
-        fontsize=13,
-    )
+    fig.suptitle(report_title(result), fontsize=13)
 
     # 1. task errors
     lows: list[float] = []

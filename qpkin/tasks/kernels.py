@@ -202,15 +202,16 @@ def level_damping(residual: Any, kappa: Any, watched: Any, dt: float, extra: Any
 @kernel
 def tick_feedback(
     A: Any, Aw: Any, bw: Any, qdot: Any, watched: Any, kappa: Any, dt: float, stall_ratio: float,
-    stall_floor: float, top: Any, s: float, residual: Any, extra: Any, stalled: Any,
+    stall_floor: float, top: Any, s: float, residual: Any, extra: Any, stalled: Any, memory: float,
 ) -> int:  # fmt: skip
     """What a tick's command qdot did to its tasks, from the levels' stacked rows A, Aw, bw.
 
     Per watched task i (rows ``watched[i, 0]:watched[i, 1]`` of level ``watched[i, 2]``):
-    ``residual[i]`` = ‖Aw θ̇ − bw‖ (:func:`residual_norm`), ``stalled[i]`` = ‖bw‖ > stall_floor
-    and ‖Aw θ̇ − bw‖ > stall_ratio ‖bw‖; then ``extra`` = the levels' residual damping for the
-    next tick (:func:`level_damping`). Returns bit 0: σ_min(A_t) < s for some task t of ``top``
-    (rows ``top[j, 0]:top[j, 1]`` of A; never when s ≤ 0;
+    ``residual[i]`` = max(‖Aw θ̇ − bw‖, memory · residual[i]) (:func:`residual_norm`; the
+    residual that sets the damping falls by at most the factor ``memory`` a tick),
+    ``stalled[i]`` = ‖bw‖ > stall_floor and ‖Aw θ̇ − bw‖ > stall_ratio ‖bw‖; then ``extra`` =
+    the levels' residual damping for the next tick (:func:`level_damping`). Returns bit 0:
+    σ_min(A_t) < s for some task t of ``top`` (rows ``top[j, 0]:top[j, 1]`` of A; never when s ≤ 0;
     :func:`qpkin.linalg.not_positive_definite_shifted`), bit 1: some watched task stalled.
     """
     flags = 0
@@ -218,7 +219,7 @@ def tick_feedback(
         r0 = watched[i, 0]
         r1 = watched[i, 1]
         r, demand = residual_norm(Aw[r0:r1], bw[r0:r1], qdot)
-        residual[i] = r
+        residual[i] = max(r, memory * residual[i])
         stuck = demand > stall_floor and r > stall_ratio * demand
         stalled[i] = stuck
         if stuck:

@@ -53,6 +53,8 @@ class ViewFrame:
     final: bool = False
     #: Obstacle name → its pose T_wo (4×4, m) at this instant.
     obstacles: Mapping[str, Array] = field(default_factory=dict)
+    #: task → why it makes no progress (Command.stalled: "unreachable", "held by …")
+    stalled: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -200,6 +200,7 @@ class ViewPublisher:
             segments=segments(scene, distances) if scene is not None and distances else {},
             final=last,
             obstacles=obstacle_poses(scene) if scene is not None else {},
+            stalled=dict(cmd.stalled),
         )
         self.put(fr)
 

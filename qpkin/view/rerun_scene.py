@@ -16,9 +16,9 @@ Entity tree (timelines ``tick`` (sequence) and ``time`` (s)):
   ``plots/solve_time``: QP solve time in µs; ``plots/active_limits``: number of active bounds;
   ``plots/closest_distance``: the smallest distance of the frame's segments in mm (obstacles);
   ``plots/joints/q`` (rad) and ``plots/joints/closeness`` (0..1) per joint;
-- ``status``: markdown with tick, time, status, errors and active limits (every
-  :attr:`RerunScene.status_every` frames); ``log``: a line whenever the status or the set of
-  active limits changes.
+- ``status``: markdown with tick, time, status, errors, the tasks that make no progress
+  (``Command.stalled``) and active limits (every :attr:`RerunScene.status_every` frames);
+  ``log``: a line whenever the status, the stalled tasks or the set of active limits changes.
 
 A link's geoms are coloured by how close the joint that moves it is to a limit
 (:func:`~qpkin.view.scene.limit_closeness`, quantised to eighths so colours are re-sent only
@@ -35,6 +35,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ..status import stall_message
 from .frame import Array, ObstacleShape, Segment, TaskFrame, ViewFrame
 from .scene import Geom, Kinematics, joint_bodies, limit_closeness, limit_rgb, robot_geoms
 
@@ -238,6 +239,7 @@ class RerunScene:
         self._named: set[str] = set()
         self._last_status = ""
         self._last_limits: tuple[str, ...] | None = None
+        self._last_stalled: dict[str, str] = {}
         self._body_ids = {name: i for i, name in enumerate(self.kin.bodies)}
         self._geom_paths = [f"world/robot/{_part(g.body)}/{_part(g.name)}" for g in self.geoms]
 
@@ -374,6 +376,10 @@ class RerunScene:
             level = "INFO" if fr.status in ("ok", "constrained") else "WARN"
             self.rec.log("log", rr.TextLog(f"status {fr.status}", level=level))
             self._last_status = fr.status
+        if fr.stalled != self._last_stalled:
+            text = stall_message(fr.stalled) if fr.stalled else "every task makes progress"
+            self.rec.log("log", rr.TextLog(text, level="WARN" if fr.stalled else "INFO"))
+            self._last_stalled = dict(fr.stalled)
         if fr.active_limits != self._last_limits:
             text = ", ".join(fr.active_limits) if fr.active_limits else "none"
             self.rec.log("log", rr.TextLog(f"active limits: {text}", level="DEBUG"))
@@ -385,13 +391,14 @@ class RerunScene:
             f"**tick** {fr.tick} · **t** {fr.t:.3f} s · **status** `{fr.status}`",
             f"**QP solve** {1e6 * fr.solve_time_s:.0f} µs",
             "",
-            "| task | error |",
-            "|---|---|",
+            "| task | error | progress |",
+            "|---|---|---|",
         ]
         for task, e in fr.errors.items():
             series = error_series(self.kinds.get(task, ""), e)
             text = ", ".join(f"{k} {v:.3g} {UNITS[k]}" for k, v in series.items())
-            lines.append(f"| {task} | {text or '—'} |")
+            why = fr.stalled.get(task)
+            lines.append(f"| {task} | {text or '—'} | {f'**none: {why}**' if why else '—'} |")
         lines += ["", f"**active limits** ({len(fr.active_limits)}): "
                   + (", ".join(f"`{a}`" for a in fr.active_limits) or "none")]
         if fr.segments:

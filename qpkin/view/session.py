@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InvalidInput
 from ..robot import BUILTINS, builtin_model_path
+from ..status import stalled_from_message
 from .frame import ObstacleShape, Segment, TaskFrame, ViewFrame, position_pose
 from .publisher import ViewSpec, make_scene, open_stream
 
@@ -96,6 +97,7 @@ def frame_from_telemetry(msg: Any, dt: float) -> ViewFrame | None:
         active_limits=tuple(msg.active_limits),
         segments=segments,
         obstacles={o.name: convert.pose_matrix(o.pose, f"obstacles.{o.name}") for o in msg.obstacles},
+        stalled=stalled_from_message(msg.message),
     )
 
 

@@ -41,6 +41,7 @@ from scipy.spatial.transform import Rotation
 
 import qpkin
 from qpkin import limits, linalg, se3, se3_kernels, tasks
+from qpkin.controller import RESIDUAL_MEMORY
 from qpkin.limits import TickState, combine
 from qpkin.limits import kernels as limit_kernels
 from qpkin.qp import ACTIVE_TOL, QP
@@ -447,7 +448,9 @@ class _Ref:
             x = sol.x
         qdot = np.minimum(np.maximum(x, lb), ub)
         q_next = np.minimum(np.maximum(q_base + qdot * ctrl.dt, robot.q_min), robot.q_max)
-        self.residual = {r[0]: float(np.linalg.norm(r[4] * (r[2] @ qdot - r[3]))) for r in rows}
+        # ‖r̃_k‖ = max(‖r_k‖, RESIDUAL_MEMORY ‖r̃_{k−1}‖) (qpkin.controller)
+        self.residual = {r[0]: max(float(np.linalg.norm(r[4] * (r[2] @ qdot - r[3]))),
+                                   RESIDUAL_MEMORY * self.residual.get(r[0], 0.0)) for r in rows}
         # active bounds, named by the box that set them (Bounds.sources)
         lo_src, hi_src = [""] * robot.n, [""] * robot.n
         cl, cu = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
@@ -723,7 +726,8 @@ def test_the_tick_is_the_strict_hierarchy_of_its_rows(task_set: str, limit_set: 
             lam = 2.0 * ctrl.dt * ctrl.tasks[r.name].residual_damping * residual.get(r.name, 0.0)
             extra[r.priority] = extra.get(r.priority, 0.0) + lam
         want, weighted = _reference_hierarchy(rows, bounds, ctrl.damping, extra)
-        residual = {r.name: float(np.linalg.norm(r.w * (r.A @ cmd.qdot - r.b))) for r in rows}
+        residual = {r.name: max(float(np.linalg.norm(r.w * (r.A @ cmd.qdot - r.b))),
+                                RESIDUAL_MEMORY * residual.get(r.name, 0.0)) for r in rows}
         np.testing.assert_allclose(cmd.qdot, want, rtol=0, atol=HIERARCHY_TOL)
         worst = max(worst, float(np.abs(cmd.qdot - want).max()))
         for r in rows:

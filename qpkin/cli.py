@@ -717,6 +717,12 @@ def serve_cmd(
     uds: Annotated[
         str | None, typer.Option("--uds", help="Datagram tick path on this Unix datagram socket.")
     ] = None,
+    busy_poll_us: Annotated[
+        int,
+        typer.Option("--busy-poll-us", min=0, max=100_000,
+                     help="Datagram threads poll this long (µs) after each tick before blocking: "
+                     "lower latency for a CPU core (0: off; docs/service.md)."),
+    ] = 0,
     tls_cert: Annotated[Path | None, typer.Option("--tls-cert", help="TLS certificate chain (PEM).")] = None,
     tls_key: Annotated[Path | None, typer.Option("--tls-key", help="TLS private key (PEM).")] = None,
     tls_client_ca: Annotated[
@@ -738,7 +744,7 @@ def serve_cmd(
     try:
         tuning = commands.realtime_tuning(realtime, rt_priority, cpu_latency_us, cpus)
         opts = commands.server_options(udp, uds, tls_cert, tls_key, tls_client_ca, auth_token_file,
-                                       allow_config_upload, model_dir)
+                                       allow_config_upload, model_dir, busy_poll_us)
     except ValueError as exc:  # InvalidInput, or options that do not fit together
         raise typer.BadParameter(str(exc)) from None
     code = commands.serve(config, host, port, metrics_port, tuning, **opts)

@@ -111,7 +111,8 @@ class DatagramTransport:
         wait = self.timeout
         try:
             while True:
-                self.sock.settimeout(wait)
+                if wait != self.timeout:  # settimeout is a system call: only when it changes
+                    self.sock.settimeout(wait)
                 try:
                     data = self.sock.recv(framing.MAX_REPLY_BYTES)
                 except (TimeoutError, BlockingIOError):

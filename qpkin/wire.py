@@ -61,6 +61,8 @@ WIRE_KEYS: dict[str, tuple[str, ...]] = {
     "values": (),
 }
 _EMPTY = np.zeros(0)
+_ZERO3 = (0.0, 0.0, 0.0)
+_HOMOGENEOUS_ROW = (0.0, 0.0, 0.0, 1.0)
 
 STATUS_TO_PB: dict[Status, int] = {
     Status.OK: pb.STATUS_OK,
@@ -95,9 +97,18 @@ def array(values: Sequence[float], n: int, field: str, bound: float = MAX_ABS) -
     if len(vals) != n:
         raise InvalidInput(field, f"expected {n} values, got {len(vals)}")
     arr = np.array(vals, dtype=np.float64)
-    if not all(-bound <= v <= bound for v in vals):  # fast path; NaN fails every comparison
+    if not _within(vals, bound):
         _check_finite_bounded(arr, field, bound)
     return arr
+
+
+def _within(vals: list[float], bound: float) -> bool:
+    """True when every value is finite with |v| ≤ ``bound`` (the fast path of the tick).
+
+    A finite sum rules out NaN and ±Inf (either makes it NaN or infinite; finite values within
+    ``bound`` cannot overflow it), and then ``min``/``max`` are exact.
+    """
+    return not vals or (math.isfinite(sum(vals)) and min(vals) >= -bound and max(vals) <= bound)
 
 
 def scalar(value: float, field: str, *, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -111,8 +122,13 @@ def scalar(value: float, field: str, *, lo: float = -math.inf, hi: float = math.
 
 def vector3(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> Array:
     """A Vector3 as a finite (3,) array with |x| ≤ bound."""
-    xyz = (msg.x, msg.y, msg.z)
-    if not all(-bound <= c <= bound for c in xyz):
+    return np.array(_xyz(msg, field, bound), dtype=np.float64)
+
+
+def _xyz(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> tuple[float, float, float]:
+    """The checked components of a Vector3 (:func:`vector3`)."""
+    x, y, z = xyz = (msg.x, msg.y, msg.z)
+    if not (-bound <= x <= bound and -bound <= y <= bound and -bound <= z <= bound):  # NaN fails
         for axis, c in zip("xyz", xyz, strict=True):
             if not math.isfinite(c):
                 raise InvalidInput(f"{field}.{axis}", f"is {c!r} (NaN or Inf)")
@@ -120,7 +136,7 @@ def vector3(msg: pb.Vector3, field: str, bound: float = MAX_ABS) -> Array:
                 raise InvalidInput(
                     f"{field}.{axis}", f"|{c:.6g}| exceeds the largest accepted value {bound:g}"
                 )
-    return np.array(xyz, dtype=np.float64)
+    return xyz
 
 
 def quaternion(msg: pb.Quaternion, field: str) -> Array:
@@ -156,12 +172,12 @@ def pose_matrix(msg: pb.Pose, field: str) -> Array:
         raise InvalidInput(f"{field}.position", "missing (a pose needs a position and an orientation)")
     if not msg.HasField("orientation"):
         raise InvalidInput(f"{field}.orientation", "missing (a pose needs a position and an orientation)")
-    p = vector3(msg.position, f"{field}.position")
+    p = _xyz(msg.position, f"{field}.position")
     R = quat_to_matrix(quaternion(msg.orientation, f"{field}.orientation"))
-    T = np.zeros((4, 4))
+    T = np.empty((4, 4))
     T[:3, :3] = R
     T[:3, 3] = p
-    T[3, 3] = 1.0
+    T[3] = _HOMOGENEOUS_ROW
     return T
 
 
@@ -177,8 +193,8 @@ def errors_from_proto(msgs: Iterable[pb.TaskError]) -> dict[str, Array]:
 
 # ---------------------------------------------------------------------- targets: wire → kwargs
 def _twist(msg: pb.Twist, field: str, allow_frame: bool) -> tuple[Array, str | None]:
-    lin = vector3(msg.linear, f"{field}.linear") if msg.HasField("linear") else np.zeros(3)
-    ang = vector3(msg.angular, f"{field}.angular") if msg.HasField("angular") else np.zeros(3)
+    lin = _xyz(msg.linear, f"{field}.linear") if msg.HasField("linear") else _ZERO3
+    ang = _xyz(msg.angular, f"{field}.angular") if msg.HasField("angular") else _ZERO3
     frame: str | None = None
     if msg.frame == pb.TWIST_FRAME_WORLD:
         frame = "world"
@@ -188,7 +204,7 @@ def _twist(msg: pb.Twist, field: str, allow_frame: bool) -> tuple[Array, str | N
         raise InvalidInput(f"{field}.frame", f"unknown TwistFrame value {msg.frame}")
     if frame is not None and not allow_frame:
         raise InvalidInput(f"{field}.frame", "this task takes no twist frame")
-    return np.concatenate((lin, ang)), frame
+    return np.array(lin + ang, dtype=np.float64), frame
 
 
 def target_kwargs(msg: pb.TaskTarget, keys: Sequence[str], dim: int, field: str) -> dict[str, Any]:
@@ -243,17 +259,15 @@ def target_kwargs(msg: pb.TaskTarget, keys: Sequence[str], dim: int, field: str)
 
 
 # ---------------------------------------------------------------------- targets: kwargs → wire
-def _vec3_msg(v: Any) -> pb.Vector3:
+def _set_vec3(dst: pb.Vector3, v: Any) -> None:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.shape != (3,):
         raise InvalidInput("vector", f"expected 3 values, got {a.shape[0]}")
-    x, y, z = a.tolist()
-    return pb.Vector3(x=x, y=y, z=z)
+    dst.x, dst.y, dst.z = a.tolist()
 
 
-def _quat_msg(R: Any) -> pb.Quaternion:
-    w, x, y, z = matrix_to_quat(R).tolist()
-    return pb.Quaternion(w=w, x=x, y=y, z=z)
+def _set_quat(dst: pb.Quaternion, R: Any) -> None:
+    dst.w, dst.x, dst.y, dst.z = matrix_to_quat(R).tolist()
 
 
 _TWIST_FRAMES = {"world": pb.TWIST_FRAME_WORLD, "body": pb.TWIST_FRAME_BODY}
@@ -274,36 +288,37 @@ def target_to_proto(
     extra = [k for k in target if k not in allowed] if (allowed or kind != "values") else []
     if extra:
         raise InvalidInput(f"{task}.{extra[0]}", f"unknown target field; takes {', '.join(allowed)}")
-    if kind == "frame":
-        pose: pb.Pose | None = None
-        twist: pb.Twist | None = None
+    out = pb.TaskTarget(task=task)
+    if kind == "frame":  # filled in place: nested constructors copy every submessage
+        fr = out.frame
+        fr.SetInParent()
         if "pose" in target:
             T = np.asarray(target["pose"], dtype=np.float64)
-            pose = pb.Pose(position=_vec3_msg(T[:3, 3]), orientation=_quat_msg(T[:3, :3]))
+            _set_vec3(fr.pose.position, T[:3, 3])
+            _set_quat(fr.pose.orientation, T[:3, :3])
         if "twist" in target or "twist_frame" in target:
-            twist = pb.Twist()
+            fr.twist.SetInParent()
             if "twist" in target:
                 V = np.asarray(target["twist"], dtype=np.float64).reshape(-1)
-                twist = pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:]))
+                _set_vec3(fr.twist.linear, V[:3])
+                _set_vec3(fr.twist.angular, V[3:])
             tf = target.get("twist_frame")
             if tf is not None:
                 if tf not in _TWIST_FRAMES:
                     raise InvalidInput(f"{task}.twist_frame", f"must be 'world' or 'body', got {tf!r}")
-                twist.frame = _TWIST_FRAMES[tf]
-        return pb.TaskTarget(task=task, frame=pb.FrameTarget(pose=pose, twist=twist))
-    out = pb.TaskTarget(task=task)
-    if kind == "position":
+                fr.twist.frame = _TWIST_FRAMES[tf]
+    elif kind == "position":
         out.position.SetInParent()
         if "position" in target:
-            out.position.position.CopyFrom(_vec3_msg(target["position"]))
+            _set_vec3(out.position.position, target["position"])
         if "velocity" in target:
-            out.position.velocity.CopyFrom(_vec3_msg(target["velocity"]))
+            _set_vec3(out.position.velocity, target["velocity"])
     elif kind == "orientation":
         out.orientation.SetInParent()
         if "rotation" in target:
-            out.orientation.rotation.CopyFrom(_quat_msg(target["rotation"]))
+            _set_quat(out.orientation.rotation, target["rotation"])
         if "angular_velocity" in target:
-            out.orientation.angular_velocity.CopyFrom(_vec3_msg(target["angular_velocity"]))
+            _set_vec3(out.orientation.angular_velocity, target["angular_velocity"])
     elif kind == "posture":
         out.posture.SetInParent()
         if "q" in target:

@@ -10,7 +10,9 @@ code without the CLI.
   cannot be bound 1. ``--realtime`` runs the server's threads under SCHED_FIFO and holds a CPU
   wake-up latency request (:mod:`qpkin.realtime`); what the process may not do is logged as a
   ``realtime_unavailable`` warning and the server serves anyway. ``--cpus`` pins its threads.
-  ``--udp PORT`` / ``--uds PATH`` add the datagram tick path (:mod:`.datagram`); ``--tls-*``,
+  ``--udp PORT`` / ``--uds PATH`` add the datagram tick path (:mod:`.datagram`), and
+  ``--busy-poll-us`` its opt-in busy polling (the process also shortens the GIL switch
+  interval, :data:`GIL_SWITCH_INTERVAL_S`); ``--tls-*``,
   ``--auth-token-file``, ``--allow-config-upload`` and ``--model-dir`` are the security options
   (:mod:`.security`). It binds 127.0.0.1 unless ``--host`` says otherwise.
 - :func:`health`: one standard gRPC health check; 0 when the server answers SERVING within
@@ -36,6 +38,14 @@ DEFAULT_HEALTH_HOST = "127.0.0.1"
 DEFAULT_PORT = 50051
 DEFAULT_METRICS_PORT = 9100
 DEFAULT_HEALTH_TIMEOUT_S = 3.0
+#: The GIL switch interval of a ``qpkin serve`` process (s; Python's default is 5 ms). A
+#: datagram thread woken by a request while another thread runs Python (a session being built,
+#: a gRPC tick on the event loop) waits for the GIL until that thread blocks or this interval
+#: ends; 5 ms would be five 1 kHz ticks. At 100 µs a waiting tick thread gets the GIL within
+#: about 0.1 ms and the other thread loses little (it is only asked to switch while one waits).
+GIL_SWITCH_INTERVAL_S = 1e-4
+#: The largest ``--busy-poll-us`` (µs): a window beyond the tick period only burns CPU.
+MAX_BUSY_POLL_US = 100_000
 
 
 def serve(
@@ -55,6 +65,7 @@ def serve(
     from . import logs
 
     logger = logs.setup()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     try:
         return asyncio.run(
             _serve(config, host, port, metrics_port, logs.EventLog(logger), realtime, server_options)
@@ -161,6 +172,7 @@ def server_options(
     auth_token_file: Path | None = None,
     allow_config_upload: bool = False,
     model_dir: Path | None = None,
+    busy_poll_us: int = 0,
 ) -> dict[str, Any]:
     """The datagram and security options of ``qpkin serve`` as :class:`.server.Server` keyword
     arguments. Raises ValueError naming the option when they do not fit together or a file
@@ -171,13 +183,17 @@ def server_options(
         raise ValueError("--tls-cert and --tls-key go together")
     if tls_client_ca is not None and tls_cert is None:
         raise ValueError("--tls-client-ca (mutual TLS) needs --tls-cert and --tls-key")
+    if not 0 <= busy_poll_us <= MAX_BUSY_POLL_US:
+        raise ValueError(f"--busy-poll-us {busy_poll_us}: must be in [0, {MAX_BUSY_POLL_US}]")
+    if busy_poll_us and udp is None and uds is None:
+        raise ValueError("--busy-poll-us applies to the datagram tick path: give --udp or --uds")
     if model_dir is not None and not model_dir.is_dir():
         raise ValueError(f"--model-dir {model_dir}: not a directory")
     for opt, p in (("--tls-cert", tls_cert), ("--tls-key", tls_key), ("--tls-client-ca", tls_client_ca),
                    ("--auth-token-file", auth_token_file)):
         if p is not None and not p.is_file():
             raise ValueError(f"{opt} {p}: no such file")
-    out: dict[str, Any] = {"udp_port": udp, "uds_path": uds,
+    out: dict[str, Any] = {"udp_port": udp, "uds_path": uds, "busy_poll_us": busy_poll_us,
                            "uploads": UploadPolicy(allow_config_upload, model_dir)}
     if tls_cert is not None and tls_key is not None:
         out["tls"] = TlsFiles(tls_cert, tls_key, tls_client_ca)
@@ -243,6 +259,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                          help="serve the datagram tick path on this UDP port (0: any free)")
     p_serve.add_argument("--uds", default=None, metavar="PATH",
                          help="serve the datagram tick path on this Unix datagram socket")
+    p_serve.add_argument("--busy-poll-us", type=int, default=0, metavar="US",
+                         help="datagram threads poll this long (µs) after each tick before "
+                              "blocking: lower latency for a CPU core (0: off)")
     p_serve.add_argument("--tls-cert", type=Path, default=None, help="TLS certificate chain (PEM)")
     p_serve.add_argument("--tls-key", type=Path, default=None, help="TLS private key (PEM)")
     p_serve.add_argument("--tls-client-ca", type=Path, default=None,
@@ -265,7 +284,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             rt = realtime_tuning(args.realtime, args.rt_priority, args.cpu_latency_us, args.cpus)
             opts = server_options(args.udp, args.uds, args.tls_cert, args.tls_key, args.tls_client_ca,
-                                  args.auth_token_file, args.allow_config_upload, args.model_dir)
+                                  args.auth_token_file, args.allow_config_upload, args.model_dir,
+                                  args.busy_poll_us)
         except ValueError as exc:
             parser.error(str(exc))
         return serve(args.config, args.host, args.port, args.metrics_port, rt, **opts)

@@ -24,11 +24,21 @@ Framing is :mod:`.framing`. What the thread does with a datagram, first rule tha
 Replies are sent with ``MSG_DONTWAIT``: a client whose socket is full or gone costs a counted
 ``send_failed``, never a blocked thread. At shutdown every datagram stream gets a final hold
 (``final = true``) before the threads stop.
+
+**Busy polling** (opt-in, ``qpkin serve --busy-poll-us N``): after each datagram the thread
+polls the socket without blocking (``MSG_DONTWAIT``) for up to N µs before it blocks again.
+A blocked thread pays, on the next datagram, the kernel's wake-up and, on a virtual machine,
+cold caches: measured here, the same session tick takes ≈ 2–3× longer right after a 1 ms sleep
+than back to back. A thread that polls through the whole period of its clients (N ≥ the tick
+period, e.g. 1000 at 1 kHz) never sleeps while they tick, and costs one CPU core at 100 %
+for as long as they do; with N = 0 (the default) it blocks at once and costs nothing between
+ticks. Between polls the thread holds no lock and releases the GIL in every ``recv`` call.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import socket
 import stat
@@ -86,9 +96,15 @@ class DatagramEndpoint:
         sock: a bound datagram socket (AF_INET/AF_INET6 or AF_UNIX); blocking.
         transport: ``"udp"`` or ``"uds"`` (metrics label and logs).
         service: the sessions, lock, tokens and metrics (:class:`TokenBinding`).
+        busy_poll_s: after each datagram, poll without blocking for this long (s) before
+            blocking (module docstring; 0: block at once).
     """
 
-    def __init__(self, sock: socket.socket, transport: str, service: TokenBinding) -> None:
+    def __init__(self, sock: socket.socket, transport: str, service: TokenBinding,
+                 busy_poll_s: float = 0.0) -> None:
+        if not (math.isfinite(busy_poll_s) and 0.0 <= busy_poll_s <= MAX_BUSY_POLL_S):
+            raise ValueError(f"busy_poll_s must be in [0, {MAX_BUSY_POLL_S:g}] s, got {busy_poll_s!r}")
+        self.busy_poll_s = float(busy_poll_s)
         sock.setblocking(True)
         with contextlib.suppress(OSError):
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
@@ -116,9 +132,11 @@ class DatagramEndpoint:
         buf = bytearray(framing.MAX_REQUEST_BYTES + 1)
         view = memoryview(buf)
         recv = self.sock.recvfrom_into
+        poll_s = self.busy_poll_s
         while not self.closing:
             try:
-                n, addr = recv(buf)
+                got = _poll(recv, buf, poll_s) if poll_s > 0.0 else None
+                n, addr = got if got is not None else recv(buf)
             except OSError:
                 if self.closing:
                     return
@@ -243,6 +261,22 @@ class DatagramEndpoint:
 
 
 DROP_REASONS = ("oversized", "malformed", "bad_token", "send_failed", "error")
+#: The longest busy-poll window accepted (s): beyond a tick period it only burns CPU.
+MAX_BUSY_POLL_S = 0.1  # = commands.MAX_BUSY_POLL_US
+
+
+def _poll(
+    recv: Callable[..., tuple[int, Address]], buf: bytearray, window_s: float
+) -> tuple[int, Address] | None:
+    """``recv(buf)`` without blocking, retried for up to ``window_s`` s; None when nothing came."""
+    clock = time.perf_counter
+    deadline = clock() + window_s
+    while True:
+        try:
+            return recv(buf, 0, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            if clock() >= deadline:
+                return None
 
 
 def udp_socket(host: str, port: int) -> socket.socket:
@@ -280,15 +314,16 @@ def uds_socket(path: str | Path) -> socket.socket:
 
 def serve_datagrams(
     service: TokenBinding, udp: tuple[str, int] | None, uds: str | Path | None,
-    make: Callable[[socket.socket, str, TokenBinding], DatagramEndpoint] = DatagramEndpoint,
+    make: Callable[..., DatagramEndpoint] = DatagramEndpoint, busy_poll_s: float = 0.0,
 ) -> list[DatagramEndpoint]:
-    """Bind and start the requested endpoints (OSError when one cannot be bound)."""
+    """Bind and start the requested endpoints (OSError when one cannot be bound);
+    ``busy_poll_s`` is each endpoint's busy-poll window (:class:`DatagramEndpoint`)."""
     endpoints: list[DatagramEndpoint] = []
     try:
         if udp is not None:
-            endpoints.append(make(udp_socket(*udp), "udp", service))
+            endpoints.append(make(udp_socket(*udp), "udp", service, busy_poll_s))
         if uds is not None:
-            endpoints.append(make(uds_socket(uds), "uds", service))
+            endpoints.append(make(uds_socket(uds), "uds", service, busy_poll_s))
     except OSError:
         for e in endpoints:
             e.stop()

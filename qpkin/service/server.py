@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -55,8 +56,11 @@ SERVICE_NAME: str = pb.DESCRIPTOR.services_by_name["ControllerService"].full_nam
 MAX_PIPELINE = 64
 #: After the final reply at shutdown, how long (s) a stream waits for the client to half-close.
 FINAL_DRAIN_S = 1.0
-#: Period of the lease / idle-client sweep (s).
-SWEEP_PERIOD_S = 0.05
+#: Period of the lease / idle-client sweep (s). A lease is free the moment it is stale (the
+#: session checks it on every attach and stream); the sweep only counts and logs the expiry
+#: and detaches idle clients, so it runs rarely: every wake-up of the event loop competes with
+#: the datagram threads for the GIL.
+SWEEP_PERIOD_S = 0.25
 
 _ROLE_FROM_PB = {
     pb.ROLE_UNSPECIFIED: Role.WRITER,
@@ -483,16 +487,22 @@ class ControllerService(pb_grpc.ControllerServiceServicer):
 
     # ------------------------------------------------------------------ lifecycle
     def sweep(self, now: float) -> None:
-        """Expire leases, detach idle clients, refresh the gauges."""
+        """Expire leases, detach idle clients; the tokens and gauges are refreshed only when
+        that changed something (the sweep shares the GIL with the datagram threads, so a sweep
+        that finds nothing to do stays short)."""
         with self.lock:
+            before = len(self.registry.sessions)
             detached, expired = self.registry.sweep(now)
-            self._forget_tokens()
+            changed = bool(detached) or len(self.registry.sessions) != before
+            if changed:
+                self._forget_tokens()
         for sid in expired:
             self.metrics.trip("lease_expired")
             self.log.warning(f"lease_expired:{sid}", "lease_expired", session=sid)
         for sid, cid in detached:
             self.log.info("client_expired", session=sid, client_id=cid)
-        self._update_gauges()
+        if changed:
+            self._update_gauges()
 
     def _forget_tokens(self) -> None:
         """Drop the tokens of detached clients and ended sessions (call with the lock held)."""
@@ -532,6 +542,8 @@ class Server:
         tls: serve gRPC over TLS (mutual TLS with ``tls.client_ca``); None: plaintext.
         auth_token: require ``authorization: Bearer <auth_token>`` on every RPC but health.
         uploads: whether ``config_yaml`` is accepted, and from which model directory.
+        busy_poll_us: the datagram threads poll their socket without blocking for this long
+            (µs) after each datagram before they block (:mod:`.datagram`; 0: block at once).
     """
 
     def __init__(
@@ -547,6 +559,7 @@ class Server:
         tls: TlsFiles | None = None,
         auth_token: str | None = None,
         uploads: UploadPolicy | None = None,
+        busy_poll_us: int = 0,
     ) -> None:
         import logging
 
@@ -560,6 +573,7 @@ class Server:
         self.tls = tls
         self.auth_token = auth_token
         self.uploads = uploads or UploadPolicy()
+        self.busy_poll_us = busy_poll_us
         self.udp_port: int | None = None
         self.datagram: list[DatagramEndpoint] = []
         self.log = log or EventLog(logging.getLogger("qpkin.service"))
@@ -604,7 +618,8 @@ class Server:
         if self.port == 0:
             raise OSError(f"cannot bind {self.host}:{self.requested_port}")
         udp = (self.host, self.requested_udp_port) if self.requested_udp_port is not None else None
-        self.datagram = serve_datagrams(self.service, udp, self.uds_path)
+        self.datagram = serve_datagrams(self.service, udp, self.uds_path,
+                                        busy_poll_s=self.busy_poll_us * 1e-6)
         for endpoint in self.datagram:
             if endpoint.transport == "udp":
                 self.udp_port = int(endpoint.address[1])
@@ -626,6 +641,7 @@ class Server:
                       udp_port=self.udp_port, uds_path=self.uds_path, tls=self.tls is not None,
                       mtls=self.tls is not None and self.tls.client_ca is not None,
                       auth_token=self.auth_token is not None, config_upload=self.uploads.allow,
+                      busy_poll_us=self.busy_poll_us, gil_switch_interval_s=sys.getswitchinterval(),
                       config=str(self.config) if self.config else None)
 
     async def _warm(self, cfg: SessionConfig | None) -> None:

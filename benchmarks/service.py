@@ -2,7 +2,8 @@
 one run against one ``qpkin serve`` (default mode: no root, no pinning, no real-time tuning).
 
     python benchmarks/service.py [--ticks 5000] [--warmup 250] [--json F] [--skip-cpp]
-                                 [--flood-rate 20000] [--sessions 8] [--render]
+                                 [--flood-rate 20000] [--sessions 8] [--busy-poll-us 1000]
+                                 [--render]
 
 ``--render`` rewrites the latency table of README.md and docs/service.md from the run.
 
@@ -31,6 +32,11 @@ together, every tick counted (a reply that does not come within 100 ms is unansw
 **flood**: ``one_level`` at 1 kHz over UDP, quiet and then while another
 process sends garbage datagrams (random bytes, some with the magic, some with a random
 token) at ``--flood-rate`` per second to the same port.
+
+Last, **busy polling** (informational, not a target: the default mode is what the targets are
+about): ``one_level`` at 1 kHz against a second server started with ``--busy-poll-us``
+(``--busy-poll-us 0`` leaves it out), whose datagram thread polls through the whole tick period
+instead of sleeping, for one CPU core.
 
 Targets (the issue's, on the 2-core machine): datagram one_level p99 ≤ 300 µs and p99.9 ≤
 1 ms; datagram panda_circle p99 ≤ 400 µs; 8 sessions p99 ≤ 1 ms with nothing unanswered;
@@ -269,7 +275,12 @@ def session_driver(address: str, transport: str, rate: float, ticks: int, out: s
     source = sources()[stack]
     _, q, T0 = start_pose(source)
     with Client(address, name="robot", transport=transport, tick_timeout=SESSION_TIMEOUT_S, **source) as c:
-        c.tick(q)
+        for _ in range(50):  # the first tick (a hold) opens the stream; on a loaded machine it may
+            try:             # take longer than the tick timeout: not counted, tried again
+                c.tick(q)
+                break
+            except TickTimeout:
+                continue
         gc.collect()
         gc.freeze()
         print("ready", flush=True)
@@ -351,8 +362,21 @@ def flood(srv: ServerProcess, rate_per_s: float, ticks: int, warmup: int) -> dic
 
 
 # ---------------------------------------------------------------------- the run
+def busy_polling(exe: Path | None, busy_poll_us: int, ticks: int, warmup: int, tmp: str) -> dict[str, Any]:
+    """``one_level`` at 1 kHz, every client and transport, against a ``--busy-poll-us`` server."""
+    source, rate = sources()["one_level"], STACK_RATE_HZ["one_level"]
+    out: dict[str, Any] = {"busy_poll_us": busy_poll_us, "rate_hz": rate, "python": {}, "cpp": {}}
+    with ServerProcess(metrics_port=-1, udp=0, uds=Path(tmp) / "busy.sock",
+                       args=["--allow-config-upload", "--busy-poll-us", str(busy_poll_us)]) as srv:
+        for transport in ("udp", "uds"):
+            out["python"][transport], _ = python_client(srv, transport, source, rate, ticks, warmup)
+            if exe is not None:
+                out["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup)
+    return out
+
+
 def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int,
-        sessions_stack: str) -> dict[str, Any]:
+        sessions_stack: str, busy_poll_us: int = 0) -> dict[str, Any]:
     tmp = tempfile.mkdtemp(prefix="qpkin-bench-")
     gc.collect()
     gc.freeze()  # as a driver would after its set-up (the server does the same, see docs)
@@ -377,6 +401,8 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
             res["stacks"][name] = stack
         res["sessions"] = several_sessions(srv, n_sessions, 500.0, ticks, warmup, sessions_stack)
         res["flood"] = flood(srv, flood_rate, ticks, warmup)
+    if busy_poll_us > 0:
+        res["busy_poll"] = busy_polling(exe, busy_poll_us, ticks, warmup, tmp)
     shutil.rmtree(tmp, ignore_errors=True)
     res["verdicts"] = verdicts(res)
     res["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
@@ -439,6 +465,13 @@ def report(res: dict[str, Any]) -> str:
                  "one_level 1 kHz udp")
     row("quiet", f["quiet"]["round_trip"])
     row("flooded", f["flooded"]["round_trip"], f"p99 ratio {f['p99_ratio']:.2f}")
+    bp = res.get("busy_poll")
+    if bp:
+        lines.append(f"one_level at {bp['rate_hz']:.0f} Hz, server --busy-poll-us {bp['busy_poll_us']} "
+                     "(one core polling; not the default)")
+        for client in ("python", "cpp"):
+            for transport, r in bp[client].items():
+                row(f"{client} {transport}", r["round_trip"], f"unanswered {r['unanswered']}")
     lines.append("targets:")
     for what, ok in res["verdicts"].items():
         lines.append(f"  {'meets ' if ok else 'MISSES'} {what}")
@@ -477,6 +510,12 @@ def markdown(res: dict[str, Any]) -> str:
     line("one_level, python udp, quiet", "1 kHz", f["quiet"]["round_trip"], f["quiet"]["unanswered"])
     line(f"… under a {f['flood_rate_per_s']:.0f}/s garbage flood", "1 kHz", f["flooded"]["round_trip"],
          f["flooded"]["unanswered"])
+    bp = res.get("busy_poll")
+    if bp:
+        for client in ("python", "cpp"):
+            for transport, r in bp[client].items():
+                line(f"one_level, {client} {transport}, server `--busy-poll-us {bp['busy_poll_us']}`",
+                     "1 kHz", r["round_trip"], r["unanswered"])
     out += ["", "Targets: " + "; ".join(f"{'met' if ok else '**missed**'}: {what}"
                                         for what, ok in res["verdicts"].items()) + "."]
     return "\n".join(out)
@@ -505,6 +544,8 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=8)
     ap.add_argument("--sessions-stack", choices=tuple(STACK_RATE_HZ), default="one_level",
                     help="the task stack of the several-sessions run")
+    ap.add_argument("--busy-poll-us", type=int, default=1000,
+                    help="also run one_level against a server with this --busy-poll-us (0: not)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--render", action="store_true",
                     help="re-render the latency tables of README.md and docs/service.md")
@@ -514,7 +555,8 @@ def main() -> int:
     if args.render_only is not None:
         render(json.loads(args.render_only.read_text()))
         return 0
-    res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions, args.sessions_stack)
+    res = run(args.ticks, args.warmup, args.skip_cpp, args.flood_rate, args.sessions, args.sessions_stack,
+              args.busy_poll_us)
     print(report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")

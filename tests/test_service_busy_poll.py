@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import given, seed, settings
 from hypothesis import strategies as st
+from test_service_e2e import circle_target
 
 from qpkin import Status, wire
 from qpkin.client import Client
@@ -32,16 +33,6 @@ from qpkin.service.process import ServerProcess
 CONFIG = "panda_circle"
 BUSY_POLL_US = 3000
 TICKS = 600
-RADIUS, PERIOD = 0.1, 2.1
-
-
-def circle(T0: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    w = 2 * np.pi / PERIOD
-    T = T0.copy()
-    T[:3, 3] += RADIUS * np.array([np.cos(w * t) - 1.0, np.sin(w * t), 0.0])
-    V = np.zeros(6)
-    V[:3] = RADIUS * w * np.array([-np.sin(w * t), np.cos(w * t), 0.0])
-    return T, V
 
 
 @pytest.mark.parametrize("transport", ["udp", "uds"])
@@ -61,7 +52,7 @@ def test_a_busy_polling_server_answers_like_the_in_process_controller(transport:
             with Client(srv.address, config_name=CONFIG, name="busy", transport=transport,
                         tick_timeout=2.0) as c:
                 for k in range(TICKS):
-                    T_d, V_d = circle(T0, k * dt)
+                    T_d, V_d = circle_target(T0, k * dt)
                     cmd = c.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
                     assert cmd.seq == k + 1
                     sent.append((q.copy(), T_d, V_d))

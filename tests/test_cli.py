@@ -239,6 +239,10 @@ def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPa
     assert res.exit_code == 0, res.output
     res = CLI.invoke(cli.app, ["serve", "--udp", "7000", "--uds", "/tmp/x.sock", "--allow-config-upload"])
     assert res.exit_code == 0, res.output
+    res = CLI.invoke(cli.app, ["serve", "--udp", "7000", "--busy-poll-us", "1000"])
+    assert res.exit_code == 0, res.output
+    res = CLI.invoke(cli.app, ["serve", "--busy-poll-us", "1000"])  # no datagram socket to poll
+    assert res.exit_code == 2 and "give --udp or --uds" in res.output
     res = CLI.invoke(cli.app, ["serve", "--tls-cert", "missing.pem", "--tls-key", "missing.key"])
     assert res.exit_code == 2 and "--tls-cert missing.pem: no such file" in res.output
     res = CLI.invoke(cli.app, ["serve", "--tls-client-ca", "ca.pem"])
@@ -248,8 +252,11 @@ def test_serve_and_health_call_the_service_commands(monkeypatch: pytest.MonkeyPa
     default_uploads = UploadPolicy(False, None)
     assert calls == [
         ("serve", Path("configs/panda_circle.yaml"), "127.0.0.1", 6000, 9100, None,
-         {"udp_port": None, "uds_path": None, "uploads": default_uploads}),
+         {"udp_port": None, "uds_path": None, "busy_poll_us": 0, "uploads": default_uploads}),
         ("serve", None, "127.0.0.1", 50051, 9100, None,
-         {"udp_port": 7000, "uds_path": "/tmp/x.sock", "uploads": UploadPolicy(True, None)}),
+         {"udp_port": 7000, "uds_path": "/tmp/x.sock", "busy_poll_us": 0,
+          "uploads": UploadPolicy(True, None)}),
+        ("serve", None, "127.0.0.1", 50051, 9100, None,
+         {"udp_port": 7000, "uds_path": None, "busy_poll_us": 1000, "uploads": default_uploads}),
         ("health", "10.0.0.1", 50051, 0.5, (None, None, None)),
     ]

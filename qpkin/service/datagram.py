@@ -29,10 +29,11 @@ Replies are sent with ``MSG_DONTWAIT``: a client whose socket is full or gone co
 polls the socket without blocking (``MSG_DONTWAIT``) for up to N µs before it blocks again.
 A blocked thread pays, on the next datagram, the kernel's wake-up and, on a virtual machine,
 cold caches: measured here, the same session tick takes ≈ 2–3× longer right after a 1 ms sleep
-than back to back. A thread that polls through the whole period of its clients (N ≥ the tick
-period, e.g. 1000 at 1 kHz) never sleeps while they tick, and costs one CPU core at 100 %
-for as long as they do; with N = 0 (the default) it blocks at once and costs nothing between
-ticks. Between polls the thread holds no lock and releases the GIL in every ``recv`` call.
+than back to back (on a machine busy with other work the caches are cold anyway, and polling
+saves the wake-up only; docs/service.md). A thread that polls through the whole period of its
+clients (N ≥ the tick period, e.g. 1000 at 1 kHz) never sleeps while they tick, and costs one
+CPU core at 100 % for as long as they do; with N = 0 (the default) it blocks at once and costs
+nothing between ticks. Between polls the thread holds no lock and releases the GIL in every ``recv`` call.
 """
 
 from __future__ import annotations

@@ -259,6 +259,18 @@ def target_kwargs(msg: pb.TaskTarget, keys: Sequence[str], dim: int, field: str)
 
 
 # ---------------------------------------------------------------------- targets: kwargs → wire
+def _vec3_msg(v: Any) -> pb.Vector3:
+    out = pb.Vector3()
+    _set_vec3(out, v)
+    return out
+
+
+def _quat_msg(R: Any) -> pb.Quaternion:
+    out = pb.Quaternion()
+    _set_quat(out, R)
+    return out
+
+
 def _set_vec3(dst: pb.Vector3, v: Any) -> None:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.shape != (3,):

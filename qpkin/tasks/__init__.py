@@ -14,16 +14,19 @@ from .posture import PostureTask
 from .relative import RelativeFrameTask
 from .nullspace import JointLimitCenteringTask, ManipulabilityTask
 from .damping import DampingTask
+from .pointing import AxisAlignTask, LookAtTask
 
 # isort: on
 
 __all__ = [
     "KINDS",
+    "AxisAlignTask",
     "DampingTask",
     "ErrorPart",
     "FrameTask",
     "JointLimitCenteringTask",
     "JointReferenced",
+    "LookAtTask",
     "ManipulabilityTask",
     "OrientationTask",
     "PoseReferenced",

@@ -1,0 +1,345 @@
+"""Pointing tasks: keep a tool axis along a world direction, or aimed at a world point, with the
+rotation about the axis left free (2 rows each).
+
+**The error.** A frame f with world rotation R carries a tool axis a (a unit vector in f's
+coordinates); its world direction is u = R a. The wanted direction is d (unit, world). The error
+is the rotation vector of the shortest rotation that takes u onto d,
+
+    r = θ n̂,   θ = atan2(s, c) ∈ [0, π],   s = ‖u × d‖ = sin θ,   c = u·d = cos θ,
+    n̂ = (u × d)/s,
+
+which is perpendicular to d (and to u), so it has two coordinates: with B = [b₁ b₂] an
+orthonormal basis of the plane ⊥ d (:func:`tangent_basis`, a function of d alone),
+
+    e = Bᵀ r  (2, rad),   ‖e‖ = θ: the angle between the axis and the direction.
+
+**Its derivatives** (derived in docs/derivations.md §11). Rotating the frame by a small world
+rotation δφ moves u by δφ × u; rotating the direction by δψ moves d by δψ × d. Then δr = M δφ + N δψ
+with (t̂ = (d − c u)/s the unit tangent at u toward d, f = θ/s, t̂ᵤ := t̂, t̂_d = (u − c d)/s)
+
+    M = ∂r/∂φ = −[ P_u + (θ cot θ − 1) t̂ᵤ t̂ᵤᵀ − θ u t̂ᵤᵀ ],   P_u = I − u uᵀ,
+    N = ∂r/∂ψ = +[ P_d + (θ cot θ − 1) t̂_d t̂_dᵀ − θ d t̂_dᵀ ],  P_d = I − d dᵀ
+
+(N is M with u and d swapped and the sign flipped, because r(d, u) = −r(u, d)). Both are smooth at
+θ = 0, where M = −P_u and N = P_d. M u = 0: **a rotation about the tool axis does not change the
+error**, so that rotation is left to lower priorities (the null space). M n̂ = −n̂: turning the
+axis toward d about n̂ lowers θ one for one.
+
+**The rows** (the controller's A θ̇ = ẋ_ff + K e, with ω = J_ω θ̇ and ṗ = J_v θ̇ the frame's
+world-aligned angular and linear velocities):
+
+- :class:`AxisAlignTask`, d given and moving with the angular velocity ω_d (ḋ = ω_d × d):
+
+      A = −Bᵀ M J_ω   (rad/rad),     ẋ_ff = Bᵀ N ω_d   (rad/s);
+
+- :class:`LookAtTask`, d = (x_t − p)/ρ toward the target point x_t at range ρ = ‖x_t − p‖ from the
+  frame origin p, the point moving at ẋ_t: ḋ = P_d (ẋ_t − ṗ)/ρ, which is the rotation
+  δψ = d × ḋ = [d]× (ẋ_t − ṗ)/ρ of d, so the frame's own translation turns d as well:
+
+      A = −Bᵀ (M J_ω − N [d]× J_v / ρ),     ẋ_ff = Bᵀ N [d]× ẋ_t / ρ.
+
+**The law this gives.** A θ̇ = ẋ_ff + K e says P_d ṙ = −K r: the part of ṙ in the plane ⊥ d
+(the only part that changes θ, as r ⊥ d) is −K r. Hence d(θ²)/dt = 2 r·ṙ = −2 K θ², i.e.
+θ(t) = θ₀ e^{−K t} exactly in continuous time, for a moving target too, whenever the rows are met;
+for a still direction r(t) = r₀ e^{−K t} (a straight line). That is basis-free, so the gain and the
+weight must be the same on both rows and both rows are controlled (checked at bind).
+For :class:`AxisAlignTask` B is constant while d is, so A = −∂e/∂θ and ẋ_ff = ∂e/∂t exactly; for
+:class:`LookAtTask` B turns with d(θ), so A = −∂e/∂θ holds at e = 0 and, away from it,
+for the world vector r: P_d ∂r/∂θ = −B A.
+
+**Degenerate cases.** A zero ``axis``, ``direction`` or target twist of the wrong length is an
+:class:`~qpkin.InvalidInput` naming the field (non-zero vectors are normalised). At θ = π
+(the axis exactly opposite d) n̂ is undefined: n̂ is then b₁ made ⊥ u, and within
+:data:`ANTIPODAL_MARGIN` of π the factor 1/s is capped at 1/sin(ANTIPODAL_MARGIN), so the rows stay
+bounded (only the swing of the plane of u and d is then inexact; the row that lowers θ is exact).
+A target point closer than :data:`MIN_RANGE` to the frame origin has no direction: for that tick
+the look-at task writes zero rows (e = 0, A = 0, ẋ_ff = 0), it constrains nothing, and when it is
+a top-level task the tick's status is ``near_singular`` (σ_min(A) = 0).
+Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInput
+from ..robot import Robot
+from ..se3 import hat
+from ..validation import vector
+from .base import Array, ErrorPart, PoseReferenced, register
+from .frame import _FrameBound
+
+#: The axis names of the two rows: the coordinates along b₁ and b₂ of :func:`tangent_basis`.
+POINTING_AXES = ("b1", "b2")
+#: Vectors shorter than this (``axis``, ``direction``) are rejected as zero.
+MIN_NORM = 1e-9
+#: A look-at point nearer than this (m) to the frame origin has no direction (module docstring).
+MIN_RANGE = 1e-3
+#: Within this angle (rad) of θ = π the factor 1/sin θ of the rows is capped (module docstring).
+ANTIPODAL_MARGIN = 1e-3
+#: The range (m) of the point a look-at task without a target holds: this far along its axis.
+HOLD_RANGE = 1.0
+_POINTING_PARTS = (ErrorPart("pointing", "rad"),)
+_SMALL_S = 1e-12  # below this s with c > 0, θ < 1e-12: M = −P_u, N = P_d to round-off
+
+
+def unit(value: Any, field: str) -> Array:
+    """A finite non-zero 3-vector, normalised; InvalidInput naming ``field`` otherwise."""
+    v = vector(value, 3, field)
+    norm = float(np.linalg.norm(v))
+    if not norm > MIN_NORM:
+        raise InvalidInput(field, f"must be a non-zero 3-vector (norm {norm:.3g} ≤ {MIN_NORM:g})")
+    out: Array = v / norm
+    return out
+
+
+def tangent_basis(d: Array) -> Array:
+    """B = [b₁ b₂] (3×2): an orthonormal basis of the plane ⊥ the unit vector d, with
+    b₁ × b₂ = d (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017).
+
+    A function of d alone; it jumps where d_z changes sign, which re-expresses the error in the
+    plane (same norm) and changes no command, since the pointing tasks' law is basis-free.
+    """
+    x, y, z = float(d[0]), float(d[1]), float(d[2])
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    B = np.empty((3, 2))
+    B[:, 0] = (1.0 + sign * x * x * a, sign * b, -sign * x)
+    B[:, 1] = (b, sign + y * y * a, -y)
+    return B
+
+
+def _swing(u: Array, d: Array, theta: float, s: float, c: float, n: Array) -> Array:
+    """(θ cot θ − 1) t tᵀ − θ u tᵀ with t the unit tangent at u toward d (module docstring);
+    ``s`` is already capped near π and ``n`` is the rotation axis."""
+    t = np.cross(n, u)  # = (d − c u)/s away from the poles
+    return float(theta * c / s - 1.0) * np.outer(t, t) - theta * np.outer(u, t)
+
+
+def pointing_error(u: Array, d: Array) -> tuple[Array, Array, Array]:
+    """(r, M, N) for the unit vectors u (the tool axis, world) and d (the wanted direction).
+
+    r (3, rad) is the rotation vector of the shortest rotation taking u onto d; M = ∂r/∂φ and
+    N = ∂r/∂ψ (3×3) its derivatives with respect to small world rotations φ of u and ψ of d
+    (module docstring).
+    """
+    w = np.cross(u, d)
+    s = float(np.linalg.norm(w))
+    c = float(u @ d)
+    theta = math.atan2(s, c)
+    P_u = np.eye(3) - np.outer(u, u)
+    P_d = np.eye(3) - np.outer(d, d)
+    if s <= _SMALL_S and c > 0.0:
+        return np.zeros(3), -P_u, P_d
+    if s > _SMALL_S:
+        n = w / s
+    else:  # exactly opposite: any axis ⊥ u; b₁ of d's basis, made ⊥ u
+        b1 = tangent_basis(d)[:, 0]
+        n = b1 - (b1 @ u) * u
+        n /= np.linalg.norm(n)
+    s_eff = max(s, math.sin(ANTIPODAL_MARGIN)) if c < 0.0 else s
+    r = theta * n
+    M = -(P_u + _swing(u, d, theta, s_eff, c, n))
+    N = P_d + _swing(d, u, theta, s_eff, c, -n)
+    return r, M, N
+
+
+class _PointingTask(_FrameBound):
+    """A frame's tool axis pointed along a direction, two rows, the roll about the axis free.
+
+    Args:
+        frame: The controlled frame (site or body; `qpkin robots` lists them).
+        axis: The tool axis a (3, in the frame's coordinates; normalised, must be non-zero).
+    """
+
+    axes = POINTING_AXES
+    error_parts = _POINTING_PARTS
+
+    def __init__(self, name: str, *, frame: str, axis: Sequence[float], **kw: Any) -> None:
+        super().__init__(name, frame=frame, **kw)
+        self.axis = unit(axis, f"{name}.axis")
+
+    def bind(self, robot: Robot) -> None:
+        """:meth:`Task.bind`, then the basis-free law's conditions: both rows controlled, one
+        gain and one weight for both (module docstring)."""
+        super().bind(robot)
+        if not self.mask.all():
+            raise InvalidInput(f"{self.name}.mask", "a pointing task controls both of its rows; mask none")
+        for what, values in (("gain", self.gain), ("weight", self.weight)):
+            if values[0] != values[1]:
+                raise InvalidInput(
+                    f"{self.name}.{what}",
+                    f"must be the same on both rows (the basis of the error plane is arbitrary), "
+                    f"got {values.tolist()}",
+                )
+
+    def tool_axis(self, robot: Robot) -> Array:
+        """u = R a: the tool axis in world coordinates at the last ``robot.update``."""
+        out: Array = robot.pose(self._fid)[:3, :3] @ self.axis
+        return out
+
+
+@register
+class AxisAlignTask(_PointingTask):
+    """Keep a tool axis along a world direction (2 axes b1 b2), the rotation about it free.
+
+    e = Bᵀ r with r the rotation vector taking u = R a onto d, A = −Bᵀ M J_ω, ẋ_ff = Bᵀ N ω_d
+    (:mod:`qpkin.tasks.pointing`). Targets: ``direction`` (3, world, normalised, non-zero) and
+    ``angular_velocity`` ω_d (3, rad/s, world): the direction moves as ḋ = ω_d × d (the part of
+    ω_d along d does nothing).
+
+    Args:
+        frame: The controlled frame (site or body; `qpkin robots` lists them).
+        axis: The tool axis a (3, in the frame's coordinates; normalised, must be non-zero).
+        direction: The initial wanted direction d (3, world; normalised, must be non-zero).
+            Default: the axis's direction at the first tick.
+    """
+
+    kind = "axis_align"
+    target_keys = ("direction", "angular_velocity")
+    target_wire = "values"
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        frame: str,
+        axis: Sequence[float],
+        direction: Sequence[float] | None = None,
+        gain: float | Sequence[float] = 1.0,
+        weight: float | Sequence[float] = 1.0,
+        priority: int = 0,
+        mask: Sequence[bool] | None = None,
+        residual_damping: float | None = None,
+    ) -> None:
+        super().__init__(name, frame=frame, axis=axis, gain=gain, weight=weight, priority=priority,
+                         mask=mask, residual_damping=residual_damping)  # fmt: skip
+        self.target_direction: Array | None = (
+            None if direction is None else unit(direction, f"{name}.direction")
+        )
+        self.target_angular_velocity: Array = np.zeros(3)
+
+    def set_target(self, **target: Any) -> None:
+        """``direction=`` (3, world), ``angular_velocity=`` (3, rad/s, world); validated before
+        anything is stored."""
+        self._unknown_keys(target)
+        d = unit(target["direction"], f"{self.name}.direction") if "direction" in target else None
+        w = (
+            vector(target["angular_velocity"], 3, f"{self.name}.angular_velocity")
+            if "angular_velocity" in target
+            else None
+        )
+        if d is not None:
+            self.target_direction = d
+        if w is not None:
+            self.target_angular_velocity = w
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_direction is None:
+            self.target_direction = self.tool_axis(robot)
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        """(Bᵀ r, −Bᵀ M J_ω, Bᵀ N ω_d) at the last ``robot.update`` (module docstring)."""
+        assert self.target_direction is not None
+        d = self.target_direction
+        r, M, N = pointing_error(self.tool_axis(robot), d)
+        Bt = tangent_basis(d).T
+        J_w = robot.jac_world_aligned(self._fid)[3:]
+        return Bt @ r, -(Bt @ M) @ J_w, Bt @ (N @ self.target_angular_velocity)
+
+
+@register
+class LookAtTask(_PointingTask, PoseReferenced):
+    """Point a camera or tool axis at a world point (2 axes b1 b2), the rotation about it free.
+
+    d = (x_t − p)/ρ toward the point x_t from the frame origin p, ρ = ‖x_t − p‖; e = Bᵀ r,
+    A = −Bᵀ(M J_ω − N [d]× J_v/ρ), ẋ_ff = Bᵀ N [d]× ẋ_t/ρ (:mod:`qpkin.tasks.pointing`; the
+    frame's own translation turns d too). Targets: ``position`` x_t (3, m, world) and
+    ``velocity`` ẋ_t (3, m/s, world). A point within 1 mm of the frame origin: zero rows for
+    that tick (status near_singular at the top level). A Cartesian trajectory drives the point.
+
+    Args:
+        frame: The controlled frame (site or body; `qpkin robots` lists them).
+        axis: The camera/tool axis a (3, in the frame's coordinates; normalised, must be
+            non-zero).
+        target_point: The initial point x_t looked at (3, m, world). Default: the point 1 m
+            along the axis at the first tick.
+    """
+
+    kind = "look_at"
+    target_keys = ("position", "velocity")
+    target_wire = "position"
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        frame: str,
+        axis: Sequence[float],
+        target_point: Sequence[float] | None = None,
+        gain: float | Sequence[float] = 1.0,
+        weight: float | Sequence[float] = 1.0,
+        priority: int = 0,
+        mask: Sequence[bool] | None = None,
+        residual_damping: float | None = None,
+    ) -> None:
+        super().__init__(name, frame=frame, axis=axis, gain=gain, weight=weight, priority=priority,
+                         mask=mask, residual_damping=residual_damping)  # fmt: skip
+        self.target_position: Array | None = (
+            None if target_point is None else vector(target_point, 3, f"{name}.target_point")
+        )
+        self.target_velocity: Array = np.zeros(3)
+
+    def set_target(self, **target: Any) -> None:
+        """``position=`` (3, m, world), ``velocity=`` (3, m/s, world)."""
+        self._unknown_keys(target)
+        p = vector(target["position"], 3, f"{self.name}.position") if "position" in target else None
+        v = vector(target["velocity"], 3, f"{self.name}.velocity") if "velocity" in target else None
+        if p is not None:
+            self.target_position = p
+        if v is not None:
+            self.target_velocity = v
+
+    def init_target(self, robot: Robot, q: Array) -> None:
+        if self.target_position is None:
+            self.target_position = robot.pose(self._fid)[:3, 3] + HOLD_RANGE * self.tool_axis(robot)
+
+    def reference_pose(self, robot: Robot) -> Array:
+        """The frame's rotation at the point looked at (x_t, or the point 1 m along the axis
+        when no target is set): a trajectory moves the point from there."""
+        T = robot.pose(self._fid).copy()
+        T[:3, 3] = (
+            self.target_position
+            if self.target_position is not None
+            else T[:3, 3] + HOLD_RANGE * self.tool_axis(robot)
+        )
+        return T
+
+    @classmethod
+    def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
+        return {"position": pose[:3, 3].copy(), "velocity": twist[:3]}
+
+    def direction(self, robot: Robot) -> tuple[Array, float]:
+        """(d, ρ): the unit direction from the frame origin to the point and the range (m)."""
+        assert self.target_position is not None
+        delta = self.target_position - robot.pose(self._fid)[:3, 3]
+        rho = float(np.linalg.norm(delta))
+        return (delta / rho if rho > 0.0 else delta), rho
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        """(Bᵀ r, −Bᵀ(M J_ω − N [d]× J_v/ρ), Bᵀ N [d]× ẋ_t/ρ) at the last ``robot.update``;
+        zero rows within :data:`MIN_RANGE` of the frame origin (module docstring)."""
+        d, rho = self.direction(robot)
+        if rho < MIN_RANGE:
+            return np.zeros(2), np.zeros((2, robot.n)), np.zeros(2)
+        r, M, N = pointing_error(self.tool_axis(robot), d)
+        Bt = tangent_basis(d).T
+        J = robot.jac_world_aligned(self._fid)
+        turn = (N @ hat(d)) / rho  # ∂r/∂(x_t − p)
+        A = -(Bt @ (M @ J[3:] - turn @ J[:3]))
+        return Bt @ r, A, Bt @ (turn @ self.target_velocity)

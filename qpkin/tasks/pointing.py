@@ -136,14 +136,15 @@ def pointing_error(u: Array, d: Array) -> tuple[Array, Array, Array]:
     P_d = np.eye(3) - np.outer(d, d)
     if s <= _SMALL_S and c > 0.0:
         return np.zeros(3), -P_u, P_d
+    n: Array
     if s > _SMALL_S:
-        n = w / s
+        n = w * (1.0 / s)
     else:  # exactly opposite: any axis ⊥ u; b₁ of d's basis, made ⊥ u
         b1 = tangent_basis(d)[:, 0]
         n = b1 - (b1 @ u) * u
-        n /= np.linalg.norm(n)
+        n = n / float(np.linalg.norm(n))
     s_eff = max(s, math.sin(ANTIPODAL_MARGIN)) if c < 0.0 else s
-    r = theta * n
+    r: Array = theta * n
     M = -(P_u + _swing(u, d, theta, s_eff, c, n))
     N = P_d + _swing(d, u, theta, s_eff, c, -n)
     return r, M, N

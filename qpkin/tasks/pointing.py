@@ -138,7 +138,7 @@ def pointing_error(u: Array, d: Array) -> tuple[Array, Array, Array]:
         return np.zeros(3), -P_u, P_d
     n: Array
     if s > _SMALL_S:
-        n = w * (1.0 / s)
+        n = (w / s).astype(np.float64)
     else:  # exactly opposite: any axis ⊥ u; b₁ of d's basis, made ⊥ u
         b1 = tangent_basis(d)[:, 0]
         n = b1 - (b1 @ u) * u

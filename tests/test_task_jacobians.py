@@ -12,7 +12,9 @@ parametrised test over every kind (plus one for the feedforward):
   and A = S (a "follow θ̇₀" task);
 - Manipulability: the reported e (= ∇m) equals the finite-difference gradient of
   ``task.manipulability(robot)``, and A = S;
-- Damping: e ≡ 0 and A = S.
+- Damping: e ≡ 0 and A = S;
+- AxisAlign, LookAt: ∂e/∂θ = −A at e = 0 (target held at q; tests/test_pointing_tasks.py checks
+  them away from e = 0 and their feedforward).
 """
 
 from __future__ import annotations
@@ -77,6 +79,11 @@ CASES = [
     Case("manipulability-planar3r", "planar3r",
          lambda: tasks.ManipulabilityTask("t", frame="tcp"), "manipulability"),
     Case("damping-iiwa14", "iiwa14", lambda: tasks.DampingTask("t"), "damping"),
+    Case("axis-align-panda", "panda", lambda: tasks.AxisAlignTask("t", frame="tcp", axis=[0, 0, 1])),
+    Case("axis-align-ur5e-elbow", "ur5e",
+         lambda: tasks.AxisAlignTask("t", frame="elbow", axis=[0.6, 0.0, 0.8])),
+    Case("look-at-panda", "panda", lambda: tasks.LookAtTask("t", frame="tcp", axis=[0, 0, 1])),
+    Case("look-at-ur5e", "ur5e", lambda: tasks.LookAtTask("t", frame="tcp", axis=[1, 1, 0])),
 ]
 
 

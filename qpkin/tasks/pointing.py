@@ -90,10 +90,14 @@ _SMALL_S = 1e-12  # below this s with c > 0, θ < 1e-12: M = −P_u, N = P_d to 
 def unit(value: Any, field: str) -> Array:
     """A finite non-zero 3-vector, normalised; InvalidInput naming ``field`` otherwise."""
     v = vector(value, 3, field)
-    norm = float(np.linalg.norm(v))
+    scale = float(np.abs(v).max())  # scaled first: no overflow of ‖v‖² for |v| up to 1.8e308
+    if not scale > MIN_NORM / 2.0:  # ‖v‖ ≤ √3 max|v|: every v of norm > MIN_NORM passes here
+        raise InvalidInput(field, f"must be a non-zero 3-vector (|v|max {scale:.3g})")
+    w = v / scale
+    norm = scale * float(np.linalg.norm(w))
     if not norm > MIN_NORM:
         raise InvalidInput(field, f"must be a non-zero 3-vector (norm {norm:.3g} ≤ {MIN_NORM:g})")
-    out: Array = v / norm
+    out: Array = w / float(np.linalg.norm(w))
     return out
 
 
@@ -329,8 +333,12 @@ class LookAtTask(_PointingTask, PoseReferenced):
         """(d, ρ): the unit direction from the frame origin to the point and the range (m)."""
         assert self.target_position is not None
         delta = self.target_position - robot.pose(self._fid)[:3, 3]
-        rho = float(np.linalg.norm(delta))
-        return (delta / rho if rho > 0.0 else delta), rho
+        scale = float(np.abs(delta).max())  # scaled first: ‖delta‖² may overflow
+        if scale == 0.0:
+            return delta, 0.0
+        w = delta / scale
+        norm = float(np.linalg.norm(w))
+        return w / norm, scale * norm
 
     def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
         """(Bᵀ r, −Bᵀ(M J_ω − N [d]× J_v/ρ), Bᵀ N [d]× ẋ_t/ρ) at the last ``robot.update``;

@@ -136,7 +136,8 @@ def test_the_schema_describes_the_new_kinds() -> None:
          "tasks[0].direction (line 5): must be a non-zero 3-vector"),
         (ALIGN_YAML, f"gain: {K}", "gain: [10.0, 5.0]",
          "tasks[0].gain (line 9): must be the same on both rows"),
-        (LOOK_YAML, "frame: tcp", "frame: camera_link", "tasks[0].frame (line 5): unknown frame 'camera_link'"),
+        (LOOK_YAML, "frame: tcp", "frame: camera_link",
+         "tasks[0].frame (line 5): unknown frame 'camera_link'"),
     ],
 )
 def test_qpkin_validate_names_the_field(text: str, old: str, new: str, problem: str, tmp_path: Path) -> None:
@@ -183,7 +184,8 @@ def test_qpkin_run_on_each_config(tmp_path: Path) -> None:
             k = np.arange(len(err))
             model = THETA0 * (1 - K * DT) ** k
             dev = np.abs(err - model)
-            print(f"qpkin run axis_align: max |θ − θ₀(1−KΔt)^k| = {dev.max() * 1e3:.3f} mrad over {len(k)} ticks")
+            print(f"qpkin run axis_align: max |θ − θ₀(1−KΔt)^k| = {dev.max() * 1e3:.3f} mrad "
+                  f"over {len(k)} ticks")
             assert err[0] == pytest.approx(THETA0, abs=1e-5)
             assert dev.max() <= 0.005 * THETA0  # the curvature slack of test_pointing_tasks
             assert err[-1] < 1e-7

@@ -23,6 +23,7 @@ KEY_LINES = {
     "strict_vs_weighted.py": r"^strict \(tcp level 0, posture level 1\): tcp +[0-9.]+ mm",
     "unreachable_target.py": r"^after \(defaults\): max \|qdot\| over the last 2 s [0-9.e+-]+ rad/s",
     "collision_elbow.py": r"^smallest ball-arm distance [0-9.]+ mm \(d_safe 10 mm\), largest tcp error",
+    "camera_look_at.py": r"^with feedforward: +max [0-9.]+ mrad",
 }
 
 
@@ -93,4 +94,18 @@ def test_collision_elbow_example_dodges_with_the_tool_held(tmp_path: Path) -> No
     assert _number(out, r"^smallest ball-arm distance ([0-9.]+) mm") >= 10.0 - 0.1
     assert _number(out, r"largest tcp error ([0-9.]+) mm") < 1.0
     assert _number(out, r"elbow moved up to ([0-9.]+) mm") > 20.0
+
+
+def test_camera_look_at_example_keeps_the_point_in_view(tmp_path: Path) -> None:
+    """The pointing error after 1 s stays below 2 mrad with feedforward and is ≥ 50× larger
+    without; the null space moves the camera (≥ 0.1 m) and rolls it (≥ 1 rad)."""
+    png = tmp_path / "plot.png"
+    out = _run("camera_look_at.py", "--out", str(png))
+    with_ff = _number(out, r"^with feedforward: +max ([0-9.]+) mrad")
+    without = _number(out, r"^without feedforward: +max ([0-9.]+) mrad")
+    assert with_ff < 2.0 and without > 50 * with_ff, out
+    m = re.search(r"^null space: camera origin moved over ([0-9.]+) x ([0-9.]+) x ([0-9.]+) m, "
+                  r"roll range ([0-9.]+) rad", out, re.MULTILINE)
+    assert m, out
+    assert max(float(m.group(i)) for i in (1, 2, 3)) >= 0.1 and float(m.group(4)) >= 1.0, out
     assert png.stat().st_size > 10_000

@@ -475,3 +475,26 @@ def test_the_axis_exactly_opposite_still_converges(kind: str) -> None:
         q = cmd.q_next
     print(f"{kind}: from θ₀ = π, ‖e‖ after 3 s = {np.linalg.norm(cmd.errors['p']):.2e} rad")
     assert np.linalg.norm(cmd.errors["p"]) < 1e-3, cmd.errors["p"]
+
+
+@settings(max_examples=EXAMPLES)
+@given(seed=seeds)
+def test_the_documented_formulas_of_m_and_n_as_written(seed: int) -> None:
+    """M = −[P_u + (θ cot θ − 1) t̂ᵤt̂ᵤᵀ − θ u t̂ᵤᵀ], N = P_d + (θ cot θ − 1) t̂_d t̂_dᵀ − θ d t̂_dᵀ
+    with t̂ᵤ = (d − c u)/s, t̂_d = (u − c d)/s (qpkin.tasks.pointing, docs/derivations.md §11),
+    evaluated here with numpy, equal the kernel's; r = θ (u × d)/s."""
+    from qpkin.tasks.pointing import pointing_error
+
+    rng = np.random.default_rng(seed)
+    u = _random_unit(rng)
+    d = _away_from(u, rng, 1e-3, np.pi - 0.01)
+    s, c = np.linalg.norm(np.cross(u, d)), u @ d
+    theta = np.arctan2(s, c)
+    t_u, t_d = (d - c * u) / s, (u - c * d) / s
+    k = theta / np.tan(theta) - 1.0
+    M = -(np.eye(3) - np.outer(u, u) + k * np.outer(t_u, t_u) - theta * np.outer(u, t_u))
+    N = np.eye(3) - np.outer(d, d) + k * np.outer(t_d, t_d) - theta * np.outer(d, t_d)
+    r, M_k, N_k = pointing_error(u, d)
+    np.testing.assert_allclose(r, theta * np.cross(u, d) / s, atol=1e-13)
+    np.testing.assert_allclose(M_k, M, atol=1e-11 * max(1.0, abs(k)))
+    np.testing.assert_allclose(N_k, N, atol=1e-11 * max(1.0, abs(k)))

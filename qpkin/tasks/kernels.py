@@ -232,3 +232,166 @@ def tick_feedback(
                 flags |= 1
                 break
     return flags
+
+
+# ------------------------------------------------------------------------- pointing tasks
+@kernel
+def tangent_basis(d: Any, B: Any) -> None:
+    """B (3×2) ← an orthonormal basis [b₁ b₂] of the plane ⊥ the unit vector d, b₁ × b₂ = d
+    (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017; qpkin.tasks.pointing)."""
+    x, y, z = d[0], d[1], d[2]
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    B[0, 0] = 1.0 + sign * x * x * a
+    B[1, 0] = sign * b
+    B[2, 0] = -sign * x
+    B[0, 1] = b
+    B[1, 1] = sign + y * y * a
+    B[2, 1] = -y
+
+
+@kernel
+def _swing(u: Any, n: Any, theta: float, c: float, s: float, sign: float, out: Any) -> None:
+    """out ← sign · [P_u + (θ c/s − 1) t tᵀ − θ u tᵀ] with t = n × u (qpkin.tasks.pointing)."""
+    tx = n[1] * u[2] - n[2] * u[1]
+    ty = n[2] * u[0] - n[0] * u[2]
+    tz = n[0] * u[1] - n[1] * u[0]
+    t = (tx, ty, tz)
+    k = theta * c / s - 1.0
+    for i in range(3):
+        for j in range(3):
+            p = (1.0 if i == j else 0.0) - u[i] * u[j]
+            out[i, j] = sign * (p + k * t[i] * t[j] - theta * u[i] * t[j])
+
+
+@kernel
+def pointing_error(u: Any, d: Any, small: float, cap: float, r: Any, M: Any, N: Any) -> None:
+    """(r, M, N) ← the rotation vector taking the unit vector u onto d and its derivatives with
+    respect to small world rotations of u (M) and of d (N) (qpkin.tasks.pointing).
+
+    ``small``: s = ‖u × d‖ at or below which, with u·d > 0, θ = 0 (M = −P_u, N = P_d);
+    ``cap``: the floor on s used in 1/s when u·d < 0 (sin of the antipodal margin).
+    """
+    wx = u[1] * d[2] - u[2] * d[1]
+    wy = u[2] * d[0] - u[0] * d[2]
+    wz = u[0] * d[1] - u[1] * d[0]
+    s = math.sqrt(wx * wx + wy * wy + wz * wz)
+    c = u[0] * d[0] + u[1] * d[1] + u[2] * d[2]
+    theta = math.atan2(s, c)
+    if s <= small and c > 0.0:
+        for i in range(3):
+            r[i] = 0.0
+            for j in range(3):
+                eye = 1.0 if i == j else 0.0
+                M[i, j] = u[i] * u[j] - eye
+                N[i, j] = eye - d[i] * d[j]
+        return
+    n = np.empty(3)
+    if s > small:
+        n[0], n[1], n[2] = wx / s, wy / s, wz / s
+    else:  # exactly opposite: b₁ of d's basis, made ⊥ u
+        B = np.empty((3, 2))
+        tangent_basis(d, B)
+        dot = B[0, 0] * u[0] + B[1, 0] * u[1] + B[2, 0] * u[2]
+        for i in range(3):
+            n[i] = B[i, 0] - dot * u[i]
+        norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        for i in range(3):
+            n[i] /= norm
+    s_eff = max(s, cap) if c < 0.0 else s
+    for i in range(3):
+        r[i] = theta * n[i]
+    _swing(u, n, theta, c, s_eff, -1.0, M)
+    m = np.empty(3)
+    for i in range(3):
+        m[i] = -n[i]
+    _swing(d, m, theta, c, s_eff, 1.0, N)
+
+
+@kernel
+def pointing_error_jacobian_ff(
+    xpos: Any, xmat: Any, f: int, jac: Any, dofs: Any, axis: Any,
+    target: Any, rate: Any, look_at: bool, min_range: float, small: float, cap: float,
+    e: Any, J: Any, ff: Any,
+) -> bool:  # fmt: skip
+    """The pointing tasks' (e, J, ẋ_ff) at the current kinematics (qpkin.tasks.pointing).
+
+    Frame ``f`` as for :func:`frame_error_jacobian_ff` (``jac`` its world-aligned Jacobian on the
+    model's dofs, columns ``dofs`` taken); u = R ``axis``. Axis-align (``look_at`` false):
+    d = ``target``, ``rate`` = ω_d, e = Bᵀr, J = −Bᵀ M J_ω, ẋ_ff = Bᵀ N ω_d. Look-at: ``target``
+    = x_t, ``rate`` = ẋ_t, d = (x_t − p)/ρ, J = −Bᵀ(M J_ω − N [d]× J_v/ρ), ẋ_ff = Bᵀ N [d]× ẋ_t/ρ;
+    returns False and writes zeros when ρ < ``min_range`` (True otherwise).
+    """
+    n = dofs.shape[0]
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = xmat[f, 3 * i] * axis[0] + xmat[f, 3 * i + 1] * axis[1] + xmat[f, 3 * i + 2] * axis[2]
+    d = np.empty(3)
+    rho = 1.0
+    if look_at:
+        scale = 0.0
+        for i in range(3):
+            d[i] = target[i] - xpos[f, i]
+            scale = max(scale, abs(d[i]))
+        norm = 0.0
+        if scale > 0.0:
+            for i in range(3):
+                d[i] /= scale
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            for i in range(3):
+                d[i] /= norm
+        rho = scale * norm
+        if not rho >= min_range:
+            for k in range(2):
+                e[k] = 0.0
+                ff[k] = 0.0
+                for j in range(n):
+                    J[k, j] = 0.0
+            return False
+    else:
+        for i in range(3):
+            d[i] = target[i]
+    r = np.empty(3)
+    M = np.empty((3, 3))
+    N = np.empty((3, 3))
+    pointing_error(u, d, small, cap, r, M, N)
+    B = np.empty((3, 2))
+    tangent_basis(d, B)
+    BM = np.empty((2, 3))  # −Bᵀ M
+    BN = np.empty((2, 3))  # Bᵀ N, then Bᵀ N [d]× / ρ for look-at
+    for k in range(2):
+        e[k] = B[0, k] * r[0] + B[1, k] * r[1] + B[2, k] * r[2]
+        for j in range(3):
+            BM[k, j] = -(B[0, k] * M[0, j] + B[1, k] * M[1, j] + B[2, k] * M[2, j])
+            BN[k, j] = B[0, k] * N[0, j] + B[1, k] * N[1, j] + B[2, k] * N[2, j]
+    if look_at:
+        for k in range(2):  # the row v = (Bᵀ N)_k times [d]×, over ρ: (v [d]×)_j = (d × v)_j
+            a0, a1, a2 = BN[k, 0], BN[k, 1], BN[k, 2]
+            BN[k, 0] = (a1 * d[2] - a2 * d[1]) / rho
+            BN[k, 1] = (a2 * d[0] - a0 * d[2]) / rho
+            BN[k, 2] = (a0 * d[1] - a1 * d[0]) / rho
+    for k in range(2):
+        ff[k] = BN[k, 0] * rate[0] + BN[k, 1] * rate[1] + BN[k, 2] * rate[2]
+        for j in range(n):
+            col = dofs[j]
+            v = BM[k, 0] * jac[3, col] + BM[k, 1] * jac[4, col] + BM[k, 2] * jac[5, col]
+            if look_at:
+                v += BN[k, 0] * jac[0, col] + BN[k, 1] * jac[1, col] + BN[k, 2] * jac[2, col]
+            J[k, j] = v
+    return True
+
+
+@kernel
+def pointing_task_rows(
+    xpos: Any, xmat: Any, f: int, jac: Any, dofs: Any, axis: Any,
+    target: Any, rate: Any, look_at: bool, min_range: float, small: float, cap: float,
+    gain: Any, weight: Any, idx: Any,
+    e: Any, A: Any, b: Any, Aw: Any, bw: Any,
+) -> None:  # fmt: skip
+    """:func:`pointing_error_jacobian_ff` then :func:`task_law`: a pointing task's rows."""
+    J = np.empty((2, dofs.shape[0]))
+    ff = np.empty(2)
+    pointing_error_jacobian_ff(xpos, xmat, f, jac, dofs, axis, target, rate, look_at, min_range,
+                               small, cap, e, J, ff)  # fmt: skip
+    task_law(e, J, ff, gain, weight, idx, A, b, Aw, bw)

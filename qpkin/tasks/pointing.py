@@ -61,6 +61,7 @@ Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s.
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any
 
@@ -68,8 +69,8 @@ import numpy as np
 
 from ..errors import InvalidInput
 from ..robot import Robot
-from ..se3 import hat
 from ..validation import vector
+from . import kernels
 from .base import Array, ErrorPart, PoseReferenced, register
 from .frame import _FrameBound
 
@@ -85,6 +86,7 @@ ANTIPODAL_MARGIN = 1e-3
 HOLD_RANGE = 1.0
 _POINTING_PARTS = (ErrorPart("pointing", "rad"),)
 _SMALL_S = 1e-12  # below this s with c > 0, θ < 1e-12: M = −P_u, N = P_d to round-off
+_CAP = math.sin(ANTIPODAL_MARGIN)
 
 
 def unit(value: Any, field: str) -> Array:
@@ -103,26 +105,15 @@ def unit(value: Any, field: str) -> Array:
 
 def tangent_basis(d: Array) -> Array:
     """B = [b₁ b₂] (3×2): an orthonormal basis of the plane ⊥ the unit vector d, with
-    b₁ × b₂ = d (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017).
+    b₁ × b₂ = d (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017;
+    :func:`qpkin.tasks.kernels.tangent_basis`).
 
     A function of d alone; it jumps where d_z changes sign, which re-expresses the error in the
     plane (same norm) and changes no command, since the pointing tasks' law is basis-free.
     """
-    x, y, z = float(d[0]), float(d[1]), float(d[2])
-    sign = math.copysign(1.0, z)
-    a = -1.0 / (sign + z)
-    b = x * y * a
     B = np.empty((3, 2))
-    B[:, 0] = (1.0 + sign * x * x * a, sign * b, -sign * x)
-    B[:, 1] = (b, sign + y * y * a, -y)
+    kernels.tangent_basis(np.asarray(d, dtype=np.float64), B)
     return B
-
-
-def _swing(u: Array, d: Array, theta: float, s: float, c: float, n: Array) -> Array:
-    """(θ cot θ − 1) t tᵀ − θ u tᵀ with t the unit tangent at u toward d (module docstring);
-    ``s`` is already capped near π and ``n`` is the rotation axis."""
-    t = np.cross(n, u)  # = (d − c u)/s away from the poles
-    return float(theta * c / s - 1.0) * np.outer(t, t) - theta * np.outer(u, t)
 
 
 def pointing_error(u: Array, d: Array) -> tuple[Array, Array, Array]:
@@ -130,27 +121,11 @@ def pointing_error(u: Array, d: Array) -> tuple[Array, Array, Array]:
 
     r (3, rad) is the rotation vector of the shortest rotation taking u onto d; M = ∂r/∂φ and
     N = ∂r/∂ψ (3×3) its derivatives with respect to small world rotations φ of u and ψ of d
-    (module docstring).
+    (module docstring; :func:`qpkin.tasks.kernels.pointing_error`).
     """
-    w = np.cross(u, d)
-    s = float(np.linalg.norm(w))
-    c = float(u @ d)
-    theta = math.atan2(s, c)
-    P_u = np.eye(3) - np.outer(u, u)
-    P_d = np.eye(3) - np.outer(d, d)
-    if s <= _SMALL_S and c > 0.0:
-        return np.zeros(3), -P_u, P_d
-    n: Array
-    if s > _SMALL_S:
-        n = (w / s).astype(np.float64)
-    else:  # exactly opposite: any axis ⊥ u; b₁ of d's basis, made ⊥ u
-        b1 = tangent_basis(d)[:, 0]
-        n = b1 - (b1 @ u) * u
-        n = n / float(np.linalg.norm(n))
-    s_eff = max(s, math.sin(ANTIPODAL_MARGIN)) if c < 0.0 else s
-    r: Array = theta * n
-    M = -(P_u + _swing(u, d, theta, s_eff, c, n))
-    N = P_d + _swing(d, u, theta, s_eff, c, -n)
+    r, M, N = np.empty(3), np.empty((3, 3)), np.empty((3, 3))
+    kernels.pointing_error(np.asarray(u, dtype=np.float64), np.asarray(d, dtype=np.float64),
+                           _SMALL_S, _CAP, r, M, N)  # fmt: skip
     return r, M, N
 
 
@@ -187,6 +162,37 @@ class _PointingTask(_FrameBound):
         """u = R a: the tool axis in world coordinates at the last ``robot.update``."""
         out: Array = robot.pose(self._fid)[:3, :3] @ self.axis
         return out
+
+    #: Whether the target is a point (look-at) rather than a direction (axis-align).
+    _LOOK_AT = False
+
+    @abstractmethod
+    def _target_and_rate(self) -> tuple[Array, Array]:
+        """(d, ω_d) for axis-align, (x_t, ẋ_t) for look-at: what the kernel reads."""
+
+    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
+        """(e, A, ẋ_ff) at the last ``robot.update`` (module docstring), in one kernel
+        (:func:`qpkin.tasks.kernels.pointing_error_jacobian_ff`), also used by the tick."""
+        target, rate = self._target_and_rate()
+        xpos, xmat, i = robot.frame_arrays(self._fid)
+        e, J, ff = np.empty(2), np.empty((2, robot.n)), np.empty(2)
+        kernels.pointing_error_jacobian_ff(
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index, self.axis,
+            target, rate, self._LOOK_AT, MIN_RANGE, _SMALL_S, _CAP, e, J, ff,
+        )  # fmt: skip
+        return e, J, ff
+
+    def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
+        """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.pointing_task_rows`)."""
+        target, rate = self._target_and_rate()
+        xpos, xmat, i = robot.frame_arrays(self._fid)
+        e = np.empty(2)
+        kernels.pointing_task_rows(
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index, self.axis,
+            target, rate, self._LOOK_AT, MIN_RANGE, _SMALL_S, _CAP, self.gain, self.weight,
+            self._rows_idx, e, A, b, Aw, bw,
+        )  # fmt: skip
+        return e
 
 
 @register
@@ -248,14 +254,9 @@ class AxisAlignTask(_PointingTask):
         if self.target_direction is None:
             self.target_direction = self.tool_axis(robot)
 
-    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
-        """(Bᵀ r, −Bᵀ M J_ω, Bᵀ N ω_d) at the last ``robot.update`` (module docstring)."""
+    def _target_and_rate(self) -> tuple[Array, Array]:
         assert self.target_direction is not None
-        d = self.target_direction
-        r, M, N = pointing_error(self.tool_axis(robot), d)
-        Bt = tangent_basis(d).T
-        J_w = robot.jac_world_aligned(self._fid)[3:]
-        return Bt @ r, -(Bt @ M) @ J_w, Bt @ (N @ self.target_angular_velocity)
+        return self.target_direction, self.target_angular_velocity
 
 
 @register
@@ -279,6 +280,7 @@ class LookAtTask(_PointingTask, PoseReferenced):
     kind = "look_at"
     target_keys = ("position", "velocity")
     target_wire = "position"
+    _LOOK_AT = True
 
     def __init__(
         self,
@@ -329,26 +331,6 @@ class LookAtTask(_PointingTask, PoseReferenced):
     def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
         return {"position": pose[:3, 3].copy(), "velocity": twist[:3]}
 
-    def direction(self, robot: Robot) -> tuple[Array, float]:
-        """(d, ρ): the unit direction from the frame origin to the point and the range (m)."""
+    def _target_and_rate(self) -> tuple[Array, Array]:
         assert self.target_position is not None
-        delta = self.target_position - robot.pose(self._fid)[:3, 3]
-        scale = float(np.abs(delta).max())  # scaled first: ‖delta‖² may overflow
-        if scale == 0.0:
-            return delta, 0.0
-        w = delta / scale
-        norm = float(np.linalg.norm(w))
-        return w / norm, scale * norm
-
-    def error_jacobian_feedforward(self, robot: Robot, q: Array) -> tuple[Array, Array, Array]:
-        """(Bᵀ r, −Bᵀ(M J_ω − N [d]× J_v/ρ), Bᵀ N [d]× ẋ_t/ρ) at the last ``robot.update``;
-        zero rows within :data:`MIN_RANGE` of the frame origin (module docstring)."""
-        d, rho = self.direction(robot)
-        if rho < MIN_RANGE:
-            return np.zeros(2), np.zeros((2, robot.n)), np.zeros(2)
-        r, M, N = pointing_error(self.tool_axis(robot), d)
-        Bt = tangent_basis(d).T
-        J = robot.jac_world_aligned(self._fid)
-        turn = (N @ hat(d)) / rho  # ∂r/∂(x_t − p)
-        A = -(Bt @ (M @ J[3:] - turn @ J[:3]))
-        return Bt @ r, A, Bt @ (turn @ self.target_velocity)
+        return self.target_position, self.target_velocity

@@ -89,6 +89,10 @@ _SMALL_S = 1e-12  # below this s with c > 0, θ < 1e-12: M = −P_u, N = P_d to 
 _CAP = math.sin(ANTIPODAL_MARGIN)
 
 
+def _vector3(value: Any, field: str) -> Array:
+    return vector(value, 3, field)
+
+
 def unit(value: Any, field: str) -> Array:
     """A finite non-zero 3-vector, normalised; InvalidInput naming ``field`` otherwise."""
     v = vector(value, 3, field)
@@ -166,6 +170,18 @@ class _PointingTask(_FrameBound):
     #: Whether the target is a point (look-at) rather than a direction (axis-align).
     _LOOK_AT = False
 
+    def set_target(self, **target: Any) -> None:
+        """Each key of :attr:`target_keys` is a 3-vector, stored as ``target_<key>``; a
+        direction is normalised and must be non-zero. Everything is checked before anything
+        is stored."""
+        self._unknown_keys(target)
+        checked = {
+            key: (unit if key == "direction" else _vector3)(value, f"{self.name}.{key}")
+            for key, value in target.items()
+        }
+        for key, value in checked.items():
+            setattr(self, f"target_{key}", value)
+
     @abstractmethod
     def _target_and_rate(self) -> tuple[Array, Array]:
         """(d, ω_d) for axis-align, (x_t, ẋ_t) for look-at: what the kernel reads."""
@@ -235,21 +251,6 @@ class AxisAlignTask(_PointingTask):
         )
         self.target_angular_velocity: Array = np.zeros(3)
 
-    def set_target(self, **target: Any) -> None:
-        """``direction=`` (3, world), ``angular_velocity=`` (3, rad/s, world); validated before
-        anything is stored."""
-        self._unknown_keys(target)
-        d = unit(target["direction"], f"{self.name}.direction") if "direction" in target else None
-        w = (
-            vector(target["angular_velocity"], 3, f"{self.name}.angular_velocity")
-            if "angular_velocity" in target
-            else None
-        )
-        if d is not None:
-            self.target_direction = d
-        if w is not None:
-            self.target_angular_velocity = w
-
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_direction is None:
             self.target_direction = self.tool_axis(robot)
@@ -301,16 +302,6 @@ class LookAtTask(_PointingTask, PoseReferenced):
             None if target_point is None else vector(target_point, 3, f"{name}.target_point")
         )
         self.target_velocity: Array = np.zeros(3)
-
-    def set_target(self, **target: Any) -> None:
-        """``position=`` (3, m, world), ``velocity=`` (3, m/s, world)."""
-        self._unknown_keys(target)
-        p = vector(target["position"], 3, f"{self.name}.position") if "position" in target else None
-        v = vector(target["velocity"], 3, f"{self.name}.velocity") if "velocity" in target else None
-        if p is not None:
-            self.target_position = p
-        if v is not None:
-            self.target_velocity = v
 
     def init_target(self, robot: Robot, q: Array) -> None:
         if self.target_position is None:

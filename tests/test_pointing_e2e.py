@@ -253,3 +253,20 @@ def test_both_kinds_through_qpkin_serve_and_the_client() -> None:
                     with pytest.raises(qpkin.InvalidInput) as exc:
                         client.set_targets({name: {"direction": [0.0, 1.0]}})
                     assert exc.value.field == "tool.direction"
+
+
+def test_the_run_report_draws_the_line_of_sight_against_the_point() -> None:
+    """`qpkin run`'s path panels: for a look-at task the drawn "actual" is the point of the line
+    of sight nearest the target (LookAtTask.actual_point), so after the transient it lies on the
+    point's circle within ρ·θ (ρ ≤ 0.5 m, θ ≤ 2 mrad: 1 mm)."""
+    from qpkin.run import runner
+
+    result = runner.run(qc.loads(LOOK_YAML), duration=2.0)
+    assert result.ok
+    actual, desired = result.log.path["camera"], result.log.target_path["camera"]
+    after = slice(round(1.0 / DT), None)
+    gap = np.linalg.norm(actual[after] - desired[after], axis=1)
+    radius = np.linalg.norm(desired[after, :2] - np.array(CENTER[:2]), axis=1)
+    print(f"report path: line of sight within {gap.max() * 1e3:.3f} mm of the point after 1 s")
+    assert gap.max() <= 1e-3
+    np.testing.assert_allclose(radius, RADIUS, atol=1e-9)  # the desired path is the point's circle

@@ -380,6 +380,9 @@ def run(
     obstacle_log = [(o, log.obstacles[name]) for name, o in obstacles_of(ctrl).items()]
     paths = [(log.path[name], log.target_path[name], fid, ctrl.tasks[name])
              for name, fid in world_tasks(ctrl).items()]
+    # a task whose target is not where its frame goes (look-at: a point the axis aims at) says
+    # which point to draw against its target: ``actual_point(robot)``, else the frame's origin
+    actual_of = {id(task): getattr(task, "actual_point", None) for _, _, _, task in paths}
     interrupted = False
     failure: str | None = None
     wall0 = time.perf_counter()
@@ -419,7 +422,8 @@ def run(
             for o, poses in obstacle_log:
                 poses[k] = o.pose
             for actual, desired, fid, task in paths:  # the robot holds the FK of θ from the step
-                actual[k] = ctrl.robot.pose(fid)[:3, 3]
+                point_of = actual_of[id(task)]
+                actual[k] = ctrl.robot.pose(fid)[:3, 3] if point_of is None else point_of(ctrl.robot)
                 target = _target_position(task)
                 if target is not None:
                     desired[k] = target

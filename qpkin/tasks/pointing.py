@@ -322,6 +322,17 @@ class LookAtTask(_PointingTask, PoseReferenced):
     def target_from_sample(cls, pose: Array, twist: Array) -> dict[str, Any]:
         return {"position": pose[:3, 3].copy(), "velocity": twist[:3]}
 
+    def actual_point(self, robot: Robot) -> Array:
+        """The point of the line of sight nearest the target, p + max(0, (x_t − p)·u) u (m,
+        world; the frame origin p before a target is set): what a run's report draws against
+        the target's path. It equals x_t when the task's error is zero."""
+        p = robot.pose(self._fid)[:3, 3]
+        if self.target_position is None:
+            return p.copy()
+        u = self.tool_axis(robot)
+        out: Array = p + max(0.0, float((self.target_position - p) @ u)) * u
+        return out
+
     def _target_and_rate(self) -> tuple[Array, Array]:
         assert self.target_position is not None
         return self.target_position, self.target_velocity

@@ -15,7 +15,7 @@ orthonormal basis of the plane ⊥ d (:func:`tangent_basis`, a function of d alo
 
 **Its derivatives** (derived in docs/derivations.md §11). Rotating the frame by a small world
 rotation δφ moves u by δφ × u; rotating the direction by δψ moves d by δψ × d. Then δr = M δφ + N δψ
-with (t̂ = (d − c u)/s the unit tangent at u toward d, f = θ/s, t̂ᵤ := t̂, t̂_d = (u − c d)/s)
+with t̂ᵤ = (d − c u)/s the unit tangent at u toward d and t̂_d = (u − c d)/s the one at d toward u:
 
     M = ∂r/∂φ = −[ P_u + (θ cot θ − 1) t̂ᵤ t̂ᵤᵀ − θ u t̂ᵤᵀ ],   P_u = I − u uᵀ,
     N = ∂r/∂ψ = +[ P_d + (θ cot θ − 1) t̂_d t̂_dᵀ − θ d t̂_dᵀ ],  P_d = I − d dᵀ
@@ -47,15 +47,16 @@ For :class:`AxisAlignTask` B is constant while d is, so A = −∂e/∂θ and �
 :class:`LookAtTask` B turns with d(θ), so A = −∂e/∂θ holds at e = 0 and, away from it,
 for the world vector r: P_d ∂r/∂θ = −B A.
 
-**Degenerate cases.** A zero ``axis``, ``direction`` or target twist of the wrong length is an
-:class:`~qpkin.InvalidInput` naming the field (non-zero vectors are normalised). At θ = π
+**Degenerate cases.** A zero ``axis`` or ``direction``, or any vector that is not 3 finite
+numbers, is an :class:`~qpkin.InvalidInput` naming the field (non-zero vectors are normalised). At θ = π
 (the axis exactly opposite d) n̂ is undefined: n̂ is then b₁ made ⊥ u, and within
 :data:`ANTIPODAL_MARGIN` of π the factor 1/s is capped at 1/sin(ANTIPODAL_MARGIN), so the rows stay
 bounded (only the swing of the plane of u and d is then inexact; the row that lowers θ is exact).
 A target point closer than :data:`MIN_RANGE` to the frame origin has no direction: for that tick
 the look-at task writes zero rows (e = 0, A = 0, ẋ_ff = 0), it constrains nothing, and when it is
 a top-level task the tick's status is ``near_singular`` (σ_min(A) = 0).
-Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s.
+Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s; A in rad/rad (the J_v
+part of look-at's rows in rad/m times m/rad: rad per rad of θ).
 """
 
 from __future__ import annotations

@@ -55,8 +55,8 @@ bounded (only the swing of the plane of u and d is then inexact; the row that lo
 A target point closer than :data:`MIN_RANGE` to the frame origin has no direction: for that tick
 the look-at task writes zero rows (e = 0, A = 0, ẋ_ff = 0), it constrains nothing, and when it is
 a top-level task the tick's status is ``near_singular`` (σ_min(A) = 0).
-Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s; A in rad/rad (the J_v
-part of look-at's rows in rad/m times m/rad: rad per rad of θ).
+Units: e in rad, ω in rad/s, points in m, velocities in m/s, K in 1/s; A in rad of error per rad
+of joint motion (look-at's J_v/ρ: (m/rad)/m).
 """
 
 from __future__ import annotations

@@ -270,3 +270,25 @@ def test_the_run_report_draws_the_line_of_sight_against_the_point() -> None:
     print(f"report path: line of sight within {gap.max() * 1e3:.3f} mm of the point after 1 s")
     assert gap.max() <= 1e-3
     np.testing.assert_allclose(radius, RADIUS, atol=1e-9)  # the desired path is the point's circle
+
+
+def test_a_multi_task_csv_drives_the_look_at_point(tmp_path: Path) -> None:
+    """`trajectory: {kind: multi_task}` with a `camera.x, .y, .z` group (the look-at task's
+    ``position`` wire kind gives it the columns): the target passes through the waypoints and the
+    axis follows it within 2 mrad after the transient (the spline's velocity as feedforward)."""
+    from qpkin.run import runner
+
+    waypoints = np.array([[0.0, 0.45, 0.0, 0.05], [1.0, 0.45, 0.15, 0.05], [2.0, 0.30, 0.15, 0.10],
+                          [3.0, 0.30, -0.10, 0.05]])  # fmt: skip
+    csv_path = tmp_path / "point.csv"
+    lines = ["t,camera.x,camera.y,camera.z"] + [",".join(f"{v:g}" for v in row) for row in waypoints]
+    csv_path.write_text("\n".join(lines) + "\n")
+    text = LOOK_YAML.split("trajectory:")[0] + f"trajectory: {{kind: multi_task, path: {csv_path}}}\n"
+    result = runner.run(qc.loads(text), duration=3.0)
+    assert result.ok
+    target = result.log.target_path["camera"]
+    for t, *p in waypoints[:-1]:
+        np.testing.assert_allclose(target[round(t / DT)], p, atol=1e-9)
+    m = result.metrics["tasks"]["camera"]
+    print(f"multi-task csv look_at: max after transient {m['pointing_max_after_transient_mrad']:.3f} mrad")
+    assert m["pointing_max_after_transient_mrad"] <= FF_BOUND * 1e3

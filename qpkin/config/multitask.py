@@ -7,7 +7,7 @@ increasing), one column group per driven task, ``<task>.<key>``:
 | task kind                | columns of its group                       | units            |
 |--------------------------|--------------------------------------------|------------------|
 | frame, relative_frame    | ``x, y, z, qw, qx, qy, qz``                | m, unit quaternion (scalar first) |
-| position                 | ``x, y, z``                                | m, world         |
+| position, look_at        | ``x, y, z`` (look_at: the point looked at) | m, world         |
 | orientation              | ``qw, qx, qy, qz``                         | unit quaternion  |
 | posture                  | one column per task joint, ``<joint>``     | rad              |
 
@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from ..controller import Controller
 from ..errors import InvalidInput
 from ..robot import Robot
+from ..tasks import KINDS, PoseReferenced
 from ..trajectory import Waypoints, read_csv_table
 from . import models as m
 from .references import JointSample, Reference
@@ -40,10 +41,10 @@ Array = NDArray[np.float64]
 
 __all__ = ["GROUP_COLUMNS", "JointWaypoints", "References", "group_columns", "read_multi_task"]
 
-#: The columns of a Cartesian task's group, by task kind.
+#: The columns of a Cartesian task's group, by the wire kind of its targets (``target_wire``):
+#: every registered :class:`~qpkin.tasks.PoseReferenced` kind with one of these is drivable.
 GROUP_COLUMNS: dict[str, tuple[str, ...]] = {
     "frame": ("x", "y", "z", "qw", "qx", "qy", "qz"),
-    "relative_frame": ("x", "y", "z", "qw", "qx", "qy", "qz"),
     "position": ("x", "y", "z"),
     "orientation": ("qw", "qx", "qy", "qz"),
 }
@@ -98,8 +99,9 @@ class References:
 
 def group_columns(spec: Any, robot: Robot) -> tuple[str, ...]:
     """The column keys (without the ``<task>.`` prefix) of a task's group; () if not drivable."""
-    if spec.kind in GROUP_COLUMNS:
-        return GROUP_COLUMNS[spec.kind]
+    cls = KINDS.get(spec.kind)
+    if issubclass(cls, PoseReferenced) and cls.target_wire in GROUP_COLUMNS:
+        return GROUP_COLUMNS[cls.target_wire]
     if spec.kind == "posture":
         joints = getattr(spec, "joints", None)
         return tuple(joints) if joints is not None else robot.joint_names

@@ -64,9 +64,10 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 from collections.abc import Sequence
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Ge
 
 from ..errors import InvalidInput
 from ..robot import Robot
@@ -191,10 +192,10 @@ class _PointingTask(_FrameBound):
         """(e, A, ẋ_ff) at the last ``robot.update`` (module docstring), in one kernel
         (:func:`qpkin.tasks.kernels.pointing_error_jacobian_ff`), also used by the tick."""
         target, rate = self._target_and_rate()
-        xpos, xmat, i = robot.frame_arrays(self._fid)
+        xpos, xmat, i = self._pose_arrays
         e, J, ff = np.empty(2), np.empty((2, robot.n)), np.empty(2)
         kernels.pointing_error_jacobian_ff(
-            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index, self.axis,
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), self._dof_index, self.axis,
             target, rate, self._LOOK_AT, MIN_RANGE, _SMALL_S, _CAP, e, J, ff,
         )  # fmt: skip
         return e, J, ff
@@ -202,10 +203,10 @@ class _PointingTask(_FrameBound):
     def write_rows(self, robot: Robot, q: Array, A: Array, b: Array, Aw: Array, bw: Array) -> Array:
         """:meth:`Task.write_rows` in one kernel (:func:`qpkin.tasks.kernels.pointing_task_rows`)."""
         target, rate = self._target_and_rate()
-        xpos, xmat, i = robot.frame_arrays(self._fid)
+        xpos, xmat, i = self._pose_arrays
         e = np.empty(2)
         kernels.pointing_task_rows(
-            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), robot.dof_index, self.axis,
+            xpos, xmat, i, robot.jac_world_aligned_model(self._fid), self._dof_index, self.axis,
             target, rate, self._LOOK_AT, MIN_RANGE, _SMALL_S, _CAP, self.gain, self.weight,
             self._rows_idx, e, A, b, Aw, bw,
         )  # fmt: skip
@@ -243,7 +244,7 @@ class AxisAlignTask(_PointingTask):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
-        residual_damping: float | None = None,
+        residual_damping: Annotated[float, Ge(0)] | None = None,
     ) -> None:
         super().__init__(name, frame=frame, axis=axis, gain=gain, weight=weight, priority=priority,
                          mask=mask, residual_damping=residual_damping)  # fmt: skip
@@ -295,7 +296,7 @@ class LookAtTask(_PointingTask, PoseReferenced):
         weight: float | Sequence[float] = 1.0,
         priority: int = 0,
         mask: Sequence[bool] | None = None,
-        residual_damping: float | None = None,
+        residual_damping: Annotated[float, Ge(0)] | None = None,
     ) -> None:
         super().__init__(name, frame=frame, axis=axis, gain=gain, weight=weight, priority=priority,
                          mask=mask, residual_damping=residual_damping)  # fmt: skip

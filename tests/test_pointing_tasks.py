@@ -481,7 +481,7 @@ def test_the_axis_exactly_opposite_still_converges(kind: str) -> None:
 @given(seed=seeds)
 def test_the_documented_formulas_of_m_and_n_as_written(seed: int) -> None:
     """M = −[P_u + (θ cot θ − 1) t̂ᵤt̂ᵤᵀ − θ u t̂ᵤᵀ], N = P_d + (θ cot θ − 1) t̂_d t̂_dᵀ − θ d t̂_dᵀ
-    with t̂ᵤ = (d − c u)/s, t̂_d = (u − c d)/s (qpkin.tasks.pointing, docs/derivations.md §11),
+    with t̂ᵤ = (d − c u)/s, t̂_d = (u − c d)/s (qpkin.tasks.pointing, docs/derivations.md §12),
     evaluated here with numpy, equal the kernel's; r = θ (u × d)/s."""
     from qpkin.tasks.pointing import pointing_error
 

@@ -13,7 +13,7 @@ orthonormal basis of the plane ⊥ d (:func:`tangent_basis`, a function of d alo
 
     e = Bᵀ r  (2, rad),   ‖e‖ = θ: the angle between the axis and the direction.
 
-**Its derivatives** (derived in docs/derivations.md §11). Rotating the frame by a small world
+**Its derivatives** (derived in docs/derivations.md §12). Rotating the frame by a small world
 rotation δφ moves u by δφ × u; rotating the direction by δψ moves d by δψ × d. Then δr = M δφ + N δψ
 with t̂ᵤ = (d − c u)/s the unit tangent at u toward d and t̂_d = (u − c d)/s the one at d toward u:
 

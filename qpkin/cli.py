@@ -248,6 +248,12 @@ def run_cmd(
         ),
     ] = None,
 ) -> None:
+    from contextlib import ExitStack
+
+    from .run.startup import collector_paused, import_mujoco_headless
+
+    startup = ExitStack()  # the collector stays off until the loop starts (qpkin.run.startup)
+    startup.enter_context(collector_paused())
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -257,17 +263,20 @@ def run_cmd(
         TimeRemainingColumn,
     )
 
-    from . import config as cfgmod
     from .run.report import BackgroundReport, write_outputs
-    from .run.runner import plant_spec, resolved_servo, run
 
     console = _console()
     if not _installed("matplotlib"):  # report.png needs the `report` extra
         console.print("qpkin run writes report.png with matplotlib, which is not installed: "
                       "python -m pip install 'qpkin\\[report]'", highlight=False)
         raise typer.Exit(EXIT_FAILED)
-    report = BackgroundReport().start()  # loads matplotlib on the other core while the run goes
+    # forked before the controller stack is imported: matplotlib loads on the other core meanwhile
+    report = BackgroundReport().start()
     try:
+        import_mujoco_headless()
+        from . import config as cfgmod
+        from .run.runner import plant_spec, resolved_servo, run
+
         try:
             path = _resolve_config(config)
             cfg = cfgmod.load(path)
@@ -283,6 +292,7 @@ def run_cmd(
             highlight=False,
         )
         publisher = _start_view(cfg, view, record, view_port, view_rate, console)
+        startup.close()
         with Progress(
             TextColumn("[progress.description]{task.description}"),
             BarColumn(),
@@ -306,6 +316,7 @@ def run_cmd(
                     progress=progress,
                     observer=publisher,
                     pace=(1.0 if view else 0.0) if pace is None else pace,
+                    on_start=report.prepare,  # the report is laid out while the loop runs
                 )
             except ConfigError as exc:
                 _fail_config(exc)
@@ -338,6 +349,8 @@ def run_cmd(
     except KeyboardInterrupt:
         _console(stderr=True).print("interrupted")
         raise typer.Exit(EXIT_INTERRUPTED) from None
+    finally:
+        startup.close()
 
 
 def _no_view(console: Console, exc: ImportError) -> typer.Exit:

@@ -240,6 +240,49 @@ def collision_bounds(ctrl: Controller) -> CollisionBounds | None:
     return CollisionBounds(min(lim.d_safe for lim in lims), max(lim.d_influence for lim in lims))
 
 
+@dataclass(frozen=True)
+class RunStart:
+    """What is known of a run once its controller and plant are built, before the first tick:
+    enough to lay out its report (:mod:`qpkin.run.report`) while it runs."""
+
+    joint_names: tuple[str, ...]
+    bounds: JointBounds
+    dt: float
+    n_ticks: int
+    plant: str
+    collision: CollisionBounds | None = None
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last planned tick, s: (n_ticks − 1) Δt."""
+        return (self.n_ticks - 1) * self.dt
+
+    @classmethod
+    def of(cls, result: RunResult) -> RunStart:
+        """The start of a finished run (the planned ticks, not only those that ran)."""
+        return cls(result.log.joint_names, result.bounds, result.log.dt,
+                   planned_ticks(result.duration, result.log.dt), result.plant, result.collision)
+
+    def same_as(self, other: RunStart) -> bool:
+        """True when both describe the same run layout (the bounds compared entry by entry)."""
+
+        def same(a: Array | None, b: Array | None) -> bool:
+            return (a is None) == (b is None) and (a is None or np.array_equal(a, b))  # type: ignore[arg-type]
+
+        ba, bb = self.bounds, other.bounds
+        return (
+            (self.joint_names, self.dt, self.n_ticks, self.plant, ba.margin, self.collision)
+            == (other.joint_names, other.dt, other.n_ticks, other.plant, bb.margin, other.collision)
+            and all(same(x, y) for x, y in ((ba.q_min, bb.q_min), (ba.q_max, bb.q_max),
+                                             (ba.v_max, bb.v_max), (ba.a_max, bb.a_max)))
+        )
+
+
+def planned_ticks(duration: float, dt: float) -> int:
+    """The number of ticks of a run of ``duration`` s at period ``dt`` s: round(duration/dt), ≥ 1."""
+    return max(1, round(duration / dt))
+
+
 @dataclass
 class RunResult:
     """A finished (or interrupted) run: the log, the bounds, the error channels and metrics."""
@@ -352,15 +395,17 @@ def run(
     observer: TickObserver | None = None,
     pace: float = 0.0,
     parts: RunParts | None = None,
+    on_start: Callable[[RunStart], None] | None = None,
 ) -> RunResult:
     """Run the configuration's closed loop for ``duration`` s (default: ``run.duration``).
 
     ``plant`` overrides the configured plant kind. ``progress(k, n_ticks)`` is called every
     ``progress_every`` ticks and at the end. ``parts``: the controller, plant and reference
-    robot to run on, in their as-built state (default: :func:`build_parts`). Never raises for a
-    failure inside the loop: a :class:`~qpkin.QpkinError` (e.g. an unstable simulation) ends the
-    run with ``failure`` set, a KeyboardInterrupt with ``interrupted`` set; the log holds every
-    completed tick.
+    robot to run on, in their as-built state (default: :func:`build_parts`). ``on_start`` is
+    called once, with the :class:`RunStart`, after the controller and plant are built and
+    before the first tick. Never raises for a failure inside the loop: a
+    :class:`~qpkin.QpkinError` (e.g. an unstable simulation) ends the run with ``failure`` set,
+    a KeyboardInterrupt with ``interrupted`` set; the log holds every completed tick.
     """
     dur = cfg.run.duration if duration is None else float(duration)
     if not (math.isfinite(dur) and dur > 0):
@@ -369,7 +414,7 @@ def run(
         parts = build_parts(cfg, plant)
     ctrl = parts.controller
     dt = ctrl.dt
-    n_ticks = max(1, round(dur / dt))
+    n_ticks = planned_ticks(dur, dt)
     q0 = cfg.initial_q(ctrl.robot)
     pspec = plant_spec(cfg, plant)
     the_plant = parts.plant
@@ -383,6 +428,9 @@ def run(
     # a task whose target is not where its frame goes (look-at: a point the axis aims at) says
     # which point to draw against its target: ``actual_point(robot)``, else the frame's origin
     actual_of = {id(task): getattr(task, "actual_point", None) for _, _, _, task in paths}
+    if on_start is not None:
+        on_start(RunStart(log.joint_names, joint_bounds(ctrl), dt, n_ticks, pspec.kind,
+                          collision_bounds(ctrl)))
     interrupted = False
     failure: str | None = None
     wall0 = time.perf_counter()

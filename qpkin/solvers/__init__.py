@@ -7,7 +7,8 @@ Usage::
     solver = solvers.make(solvers.DEFAULT)   # or "proxqp", "osqp", "qpsolvers:quadprog", …
     solution = solver.solve(qp)              # a qpkin.qp.Solution; check solution.ok
 
-:func:`make` builds a backend by name, :func:`available` lists what is installed,
+:func:`make` builds a backend by name, :func:`available` lists what is installed
+(:func:`is_available` checks one name),
 :func:`register` adds a backend from outside qpkin, :data:`DEFAULT`
 is the fastest backend on ``benchmarks/solvers.py``. See :mod:`qpkin.solvers.registry`.
 """

@@ -464,12 +464,18 @@ def _report_worker(conn: Any) -> None:  # pragma: no cover - runs in the forked 
     finishes it (laid out anew if it is not of that start) and answers "" or the error.
 
     The garbage collector stays off: a one-shot process whose drawing makes little garbage,
-    where collections walking the inherited heap cost ~15 % of the drawing.
+    where collections walking the inherited heap cost ~15 % of the drawing. It runs at a lower
+    priority (nice +10): it draws on a core the loop leaves free, and on a machine without one it
+    yields to the loop instead of slowing it.
     """
+    import contextlib
     import gc
+    import os
     import signal
 
     gc.disable()
+    with contextlib.suppress(OSError):  # not allowed here: draw at the caller's priority
+        os.nice(10)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
     _warm_up()
     from .runner import RunStart  # what the messages unpickle to, imported while the run starts

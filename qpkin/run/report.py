@@ -45,6 +45,8 @@ ERROR_FLOOR = 1e-6
 CURVE_Z = 2.1
 #: Resolution of report.png (dots per inch of its 16 × 12 in figure, or wider for many joints).
 DPI = 90
+#: zlib level of report.png: 3 encodes ~30 % faster than Pillow's default 6, for a 1 % larger file.
+PNG_COMPRESSION = 3
 
 
 def _pyplot() -> Any:
@@ -74,12 +76,13 @@ class ReportFigure:
     """The report of one run, laid out from its :class:`RunStart` and finished with its result
     (module docstring: the two steps).
 
-    ``ReportFigure(start)`` builds the figure and draws its static part; :meth:`finish` adds a
-    result of that start and writes the PNG; :meth:`save_full` writes the same figure with one
-    complete drawing instead (the reference the tests compare with).
+    ``ReportFigure(start)`` builds the figure and draws its static part (``background=False``:
+    not yet); :meth:`finish` adds a result of that start and writes the PNG; :meth:`save_full`
+    writes the same figure with one complete drawing instead (the reference the tests compare
+    with, on a figure built with ``background=False``).
     """
 
-    def __init__(self, start: RunStart) -> None:
+    def __init__(self, start: RunStart, background: bool = True) -> None:
         plt = _pyplot()
         self.start = start
         n = len(start.joint_names)
@@ -102,7 +105,8 @@ class ReportFigure:
         self._joint_panels()
         self._background: Any = None
         self._finished = False
-        self._draw_background()
+        if background:
+            self._draw_background()
 
     # -- the part known before the run ----------------------------------------------------------
 
@@ -303,6 +307,8 @@ class ReportFigure:
         import matplotlib.image
 
         self._check(result)
+        if self._background is None:
+            self._draw_background()
         self._add_data(result)
         fig = self.fig
         canvas = fig.canvas
@@ -318,14 +324,15 @@ class ReportFigure:
         for ax in self._dynamic_axes():
             fig.draw_artist(ax)
         fig.draw_artist(self.title)
-        matplotlib.image.imsave(path, np.asarray(canvas.buffer_rgba()), format="png", dpi=fig.dpi)
+        matplotlib.image.imsave(path, np.asarray(canvas.buffer_rgba()), format="png", dpi=fig.dpi,
+                                pil_kwargs={"compress_level": PNG_COMPRESSION})
         self.close()
 
     def save_full(self, result: RunResult, path: Path) -> None:
         """Draw ``result`` the plain way: one complete drawing of the figure (``savefig``)."""
         self._check(result)
         self._add_data(result)
-        self.fig.savefig(path, dpi=self.fig.dpi)
+        self.fig.savefig(path, dpi=self.fig.dpi, pil_kwargs={"compress_level": PNG_COMPRESSION})
         self.close()
 
     def close(self) -> None:

@@ -248,6 +248,7 @@ def run_cmd(
         ),
     ] = None,
 ) -> None:
+    import contextlib
     from contextlib import ExitStack
 
     from .run.startup import collector_paused, import_mujoco_headless
@@ -275,11 +276,16 @@ def run_cmd(
     try:
         import_mujoco_headless()
         from . import config as cfgmod
-        from .run.runner import plant_spec, resolved_servo, run
+        from .run.runner import plant_spec, resolved_servo, run, run_start
+
+        def lay_out_report(schema_valid: Any) -> None:
+            """Hand the report its layout while the rest of the validation runs."""
+            with contextlib.suppress(Exception):  # not buildable: the validation says why next
+                report.prepare(run_start(schema_valid, duration, plant.value if plant else None))
 
         try:
             path = _resolve_config(config)
-            cfg = cfgmod.load(path)
+            cfg = cfgmod.load(path, on_schema_valid=lay_out_report)
         except ConfigError as exc:
             _fail_config(exc)
             raise typer.Exit(EXIT_INVALID) from None
@@ -316,7 +322,7 @@ def run_cmd(
                     progress=progress,
                     observer=publisher,
                     pace=(1.0 if view else 0.0) if pace is None else pace,
-                    on_start=report.prepare,  # the report is laid out while the loop runs
+                    on_start=report.prepare,  # the same layout again (a no-op), or the real one
                 )
             except ConfigError as exc:
                 _fail_config(exc)

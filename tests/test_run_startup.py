@@ -104,3 +104,44 @@ def test_is_available_agrees_with_available() -> None:
     for name in ("no_such_solver", "qpsolvers:no_such_solver", "", "qpsolvers:"):
         assert not solvers.is_available(name)
         assert name not in names
+
+
+BROKEN = Path(__file__).parent / "broken_configs"
+
+
+def test_on_schema_valid_comes_before_the_checks_against_the_robot() -> None:
+    """Called once for a schema-valid file (also one the robot checks then reject), never for
+    a file that does not match the schema."""
+    from qpkin import ConfigError
+    from qpkin import config as qc
+
+    seen: list[object] = []
+    cfg = qc.load(qc.packaged("panda_circle"), on_schema_valid=seen.append)
+    assert len(seen) == 1 and isinstance(seen[0], qc.QpkinConfig)
+    assert seen[0].model_dump() == cfg.model_dump()
+    seen.clear()
+    with pytest.raises(ConfigError, match="frame"):
+        qc.load(BROKEN / "unknown_frame.yaml", on_schema_valid=seen.append)
+    assert len(seen) == 1  # schema-valid; the robot has no such frame
+    seen.clear()
+    with pytest.raises(ConfigError, match="gian"):
+        qc.load(BROKEN / "misspelt_key.yaml", on_schema_valid=seen.append)
+    assert seen == []
+
+
+@pytest.mark.parametrize(("duration", "plant"), [(None, None), (0.3, "mujoco")])
+def test_run_start_ahead_is_what_the_run_reports(duration: float | None, plant: str | None) -> None:
+    from qpkin import config as qc
+    from qpkin.run import runner
+
+    cfg = qc.load(qc.packaged("panda_circle"))
+    ahead = runner.run_start(cfg, duration, plant)
+    seen: list[runner.RunStart] = []
+    runner.run(cfg, duration=0.3 if duration is None else duration, plant=plant, on_start=seen.append)
+    assert ahead.plant == (plant or "ideal")
+    assert ahead.n_ticks == (5000 if duration is None else 150)
+    if duration is not None:
+        assert seen[0].same_as(ahead)
+    else:
+        assert not seen[0].same_as(ahead)  # the run was shorter than the file's duration
+        assert seen[0].joint_names == ahead.joint_names and seen[0].dt == ahead.dt

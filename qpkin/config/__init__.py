@@ -12,6 +12,7 @@ printed by ``qpkin schema`` (:func:`json_schema`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -69,10 +70,16 @@ def read_text(path: str | Path) -> str:
         raise ConfigError([f"config: cannot read {p}: {reason}"], str(p)) from None
 
 
-def load(path: str | Path) -> QpkinConfig:
-    """Read and validate a YAML file; relative paths in it resolve against its directory."""
+def load(
+    path: str | Path, on_schema_valid: Callable[[QpkinConfig], None] | None = None
+) -> QpkinConfig:
+    """Read and validate a YAML file; relative paths in it resolve against its directory.
+
+    ``on_schema_valid`` is called with the configuration once it matches the schema, before
+    the checks against its robot (:func:`qpkin.config.validate.validate_text`).
+    """
     p = Path(path)
-    return validate_text(read_text(p), str(p), p.resolve().parent)
+    return validate_text(read_text(p), str(p), p.resolve().parent, on_schema_valid)
 
 
 def json_schema() -> dict[str, Any]:

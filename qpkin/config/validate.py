@@ -22,6 +22,7 @@ import inspect
 import re
 import types
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Union, get_args, get_origin
 
@@ -586,8 +587,18 @@ def _render(problems: list[tuple[Path_, int | None, str]]) -> list[str]:
     return out
 
 
-def validate_text(text: str, source: str = "<string>", base_dir: Path | None = None) -> schema.QpkinConfig:
-    """Parse, validate and check a YAML text; raises ConfigError with every problem found."""
+def validate_text(
+    text: str,
+    source: str = "<string>",
+    base_dir: Path | None = None,
+    on_schema_valid: Callable[[schema.QpkinConfig], None] | None = None,
+) -> schema.QpkinConfig:
+    """Parse, validate and check a YAML text; raises ConfigError with every problem found.
+
+    ``on_schema_valid(cfg)`` is called once the text matches the schema, before the checks
+    against the robot (which build the controller and the reference, and so load numba's
+    kernels); ``cfg`` may still fail those checks.
+    """
     try:
         parsed = parse(text)
     except YamlSyntaxError as exc:
@@ -610,6 +621,8 @@ def validate_text(text: str, source: str = "<string>", base_dir: Path | None = N
         cfg._source = source
         cfg._base_dir = base_dir
         cfg._text = text
+        if on_schema_valid is not None:
+            on_schema_valid(cfg)
         problems = semantic_problems(cfg)
     if problems:
         raise ConfigError(_render([(p, parsed.line_of(p), msg) for p, msg in problems]), source)

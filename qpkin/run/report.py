@@ -107,6 +107,7 @@ class ReportFigure:
         self._finished = False
         if background:
             self._draw_background()
+            self._make_ticks()
 
     # -- the part known before the run ----------------------------------------------------------
 
@@ -172,6 +173,18 @@ class ReportFigure:
         self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
         for artist in hidden:
             artist.set_visible(True)
+
+    def _make_ticks(self) -> None:
+        """Create the tick objects the data-dependent panels will need (matplotlib creates them
+        on their first drawing and reuses them; making them now takes that off the drawing
+        after the run). The error panel is logarithmic: ~8 minor ticks per decade."""
+        self.ax_err.set_yscale("log")
+        self.ax_err.yaxis.get_major_ticks(16)
+        self.ax_err.yaxis.get_minor_ticks(128)
+        for ax in (self.ax_err, self.ax_hist, *self.ax_path):
+            ax.xaxis.get_major_ticks(10)
+        for ax in (self.ax_hist, *self.ax_path):
+            ax.yaxis.get_major_ticks(10)
 
     # -- the data --------------------------------------------------------------------------------
 
@@ -495,6 +508,10 @@ def _report_worker(conn: Any) -> None:  # pragma: no cover - runs in the forked 
             except EOFError:
                 return
             if message[0] == "start":
+                if figure is not None and figure.start.same_as(message[1]):
+                    continue  # laid out for this run already
+                if figure is not None:
+                    figure.close()
                 try:
                     figure = ReportFigure(message[1])
                 except Exception:  # laid out again with the result; an error that persists is sent then

@@ -278,6 +278,19 @@ class RunStart:
         )
 
 
+def run_start(cfg: QpkinConfig, duration: float | None = None, plant: str | None = None) -> RunStart:
+    """The :class:`RunStart` that :func:`run` with these arguments will report, computed ahead
+    (it builds a controller; no kernel runs)."""
+    ctrl = cfg.build_controller()
+    dur = cfg.run.duration if duration is None else float(duration)
+    return _start(ctrl, planned_ticks(dur, ctrl.dt), plant_spec(cfg, plant).kind)
+
+
+def _start(ctrl: Controller, n_ticks: int, plant: str) -> RunStart:
+    return RunStart(ctrl.robot.joint_names, joint_bounds(ctrl), ctrl.dt, n_ticks, plant,
+                    collision_bounds(ctrl))
+
+
 def planned_ticks(duration: float, dt: float) -> int:
     """The number of ticks of a run of ``duration`` s at period ``dt`` s: round(duration/dt), ≥ 1."""
     return max(1, round(duration / dt))
@@ -429,8 +442,7 @@ def run(
     # which point to draw against its target: ``actual_point(robot)``, else the frame's origin
     actual_of = {id(task): getattr(task, "actual_point", None) for _, _, _, task in paths}
     if on_start is not None:
-        on_start(RunStart(log.joint_names, joint_bounds(ctrl), dt, n_ticks, pspec.kind,
-                          collision_bounds(ctrl)))
+        on_start(_start(ctrl, n_ticks, pspec.kind))
     interrupted = False
     failure: str | None = None
     wall0 = time.perf_counter()

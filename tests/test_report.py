@@ -41,6 +41,12 @@ def mujoco_circle() -> RunResult:
     return runner.run(qc.load(qc.packaged("panda_circle")), duration=0.4, plant="mujoco")
 
 
+@pytest.fixture(scope="module")
+def dodge() -> RunResult:
+    """A run with a collision limit (the report's closest-distance panel)."""
+    return runner.run(qc.load(qc.packaged("panda_dodge")), duration=0.6)
+
+
 def _pixels(path: Path) -> np.ndarray[Any, Any]:
     return np.asarray(Image.open(path).convert("RGBA"), dtype=np.int16)
 
@@ -72,21 +78,23 @@ def _interrupted(result: RunResult) -> RunResult:
     return dataclasses.replace(result, log=half.trimmed(), interrupted=True)
 
 
-@pytest.mark.parametrize("variant", ["ideal", "mujoco", "unbounded joints", "interrupted"])
+@pytest.mark.parametrize("variant", ["ideal", "mujoco", "unbounded joints", "interrupted", "collision"])
 def test_two_step_drawing_equals_one_full_drawing(
-    variant: str, circle: RunResult, mujoco_circle: RunResult, tmp_path: Path
+    variant: str, circle: RunResult, mujoco_circle: RunResult, dodge: RunResult, tmp_path: Path
 ) -> None:
     result = {
         "ideal": circle,
         "mujoco": mujoco_circle,
         "unbounded joints": _unbounded(circle),
         "interrupted": _interrupted(circle),
+        "collision": dodge,
     }[variant]
     figure = report.ReportFigure(RunStart.of(result))
     if variant == "unbounded joints":
         assert figure.static == []  # nothing is drawn before the data here
     else:
         assert len(figure.static) == 2 * len(result.log.joint_names)
+    assert (figure.ax_dist is not None) == (variant == "collision")
     figure.finish(result, tmp_path / "two_step.png")
     reference = _reference(result, tmp_path / "full.png")
     assert _differing_share(tmp_path / "two_step.png", reference) <= PIXEL_TOLERANCE

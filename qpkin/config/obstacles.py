@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from ..controller import Controller
 from ..trajectory import ConstantTwist, Sample, Trajectory, Waypoints
@@ -55,6 +54,8 @@ def build_motion(spec: m.ObstacleSpec) -> ObstacleMotion | None:
     if isinstance(mo, m.TwistMotionSpec):
         return ObstacleMotion(spec.name, ConstantTwist(start, mo.twist, mo.t0, mo.duration))
     R0 = start[:3, :3]
+    from scipy.spatial.transform import Rotation  # here: scipy only for waypoint motions
+
     q0 = Rotation.from_matrix(R0).as_quat(scalar_first=True)
     quats = [q0] + [
         Rotation.from_matrix(rotation_of(pt, R0)).as_quat(scalar_first=True)

@@ -11,6 +11,10 @@ Layout, top to bottom:
 3. one panel per joint: commanded θ̇(t) (and the measured one on a dynamic plant) in rad/s, with
    the velocity bound ±θ̇_max dashed.
 
+With a collision limit the top row has one more panel: the smallest distance of any monitored
+pair over time (mm; a gap where no pair was within d_influence) against d_safe (red, dashed)
+and d_influence (grey, dotted), the ticks where a collision row bound marked below it.
+
 **Drawn in two steps** (:class:`ReportFigure`). Most of the figure is known before the first
 tick from the :class:`~qpkin.run.runner.RunStart` (the joints, their bounds, the planned time
 axis): every joint panel whose axis limits are fixed by bounds (a finite range; a velocity
@@ -87,8 +91,10 @@ class ReportFigure:
         self.start = start
         n = len(start.joint_names)
         cols = max(n, 3)
-        fig = plt.figure(figsize=(max(16.0, 2.3 * cols), 12.0), dpi=DPI)
-        top = fig.add_gridspec(1, 4, width_ratios=[2.3, 1.3, 1.0, 1.0], left=0.05, right=0.985,
+        collision = start.collision is not None
+        fig = plt.figure(figsize=(max(16.0 + 4.0 * collision, 2.3 * cols), 12.0), dpi=DPI)
+        ratios = [2.3, 1.3, 1.0, 1.0] + ([1.8] if collision else [])
+        top = fig.add_gridspec(1, len(ratios), width_ratios=ratios, left=0.05, right=0.985,
                                top=0.92, bottom=0.66, wspace=0.3)
         mid = fig.add_gridspec(1, n, left=0.05, right=0.985, top=0.59, bottom=0.37, wspace=0.35)
         bot = fig.add_gridspec(1, n, left=0.05, right=0.985, top=0.29, bottom=0.06, wspace=0.35)
@@ -96,6 +102,8 @@ class ReportFigure:
         self.ax_err = fig.add_subplot(top[0, 0])
         self.ax_hist = fig.add_subplot(top[0, 1])
         self.ax_path = [fig.add_subplot(top[0, 2]), fig.add_subplot(top[0, 3])]
+        #: The closest-distance panel (None without a collision limit).
+        self.ax_dist = fig.add_subplot(top[0, 4]) if collision else None
         self.ax_q = [fig.add_subplot(mid[0, i]) for i in range(n)]
         self.ax_v = [fig.add_subplot(bot[0, i]) for i in range(n)]
         self.title = fig.suptitle("", fontsize=13)
@@ -159,7 +167,8 @@ class ReportFigure:
     def _dynamic_axes(self) -> list[Any]:
         """The axes drawn only once the data is in: the top row and the joint panels whose limits
         the data sets."""
-        return [self.ax_err, self.ax_hist, *self.ax_path,
+        dist = [self.ax_dist] if self.ax_dist is not None else []
+        return [self.ax_err, self.ax_hist, *self.ax_path, *dist,
                 *(ax for ax in (*self.ax_q, *self.ax_v) if ax not in self.static)]
 
     def _draw_background(self) -> None:
@@ -203,6 +212,8 @@ class ReportFigure:
         self._errors(result, t_tr)
         self._histogram(result)
         self._paths(result, t_tr)
+        if self.ax_dist is not None:
+            self._distances(result, self.ax_dist)
 
     def _title(self, result: RunResult) -> None:
         log = result.log
@@ -303,6 +314,34 @@ class ReportFigure:
         else:
             for ax in axes:
                 ax.text(0.5, 0.5, "no Cartesian task", ha="center", va="center", transform=ax.transAxes)
+
+    def _distances(self, result: RunResult, ax: Any) -> None:
+        """The smallest monitored distance over time against d_safe and d_influence (mm)."""
+        log = result.log
+        bounds = result.collision
+        assert bounds is not None  # the panel exists only with a collision limit
+        d = 1e3 * log.min_distance
+        ax.plot(log.t, d, color="C0", lw=1.3, label="smallest distance (any monitored pair)")
+        ax.axhline(1e3 * bounds.d_safe, color="red", ls="--", lw=1.2,
+                   label=f"d_safe {1e3 * bounds.d_safe:g} mm")
+        ax.axhline(1e3 * bounds.d_influence, color="grey", ls=":", lw=1.2,
+                   label=f"d_influence {1e3 * bounds.d_influence:g} mm")
+        binding = log.collision_binding
+        if binding.any():
+            y = np.full(log.ticks, 0.25 * 1e3 * bounds.d_safe)
+            ax.plot(log.t[binding], y[binding], "|", color="C3", ms=6, alpha=0.5,
+                    label="a collision row binds")
+        closest = result.metrics.get("collision", {})
+        if closest.get("min_distance_m") is not None:
+            ax.plot([closest["t_min_s"]], [1e3 * closest["min_distance_m"]], "o", color="C3",
+                    label=f"min {1e3 * closest['min_distance_m']:.2f} mm ({closest['closest_pair']})")
+        ax.set_ylim(0.0, 1.15e3 * bounds.d_influence)
+        ax.set_xlim(*time_limits(self.start))
+        ax.set_title("Collision: closest distance vs d_safe [mm]", fontsize=10)
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel("distance [mm]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
 
     # -- writing ---------------------------------------------------------------------------------
 

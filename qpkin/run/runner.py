@@ -715,7 +715,6 @@ def write_csv(result: RunResult, path: Path) -> None:
     pair; with obstacles each one's position (m) and unit quaternion (w, x, y, z)."""
     log = result.log
     names = log.joint_names
-    n = len(names)
     chans = result.channels
     header = ["t_s"]
     header += [f"q_{j}_rad" for j in names]

@@ -216,18 +216,7 @@ class ReportFigure:
             self._distances(result, self.ax_dist)
 
     def _title(self, result: RunResult) -> None:
-        log = result.log
-        cfg = result.config
-        counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
-        stalled = result.metrics.get("stalled", {})
-        if stalled:  # per reason in metrics.json and the summary table; here the total per task
-            counts += "; no progress: " + ", ".join(f"{k} {sum(v.values())}" for k, v in stalled.items())
-        state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
-        self.title.set_text(
-            f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"
-            f"{f' ({result.servo} servo)' if result.servo else ''}, "
-            f"dt {log.dt * 1e3:g} ms, {log.ticks * log.dt:.2f} s simulated; status: {counts}"
-        )
+        self.title.set_text(report_title(result))
 
     def _errors(self, result: RunResult, t_tr: float) -> None:
         """Task errors over time, log scale, the start transient shaded."""
@@ -390,6 +379,22 @@ class ReportFigure:
     def close(self) -> None:
         """Release the figure."""
         _pyplot().close(self.fig)
+
+
+def report_title(result: RunResult) -> str:
+    """The report's title: config, plant, dt, simulated time, ticks per status and, per task that
+    made no progress on some ticks, how many (per reason in metrics.json and the summary)."""
+    log, cfg = result.log, result.config
+    counts = ", ".join(f"{k} {v}" for k, v in result.metrics.get("status", {}).items() if v)
+    stalled = result.metrics.get("stalled", {})
+    if stalled:
+        counts += "; no progress: " + ", ".join(f"{k} {sum(v.values())}" for k, v in stalled.items())
+    state = " (interrupted)" if result.interrupted else (" (FAILED)" if result.failure else "")
+    return (
+        f"qpkin run: {cfg.name or cfg.source}{state} — plant {result.plant}"
+        f"{f' ({result.servo} servo)' if result.servo else ''}, "
+        f"dt {log.dt * 1e3:g} ms, {log.ticks * log.dt:.2f} s simulated; status: {counts}"
+    )
 
 
 def write_report(result: RunResult, path: Path) -> None:

@@ -68,6 +68,19 @@ def _record(obj: Any, keep: dict[int, Any]) -> dict[str, Any]:
     return copy.deepcopy(vars(obj), dict(keep))
 
 
+def _views(value: Any) -> list[np.ndarray[Any, Any]]:
+    """The numpy views (arrays that share another array's memory, such as the robot's MuJoCo
+    buffers) in ``value``, through tuples, lists and dicts: shared on restore, never copied,
+    so that they keep reading the live buffers."""
+    if isinstance(value, np.ndarray):
+        return [value] if value.base is not None else []
+    if isinstance(value, (tuple, list)):
+        return [v for item in value for v in _views(item)]
+    if isinstance(value, dict):
+        return [v for item in value.values() for v in _views(item)]
+    return []
+
+
 def _restore(obj: Any, saved: dict[str, Any], keep: dict[int, Any]) -> None:
     state = copy.deepcopy(saved, dict(keep))
     obj.__dict__.clear()
@@ -84,7 +97,11 @@ class Pristine:
         keep: dict[int, Any] = {id(ctrl.robot): ctrl.robot, id(parts.reference_robot): parts.reference_robot}
         for obj in (*ctrl.tasks.values(), *ctrl.limits):
             keep[id(obj)] = obj
-        for name in ("_solvers", "_problem", "_limit_set", "_task_slots", "_top_cartesian", "_damped"):
+        for obj in (*ctrl.tasks.values(), *ctrl.limits):
+            for view in _views(vars(obj)):  # e.g. a task's views of the robot's frame poses
+                keep[id(view)] = view
+        # what the constructor builds afresh (restore rebuilds it), shared rather than copied
+        for name in ("_solvers", "_problem", "_limit_set", "_task_slots", "_damped"):
             keep[id(getattr(ctrl, name))] = getattr(ctrl, name)
         self._keep = keep
         self._tasks = {name: _record(t, keep) for name, t in ctrl.tasks.items()}

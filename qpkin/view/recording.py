@@ -8,8 +8,8 @@ same page as a live run, with the time scrubber at the bottom).
 
 from __future__ import annotations
 
+import os
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,9 +65,22 @@ def serve_recording(
     p = Path(path)
     if not p.is_file():
         raise InvalidInput("recording", f"no such file: {p}")
-    cmd = [sys.executable, "-m", "rerun", "--serve-web", "--bind", host, "--web-viewer-port", str(web_port),
+    cmd = [rerun_executable(), "--serve-web", "--bind", host, "--web-viewer-port", str(web_port),
            "--port", str(grpc_port), str(p)]
     return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` binary that ``rerun-sdk`` ships (``RERUN_CLI_PATH`` overrides it, as in
+    ``python -m rerun_cli``). It is started directly, not through ``python -m rerun``: that
+    wrapper runs the binary as its own child and does not pass SIGTERM on, so terminating it
+    would leave the viewer's server running."""
+    override = os.environ.get("RERUN_CLI_PATH")
+    if override:
+        return override
+    import rerun_cli  # type: ignore[import-untyped]
+
+    return str(Path(rerun_cli.__file__).with_name("rerun"))
 
 
 def recording_url(web_port: int, grpc_port: int, host: str = "127.0.0.1") -> str:

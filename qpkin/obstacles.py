@@ -218,6 +218,9 @@ class Scene:
         self.twists = np.zeros((len(geoms), 6))
         for o in obstacles:
             self.twists[self.index[o.name]] = o.twist
+        self._xpos_robot = self.data.geom_xpos[: self.n_robot]  # views the sync writes into
+        self._xmat_robot = self.data.geom_xmat[: self.n_robot]
+        self._write_obstacle_poses()
         self.sync()
 
     # ------------------------------------------------------------------ run time
@@ -243,27 +246,35 @@ class Scene:
             R = T[:3, :3]
             V = np.concatenate((R @ V[:3], R @ V[3:]))
         o.pose = T
+        i = self.index[name]
+        self.data.geom_xpos[i] = T[:3, 3]
+        self.data.geom_xmat[i] = T[:3, :3].ravel()
         if V is not None:
             o.twist = V
             self.twists[self.index[name]] = V
 
     def sync(self) -> None:
-        """Write every scene geom's world pose: robot geoms from the robot's ``MjData`` (at its
-        last ``update``), obstacles from their poses."""
+        """Write the robot geoms' world poses from the robot's ``MjData`` (at its last
+        ``update``). The obstacles' poses are written when they are set (construction and
+        :meth:`set_obstacle`), not every tick."""
         rd, sd = self.robot.data, self.data
         nr = self.n_robot
         ids = self._robot_ids
         xpos, xmat = sd.geom_xpos, sd.geom_xmat
         if self._plain:
-            xpos[:nr] = rd.geom_xpos[ids]
-            xmat[:nr] = rd.geom_xmat[ids]
+            np.take(rd.geom_xpos, ids, axis=0, out=self._xpos_robot)  # no temporaries
+            np.take(rd.geom_xmat, ids, axis=0, out=self._xmat_robot)
         else:
             R = rd.geom_xmat[ids].reshape(-1, 3, 3)
             xpos[:nr] = rd.geom_xpos[ids] + np.einsum("kij,kj->ki", R, self._offset_pos)
             xmat[:nr] = np.einsum("kij,kjl->kil", R, self._offset_mat).reshape(-1, 9)
-        for i, o in enumerate(self.obstacles.values()):
-            xpos[nr + i] = o.pose[:3, 3]
-            xmat[nr + i] = o.pose[:3, :3].ravel()
+
+    def _write_obstacle_poses(self) -> None:
+        """Every obstacle's pose into the scene's ``MjData``."""
+        xpos, xmat = self.data.geom_xpos, self.data.geom_xmat
+        for i, o in enumerate(self.obstacles.values(), start=self.n_robot):
+            xpos[i] = o.pose[:3, 3]
+            xmat[i] = o.pose[:3, :3].ravel()
 
     def resolve(self, name: str, field_name: str) -> int:
         """The scene index of a geom or obstacle name; InvalidInput listing the names otherwise."""

@@ -219,6 +219,16 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._near = np.zeros(k, dtype=np.intp)
         self._n_near = 0
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
+        self._body_done = np.zeros(m.nbody, dtype=np.bool_)
+        self._jac_model = (
+            np.ascontiguousarray(m.body_dofnum, dtype=np.intp),
+            np.ascontiguousarray(m.body_dofadr, dtype=np.intp),
+            np.ascontiguousarray(m.body_parentid, dtype=np.intp),
+            np.ascontiguousarray(m.body_rootid, dtype=np.intp),
+            np.ascontiguousarray(m.dof_parentid, dtype=np.intp),
+        )
+        rd = robot.data
+        self._jac_data = (rd.cdof, rd.subtree_com, rd.xpos)  # views, updated by robot.update
 
     def _not_touching_at_home(self, robot: Robot, cand: list[tuple[int, int]]) -> list[tuple[int, int]]:
         """The candidate self pairs that are at least d_safe apart at the home pose."""
@@ -290,17 +300,16 @@ class CollisionAvoidanceLimit(SceneLimit):
         if t == 0:
             self._k = 0
             return 0
-        rm, rd = robot.model, robot.data
+        rd = robot.data
         jac = self._jac
         body = self._body
-        done: set[int] = set()
-        for c in near[:t].tolist():
-            for b in (int(body[pa[c]]), int(body[pb[c]])):
-                if b not in done:
-                    done.add(b)
-                    mujoco.mj_jacBody(rm, rd, jac[b, :3], jac[b, 3:], b)
-                    if robot._coupled:
-                        robot._couplings.fold(jac[b])
+        cdof, subtree_com, body_xpos = self._jac_data
+        kernels.near_body_jacobians(
+            near[:t], pa, pb, body, *self._jac_model, cdof, subtree_com, body_xpos, jac, self._body_done
+        )
+        if robot._coupled:
+            for b in np.flatnonzero(self._body_done).tolist():
+                robot._couplings.fold(jac[b])
         step = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
         k = int(
             kernels.collision_rows(

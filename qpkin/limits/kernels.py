@@ -517,3 +517,55 @@ def round_distances(
         fromto[t_near, 5] = cbz - radius[b] * vz
         t_near += 1
     return t_near, t_other
+
+
+@kernel
+def near_body_jacobians(
+    near: Any, pair_a: Any, pair_b: Any, body: Any, body_dofnum: Any, body_dofadr: Any,
+    body_parentid: Any, body_rootid: Any, dof_parentid: Any, cdof: Any, subtree_com: Any,
+    body_xpos: Any, jac: Any, done: Any,
+) -> int:  # fmt: skip
+    """jac[b] = the 6×nv world-aligned Jacobian (ṗ; ω) of the origin o_b of every body b that a
+    near pair's geom moves with, from MuJoCo's motion axes after ``mj_kinematics`` +
+    ``mj_comPos`` (what ``mujoco.mj_jacBody`` computes): for each dof i on the chain from b to
+    the world (``dof_parentid``),
+
+        J_ω[:, i] = cdof_ang,i,    J_v[:, i] = cdof_lin,i + cdof_ang,i × (o_b − c_root),
+
+    c_root the subtree centre of mass of b's root body; every other column 0. A body without
+    dofs takes its nearest moving ancestor's chain (the world body: all zeros). ``done`` (one
+    flag per body, cleared here) lists the bodies written; returns their count. The point
+    Jacobian at a witness point p of b is then J_v − [p − o_b]× J_ω (:func:`_point_row`)."""
+    for b in range(done.shape[0]):
+        done[b] = False
+    count = 0
+    nv = jac.shape[2]
+    for t in range(near.shape[0]):
+        k = near[t]
+        for side in range(2):
+            b0 = body[pair_a[k]] if side == 0 else body[pair_b[k]]
+            if done[b0]:
+                continue
+            done[b0] = True
+            count += 1
+            for r in range(6):
+                for i in range(nv):
+                    jac[b0, r, i] = 0.0
+            b = b0
+            while b > 0 and body_dofnum[b] == 0:
+                b = body_parentid[b]
+            if b == 0:
+                continue
+            c = subtree_com[body_rootid[b0]]
+            ox, oy, oz = body_xpos[b0, 0] - c[0], body_xpos[b0, 1] - c[1], body_xpos[b0, 2] - c[2]
+            i = body_dofadr[b] + body_dofnum[b] - 1
+            while i >= 0:
+                wx, wy, wz = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+                jac[b0, 0, i] = cdof[i, 3] + wy * oz - wz * oy
+                jac[b0, 1, i] = cdof[i, 4] + wz * ox - wx * oz
+                jac[b0, 2, i] = cdof[i, 5] + wx * oy - wy * ox
+                jac[b0, 3, i] = wx
+                jac[b0, 4, i] = wy
+                jac[b0, 5, i] = wz
+                i = dof_parentid[i]
+    return count

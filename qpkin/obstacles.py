@@ -199,14 +199,17 @@ class Scene:
         self.n_robot = len(robot_ids)
         self.index: dict[str, int] = {g.name: i for i, g in enumerate(geoms)}
         self.obstacles: dict[str, Obstacle] = {o.name: o for o in obstacles}
-        self._robot_ids = np.array(robot_ids, dtype=np.intp)
+        #: Robot-model geom id of scene geoms 0..n_robot−1.
+        self.robot_ids = np.array(robot_ids, dtype=np.intp)
         # A compiled mesh may be re-centred: T_w,scene = T_w,robot geom · offset.
         sm = self.model
         self._offset_pos = sm.geom_pos[: self.n_robot].copy()
         self._offset_mat = np.array([_quat_mat(sm.geom_quat[i]) for i in range(self.n_robot)]).reshape(
             -1, 3, 3
         )
-        self._plain = bool(np.allclose(self._offset_pos, 0.0) and np.allclose(self._offset_mat, np.eye(3)))
+        #: True when every robot geom of the scene has the robot geom's own frame (no mesh
+        #: re-centring): its pose is a plain copy of the robot's geom_xpos/geom_xmat row.
+        self.plain = bool(np.allclose(self._offset_pos, 0.0) and np.allclose(self._offset_mat, np.eye(3)))
         #: Bounding-sphere radius of each scene geom, m (MuJoCo's geom_rbound; inf for an
         #: infinite plane).
         self.rbound = sm.geom_rbound.copy()
@@ -259,9 +262,9 @@ class Scene:
         :meth:`set_obstacle`), not every tick."""
         rd, sd = self.robot.data, self.data
         nr = self.n_robot
-        ids = self._robot_ids
+        ids = self.robot_ids
         xpos, xmat = sd.geom_xpos, sd.geom_xmat
-        if self._plain:
+        if self.plain:
             np.take(rd.geom_xpos, ids, axis=0, out=self._xpos_robot)  # no temporaries
             np.take(rd.geom_xmat, ids, axis=0, out=self._xmat_robot)
         else:

@@ -220,6 +220,7 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._n_near = 0
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
         self._body_done = np.zeros(m.nbody, dtype=np.bool_)
+        self._no_ids = np.zeros(0, dtype=np.intp)
         self._jac_model = (
             np.ascontiguousarray(m.body_dofnum, dtype=np.intp),
             np.ascontiguousarray(m.body_dofadr, dtype=np.intp),
@@ -255,36 +256,30 @@ class CollisionAvoidanceLimit(SceneLimit):
     def write_inequalities(
         self, robot: Robot, q_base: Array, qdot_prev: Array, dt: float, G: Array, h: Array
     ) -> int:
-        """Broadphase, distances, then the rows of the near pairs (module docstring)."""
+        """Broadphase, distances, then the rows of the near pairs (module docstring): the scene
+        pose copy, the broadphase and the closed-form distances in one kernel
+        (:func:`kernels.near_round_pairs`), ``mj_geomDistance`` for the other candidate pairs,
+        then the body Jacobians, the step bound and the rows in one more
+        (:func:`kernels.near_pair_rows`; with joint couplings, the Jacobians are folded in
+        between)."""
         scene = self.scene
         assert scene is not None
-        scene.sync()
-        sd, sm = scene.data, scene.model
-        m_cand = int(
-            kernels.sphere_broadphase(
-                sd.geom_xpos, scene.rbound, self._pair_a, self._pair_b, self.d_influence, self._cand
-            )
-        )
+        sd, rd = scene.data, robot.data
+        if scene.plain:
+            robot_ids = scene.robot_ids
+        else:
+            scene.sync()
+            robot_ids = self._no_ids
+        xpos, xmat = sd.geom_xpos, sd.geom_xmat
         dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
         pa, pb = self._pair_a, self._pair_b
-        t, n_other = kernels.round_distances(
-            self._cand,
-            m_cand,
-            pa,
-            pb,
-            self._is_round,
-            self._core,
-            self._radius,
-            self._half,
-            sd.geom_xpos,
-            sd.geom_xmat,
-            d_inf,
-            dist,
-            fromto,
-            near,
+        t, n_other = kernels.near_round_pairs(
+            rd.geom_xpos, rd.geom_xmat, robot_ids, xpos, xmat, scene.rbound, pa, pb, d_inf,
+            self._cand, self._is_round, self._core, self._radius, self._half, dist, fromto, near,
             self._other,
-        )
+        )  # fmt: skip
         if n_other:  # a box, cylinder, mesh or plane: MuJoCo's distance
+            sm = scene.model
             pa_list, pb_list, rows_ft = self._pa_list, self._pb_list, self._fromto_rows
             geom_distance = mujoco.mj_geomDistance
             for c in self._other[:n_other].tolist():
@@ -294,56 +289,37 @@ class CollisionAvoidanceLimit(SceneLimit):
                     near[t] = c
                     t += 1
         names = self._pair_names
-        distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
-        self.distances = distances
+        self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
         self._n_near = t
         if t == 0:
             self._k = 0
             return 0
-        rd = robot.data
-        jac = self._jac
-        body = self._body
+        jac, body = self._jac, self._body
         cdof, subtree_com, body_xpos = self._jac_data
-        kernels.near_body_jacobians(
-            near[:t], pa, pb, body, *self._jac_model, cdof, subtree_com, body_xpos, jac, self._body_done
-        )
         if robot._coupled:
+            kernels.near_body_jacobians(
+                near[:t], pa, pb, body, *self._jac_model, cdof, subtree_com, body_xpos, jac,
+                self._body_done,
+            )  # fmt: skip
             for b in np.flatnonzero(self._body_done).tolist():
                 robot._couplings.fold(jac[b])
-        step = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
-        k = int(
-            kernels.collision_rows(
-                near[:t],
-                pa,
-                pb,
-                dist[:t],
-                fromto[:t],
-                sd.geom_xpos,
-                sd.geom_xmat,
-                self._core,
-                self._radius,
-                self._half,
-                scene.rbound,
-                body,
-                self._is_obstacle,
-                scene.twists,
-                jac,
-                rd.xpos,
-                robot.dof_index,
-                self._a_max,
-                qdot_prev,
-                step,
-                self._reach,
-                self.d_safe,
-                self.gain,
-                dt,
-                G,
-                h,
+            step = float(kernels.step_bound(qdot_prev, self._v_max, self._a_max, dt))
+            k = kernels.collision_rows(
+                near[:t], pa, pb, dist[:t], fromto[:t], xpos, xmat, self._core, self._radius,
+                self._half, scene.rbound, body, self._is_obstacle, scene.twists, jac, body_xpos,
+                robot.dof_index, self._a_max, qdot_prev, step, self._reach, self.d_safe,
+                self.gain, dt, G, h, self._row_pair,
+            )  # fmt: skip
+        else:
+            k = kernels.near_pair_rows(
+                t, near, pa, pb, dist, fromto, xpos, xmat, self._core, self._radius, self._half,
+                scene.rbound, body, self._is_obstacle, scene.twists, *self._jac_model, cdof,
+                subtree_com, body_xpos, jac, self._body_done, robot.dof_index, self._v_max,
+                self._a_max, qdot_prev, self._reach, self.d_safe, self.gain, dt, G, h,
                 self._row_pair,
-            )
-        )
-        self._k = k
-        return k
+            )  # fmt: skip
+        self._k = int(k)
+        return self._k
 
     def inequality_row_names(self, k: int) -> tuple[str, ...]:
         near, rows = self._near[: self._n_near], self._row_pair[:k]

@@ -569,3 +569,51 @@ def near_body_jacobians(
                 jac[b0, 5, i] = wz
                 i = dof_parentid[i]
     return count
+
+
+@kernel
+def near_round_pairs(
+    robot_xpos: Any, robot_xmat: Any, robot_ids: Any, xpos: Any, xmat: Any, rbound: Any,
+    pair_a: Any, pair_b: Any, d_influence: float, cand: Any, is_round: Any, core: Any,
+    radius: Any, half_length: Any, dist: Any, fromto: Any, near: Any, other: Any,
+) -> Any:  # fmt: skip
+    """The first half of a collision tick in one call: the robot geoms' world poses copied into
+    the scene (xpos[i] = robot_xpos[robot_ids[i]], the same for xmat; ``robot_ids`` empty when
+    the caller has synced the scene itself), then :func:`sphere_broadphase` and
+    :func:`round_distances`. Returns (near count, other count) as round_distances does."""
+    for i in range(robot_ids.shape[0]):
+        s = robot_ids[i]
+        for c in range(3):
+            xpos[i, c] = robot_xpos[s, c]
+        for c in range(9):
+            xmat[i, c] = robot_xmat[s, c]
+    m = sphere_broadphase(xpos, rbound, pair_a, pair_b, d_influence, cand)
+    return round_distances(
+        cand, m, pair_a, pair_b, is_round, core, radius, half_length, xpos, xmat, d_influence,
+        dist, fromto, near, other,
+    )  # fmt: skip
+
+
+@kernel
+def near_pair_rows(
+    n_near: int, near: Any, pair_a: Any, pair_b: Any, dist: Any, fromto: Any, xpos: Any,
+    xmat: Any, core: Any, radius: Any, half_length: Any, rbound: Any, body: Any,
+    is_obstacle: Any, twists: Any, body_dofnum: Any, body_dofadr: Any, body_parentid: Any,
+    body_rootid: Any, dof_parentid: Any, cdof: Any, subtree_com: Any, body_xpos: Any, jac: Any,
+    done: Any, dof: Any, v_max: Any, a_max: Any, qdot_prev: Any, reach: float, d_safe: float,
+    gain: float, dt: float, G: Any, h: Any, row_pair: Any,
+) -> int:  # fmt: skip
+    """The second half of a collision tick in one call, for a robot without joint couplings:
+    :func:`near_body_jacobians` of the first ``n_near`` near pairs, the step bound s =
+    :func:`step_bound` and :func:`collision_rows`. Returns the row count."""
+    nr = near[:n_near]
+    near_body_jacobians(
+        nr, pair_a, pair_b, body, body_dofnum, body_dofadr, body_parentid, body_rootid,
+        dof_parentid, cdof, subtree_com, body_xpos, jac, done,
+    )  # fmt: skip
+    step = step_bound(qdot_prev, v_max, a_max, dt)
+    return collision_rows(
+        nr, pair_a, pair_b, dist[:n_near], fromto[:n_near], xpos, xmat, core, radius,
+        half_length, rbound, body, is_obstacle, twists, jac, body_xpos, dof, a_max, qdot_prev,
+        step, reach, d_safe, gain, dt, G, h, row_pair,
+    )  # fmt: skip

@@ -221,6 +221,12 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
         self._body_done = np.zeros(m.nbody, dtype=np.bool_)
         self._no_ids = np.zeros(0, dtype=np.intp)
+        # every pair closed-form and no couplings to fold: the whole tick is one kernel call
+        self._one_kernel = bool(
+            scene.plain
+            and not robot._coupled
+            and all(self._is_round[a] and self._is_round[b] for a, b in pairs)
+        )
         self._jac_model = (
             np.ascontiguousarray(m.body_dofnum, dtype=np.intp),
             np.ascontiguousarray(m.body_dofadr, dtype=np.intp),
@@ -273,6 +279,19 @@ class CollisionAvoidanceLimit(SceneLimit):
         xpos, xmat = sd.geom_xpos, sd.geom_xmat
         dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
         pa, pb = self._pair_a, self._pair_b
+        names = self._pair_names
+        if self._one_kernel:
+            t, k = kernels.round_pairs_tick(
+                rd.geom_xpos, rd.geom_xmat, robot_ids, xpos, xmat, scene.rbound, pa, pb, d_inf,
+                self._cand, self._is_round, self._core, self._radius, self._half, dist, fromto,
+                near, self._other, self._body, self._is_obstacle, scene.twists, *self._jac_model,
+                *self._jac_data, self._jac, self._body_done, robot.dof_index, self._v_max,
+                self._a_max, qdot_prev, self._reach, self.d_safe, self.gain, dt, G, h,
+                self._row_pair,
+            )  # fmt: skip
+            self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
+            self._n_near, self._k = int(t), int(k)
+            return self._k
         t, n_other = kernels.near_round_pairs(
             rd.geom_xpos, rd.geom_xmat, robot_ids, xpos, xmat, scene.rbound, pa, pb, d_inf,
             self._cand, self._is_round, self._core, self._radius, self._half, dist, fromto, near,
@@ -288,7 +307,6 @@ class CollisionAvoidanceLimit(SceneLimit):
                     dist[t] = d
                     near[t] = c
                     t += 1
-        names = self._pair_names
         self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
         self._n_near = t
         if t == 0:

@@ -617,3 +617,31 @@ def near_pair_rows(
         half_length, rbound, body, is_obstacle, twists, jac, body_xpos, dof, a_max, qdot_prev,
         step, reach, d_safe, gain, dt, G, h, row_pair,
     )  # fmt: skip
+
+
+@kernel
+def round_pairs_tick(
+    robot_xpos: Any, robot_xmat: Any, robot_ids: Any, xpos: Any, xmat: Any, rbound: Any,
+    pair_a: Any, pair_b: Any, d_influence: float, cand: Any, is_round: Any, core: Any,
+    radius: Any, half_length: Any, dist: Any, fromto: Any, near: Any, other: Any, body: Any,
+    is_obstacle: Any, twists: Any, body_dofnum: Any, body_dofadr: Any, body_parentid: Any,
+    body_rootid: Any, dof_parentid: Any, cdof: Any, subtree_com: Any, body_xpos: Any, jac: Any,
+    done: Any, dof: Any, v_max: Any, a_max: Any, qdot_prev: Any, reach: float, d_safe: float,
+    gain: float, dt: float, G: Any, h: Any, row_pair: Any,
+) -> Any:  # fmt: skip
+    """A whole collision tick in one call when every monitored pair joins two spheres or
+    capsules and the robot has no joint couplings: :func:`near_round_pairs` (no pair is left
+    for ``mj_geomDistance``), then :func:`near_pair_rows`. Returns (near count, row count)."""
+    t, _ = near_round_pairs(
+        robot_xpos, robot_xmat, robot_ids, xpos, xmat, rbound, pair_a, pair_b, d_influence, cand,
+        is_round, core, radius, half_length, dist, fromto, near, other,
+    )  # fmt: skip
+    if t == 0:
+        return 0, 0
+    k = near_pair_rows(
+        t, near, pair_a, pair_b, dist, fromto, xpos, xmat, core, radius, half_length, rbound,
+        body, is_obstacle, twists, body_dofnum, body_dofadr, body_parentid, body_rootid,
+        dof_parentid, cdof, subtree_com, body_xpos, jac, done, dof, v_max, a_max, qdot_prev,
+        reach, d_safe, gain, dt, G, h, row_pair,
+    )  # fmt: skip
+    return t, k

@@ -17,7 +17,8 @@ the forearm. The tcp follows a circle of radius 0.1 m at 0.31 m/s.
   its model (mink has no obstacle velocity), solver daqp.
 
 The minimum distance is measured after every step, independently of both libraries, with
-``mj_geomDistance`` on the benchmark's own model at the next state and the next ball poses.
+``mj_geomDistance`` on the benchmark's own model at the next state and the next ball poses,
+in every run (the collision-free one too: the same work between the timed ticks in each run).
 Tick times: median and p99 of perf_counter_ns around one ``step`` (qpkin) or
 ``solve_ik`` + ``integrate_inplace`` (mink); ratios of medians within this run.
 
@@ -258,7 +259,7 @@ def main() -> None:
     }
     run_qpkin(200, True, None)  # warm-up: numba kernels compiled or loaded
     out["qpkin"] = run_qpkin(args.ticks, True, truth)
-    out["qpkin_free"] = run_qpkin(args.ticks, False, None)
+    out["qpkin_free"] = run_qpkin(args.ticks, False, truth)
     if not args.no_mink:
         out["mink"] = run_mink(args.ticks, pairs, truth)
     qc, qf = out["qpkin"]["tick"]["median_us"], out["qpkin_free"]["tick"]["median_us"]

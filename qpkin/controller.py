@@ -156,6 +156,9 @@ class Controller:
             t.bind(robot)
         self.limits: tuple[Limit, ...] = tuple(limits)
         self._scene_limits = [lim for lim in self.limits if isinstance(lim, SceneLimit)]
+        #: what the collision stop relaxes (the acceleration bound, when there is one)
+        has_acceleration = any(isinstance(lim, JointAccelerationLimit) for lim in self.limits)
+        self._stop_relaxes: tuple[str, ...] = ("joint_acceleration",) if has_acceleration else ()
         obstacle_list = check_obstacles(obstacles)
         #: The robot's collision geoms and the obstacles (qpkin.obstacles.Scene); None when the
         #: controller has neither obstacles nor a collision limit.
@@ -390,8 +393,7 @@ class Controller:
             # acceleration bound gives way (docs/collision.md)
             lb, ub = limits.hard_box()
             x = np.clip(np.zeros(n), lb, ub)
-            stop_relaxed = ("joint_acceleration",) if any(
-                isinstance(lim, JointAccelerationLimit) for lim in self.limits) else ()  # fmt: skip
+            stop_relaxed = self._stop_relaxes
         any_active = limit_kernels.finish(
             x, lb, ub, G, h, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
         )

@@ -407,7 +407,9 @@ def obstacle_to_proto(
             raise InvalidInput(f"{at}.twist", f"not numeric: {twist!r}") from None
         if V.shape != (6,):
             raise InvalidInput(f"{at}.twist", f"expected 6 values (vx, vy, vz, wx, wy, wz), got {V.size}")
-        out.twist.CopyFrom(pb.Twist(linear=_vec3_msg(V[:3]), angular=_vec3_msg(V[3:])))
+        out.twist.SetInParent()  # a zero twist is still sent (it stops the obstacle)
+        _set_vec3(out.twist.linear, V[:3])
+        _set_vec3(out.twist.angular, V[3:])
         out.twist.frame = OBSTACLE_TWIST_FRAMES[twist_frame or "world"]
     elif twist_frame is not None:
         raise InvalidInput(f"{at}.twist_frame", "given without a twist")

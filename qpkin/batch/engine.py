@@ -203,30 +203,7 @@ class RayPool:
         ``on_result(i, value)`` or ``on_error(i, exc)`` is called on the driver as each item
         ends (in completion order). Items are handed to whichever actor frees up first.
         """
-        import ray
-
-        queue = deque(range(len(items)))
-        pending: dict[Any, tuple[int, Any]] = {}
-
-        def submit(actor: Any) -> None:
-            if queue:
-                i = queue.popleft()
-                pending[getattr(actor, method).remote(*items[i])] = (i, actor)
-
-        for _ in range(self.depth):
-            for a in self.actors:
-                submit(a)
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                i, actor = pending.pop(ref)
-                try:
-                    value = ray.get(ref)
-                except (ray.exceptions.RayError, OSError) as exc:
-                    on_error(i, exc)
-                else:
-                    on_result(i, value)
-                submit(actor)
+        self._dispatch(method, items, None, on_result, on_error)
 
     def map_batched(
         self,
@@ -239,16 +216,35 @@ class RayPool:
         """Like :meth:`map`, several items per call: ``actor.<method>(*items[i:i+k])`` returns
         one value per item, ``k = size(items still unsent)``; the callbacks get each item's
         index. A call that fails gives ``on_error`` for each of its items."""
+        self._dispatch(method, items, size, on_result, on_error)
+
+    def _dispatch(
+        self,
+        method: str,
+        items: Sequence[Any],
+        size: Callable[[int], int] | None,
+        on_result: Callable[[int, Any], None],
+        on_error: Callable[[int, BaseException], None],
+    ) -> None:
+        """The loop of :meth:`map` (``size`` None: one item per call, its arguments splatted,
+        one value back) and :meth:`map_batched` (``size``: several items per call, one value
+        back per item)."""
         import ray
 
         queue = deque(range(len(items)))
         pending: dict[Any, tuple[list[int], Any]] = {}
 
         def submit(actor: Any) -> None:
-            if queue:
+            if not queue:
+                return
+            call = getattr(actor, method).remote
+            if size is None:
+                take = [queue.popleft()]
+                ref = call(*items[take[0]])
+            else:
                 take = [queue.popleft() for _ in range(min(len(queue), max(1, size(len(queue)))))]
-                ref = getattr(actor, method).remote(*(items[i] for i in take))
-                pending[ref] = (take, actor)
+                ref = call(*(items[i] for i in take))
+            pending[ref] = (take, actor)
 
         for _ in range(self.depth):
             for a in self.actors:
@@ -258,13 +254,14 @@ class RayPool:
             for ref in done:
                 take, actor = pending.pop(ref)
                 try:
-                    values = ray.get(ref)
+                    value = ray.get(ref)
                 except (ray.exceptions.RayError, OSError) as exc:
                     for i in take:
                         on_error(i, exc)
                 else:
-                    for i, value in zip(take, values, strict=True):
-                        on_result(i, value)
+                    values = [value] if size is None else value
+                    for i, v in zip(take, values, strict=True):
+                        on_result(i, v)
                 submit(actor)
 
     def __exit__(self, *exc: object) -> None:

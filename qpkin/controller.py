@@ -11,9 +11,12 @@ Each :meth:`Controller.step`:
    solver fails the command is the documented fallback (damped least squares of the top level,
    clipped to the box; a hold if that still violates an inequality), with status FALLBACK.
    When collision rows are present and the hold still violates one (an acceleration bound
-   that cannot stop in time), the command is the collision stop: θ̇ = 0 in the velocity and
-   position-range boxes, the acceleration bound relaxed (``relaxed_limits``), and the message
-   names the pairs (docs/collision.md).
+   that cannot stop in time, an obstacle coming faster than the damper lets the arm leave),
+   the command is the collision fallback, in the velocity and position-range boxes with the
+   acceleration bound relaxed (``relaxed_limits``): the *evasion*, the command closest to the
+   previous one that meets the pairs' hard-gap rows (d ≥ d_safe after the step), or, when no
+   command can, the *stop* θ̇ = 0; the message names the pairs and says which
+   (docs/collision.md, docs/derivations.md §11.5).
 
 Integration (``integrate_from``):
 
@@ -37,10 +40,18 @@ import numpy as np
 
 from .errors import InvalidInput, UnknownTask
 from .hierarchy import NULL_SPACE_GAP, HierarchyResult, Level, TickProblem
-from .limits import Bounds, JointAccelerationLimit, Limit, LimitSet, SceneLimit
+from .limits import (
+    Bounds,
+    CollisionAvoidanceLimit,
+    JointAccelerationLimit,
+    Limit,
+    LimitSet,
+    SceneLimit,
+)
 from .limits import kernels as limit_kernels
+from .limits.collision import PREFIX as COLLISION_PREFIX
 from .obstacles import Obstacle, Scene, TwistFrame, UnknownObstacle, check_obstacles
-from .qp import ACTIVE_TOL, Array, Solution
+from .qp import ACTIVE_TOL, QP, Array, Solution
 from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
 from .solvers import Solver, make
@@ -66,6 +77,13 @@ STALL_AFTER = 0.05
 #: The residual that sets the next tick's residual damping falls by at most this factor a tick:
 #: ‖r̃_k‖ = max(‖r_k‖, RESIDUAL_MEMORY ‖r̃_{k−1}‖) (docs/derivations.md §9, "Leaving the boundary").
 RESIDUAL_MEMORY = 0.5
+#: What the collision fallback does (the end of its message; docs/collision.md): the stop keeps
+#: every pair ...
+STOPPING = "stopping"
+#: ... the smallest command that keeps every pair (the stop would not) ...
+EVADING = "evading"
+#: ... no command in the velocity and position-range boxes keeps them: the stop.
+PINNED = "stopping: no command within the velocity and position limits keeps them"
 _new_command = object.__new__
 
 
@@ -169,6 +187,13 @@ class Controller:
             scene_limit.bind_scene(self.scene)
         for lim in self.limits:
             lim.bind(robot, self.limits)
+        #: the collision evasion's rows: per collision limit, its hard-gap twin and row buffers
+        self._evasion_rows: list[tuple[CollisionAvoidanceLimit, Array, Array]] = []
+        for lim in self.limits:
+            if isinstance(lim, CollisionAvoidanceLimit):
+                twin = lim.hard_gap_limit(robot, self.limits)
+                k_max = len(twin.inequality_layout())
+                self._evasion_rows.append((twin, np.zeros((k_max, robot.n)), np.zeros(k_max)))
         self.solver_name = solver
         self.shortcut = bool(shortcut)
         if not isinstance(null_space_fade, (bool, np.bool_)):
@@ -179,6 +204,7 @@ class Controller:
         self._stall_ticks = max(1, math.ceil(self.stall_after / self.dt - 1e-9))
         n_levels = len({t.priority for t in tasks})
         self._solvers: list[Solver] = [make(solver) for _ in range(n_levels)]
+        self._evasion_solver: Solver | None = make(solver) if self._evasion_rows else None
         top = min(t.priority for t in tasks)
         self._top_cartesian_names = frozenset(
             t.name for t in tasks if isinstance(t, PoseReferenced) and t.priority == top
@@ -331,6 +357,8 @@ class Controller:
             floor[lv] = 0
         for s in self._solvers:
             s.reset()
+        if self._evasion_solver is not None:
+            self._evasion_solver.reset()
 
     # ------------------------------------------------------------------ the tick
     def step(self, q_measured: Any) -> Command:
@@ -388,12 +416,15 @@ class Controller:
         qdot, q_next = np.empty(n), np.empty(n)
         stop_relaxed: tuple[str, ...] = ()
         x_fallback = x
+        safe_command = ""
         if status is Status.FALLBACK and self._scene_limits and G.shape[0] and np.any(G @ x > h + 1e-9):
-            # the collision stop: θ̇ = 0 in the velocity and position-range boxes; the
-            # acceleration bound gives way (docs/collision.md)
+            # the collision fallback (docs/collision.md): in the velocity and position-range
+            # boxes, the acceleration bound giving way, first the evasion, else the stop
             lb, ub = limits.hard_box()
-            x = np.clip(np.zeros(n), lb, ub)
+            x, safe_command = self._collision_fallback(lb, ub, q_base, G, h)
             stop_relaxed = self._stop_relaxes
+            if safe_command == EVADING:
+                stop_relaxed = tuple(dict.fromkeys((*stop_relaxed, *limits.left_boxes(x, 1e-9))))
         any_active = limit_kernels.finish(
             x, lb, ub, G, h, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
         )
@@ -425,7 +456,7 @@ class Controller:
             if lim.distances:
                 distances.update(lim.distances)
         if status is Status.FALLBACK and distances:
-            message += self._collision_message(x_fallback, G, h)
+            message += self._collision_message(x_fallback, G, h, safe_command or STOPPING)
         stalled: dict[str, str] = {}
         if feedback & 2 or self._stall_counting:
             stalled = self._stall_reasons(active)
@@ -469,19 +500,59 @@ class Controller:
             x = np.clip(np.zeros(self.robot.n), lb, ub)
         return np.asarray(x)
 
-    def _collision_message(self, qdot: Array, G: Array, h: Array) -> str:
+    def _collision_fallback(
+        self, lb: Array, ub: Array, q_base: Array, G: Array, h: Array
+    ) -> tuple[Array, str]:
+        """The command of a tick whose QP failed with a collision row broken, and what it does
+        (:data:`STOPPING`, :data:`EVADING`, :data:`PINNED`), in the hard box (lb, ub): the
+        velocity and position-range boxes, the acceleration bound and the position damper left
+        out (docs/derivations.md §11.5).
+
+        The rows it keeps: the hard-gap rows G_gap θ̇ ≤ h_gap of every collision limit (U = x/Δt,
+        δ from the velocity limit alone, :meth:`CollisionAvoidanceLimit.hard_gap_limit`: d ≥ d_safe
+        after the step for any θ̇ in the box, whatever θ̇_prev was) and the tick's other rows
+        (workspace, frame speed) as written. The stop θ̇₀ = clip(0, lb, ub) when it keeps them;
+        else the evasion
+
+            minimise ½‖θ̇‖²   subject to   lb ≤ θ̇ ≤ ub,   G_gap θ̇ ≤ h_gap,   G_o θ̇ ≤ h_o
+
+        (rad/s; the smallest command that keeps every pair, solved by the controller's backend);
+        the stop again when the evasion is infeasible (no command keeps them)."""
+        robot, dt = self.robot, self.dt
+        stop = np.clip(np.zeros(robot.n), lb, ub)
+        solver = self._evasion_solver
+        if solver is None:
+            return stop, STOPPING
+        names = self._limit_set.row_names()
+        other = [r for r, name in enumerate(names) if not name.startswith(COLLISION_PREFIX)]
+        G_rows, h_rows = [G[other]], [h[other]]
+        for twin, G_gap, h_gap in self._evasion_rows:
+            k = twin.write_inequalities(robot, q_base, self.qdot_prev, dt, G_gap, h_gap)
+            G_rows.append(G_gap[:k])
+            h_rows.append(h_gap[:k])
+        G_e, h_e = np.vstack(G_rows), np.concatenate(h_rows)
+        if not np.any(G_e @ stop > h_e + 1e-9):
+            return stop, STOPPING
+        qp = QP(H=np.eye(robot.n), g=np.zeros(robot.n), lb=lb.copy(), ub=ub.copy(), G=G_e, h=h_e)
+        sol = solver.solve(qp)
+        if not sol.ok or qp.primal_residual(sol.x) > RESIDUAL_TOL:
+            return stop, PINNED
+        return np.asarray(np.clip(sol.x, lb, ub)), EVADING
+
+    def _collision_message(self, qdot: Array, G: Array, h: Array, action: str) -> str:
         """When the tick fell back with collision rows present: the pairs that could not be
         held (the rows the fallback command ``qdot`` violates, else those that demand
-        separation, h < 0)."""
+        separation, h < 0), and what the command does (``action``: :data:`STOPPING`,
+        :data:`EVADING`, :data:`PINNED`)."""
         names = self._limit_set.row_names()
         slack = h - G @ qdot if h.shape[0] else np.zeros(0)
         rows = [(n, s, v) for n, s, v in zip(names, slack.tolist(), h.tolist(), strict=True)
-                if n.startswith("collision:")]  # fmt: skip
+                if n.startswith(COLLISION_PREFIX)]  # fmt: skip
         pairs = [n for n, s, _ in rows if s < -1e-9] or [n for n, _, v in rows if v < 0.0]
-        pairs = list(dict.fromkeys(p.removeprefix("collision:") for p in pairs))
+        pairs = list(dict.fromkeys(p.removeprefix(COLLISION_PREFIX) for p in pairs))
         if not pairs:
             return ""
-        return f"; collision rows cannot hold with the other limits ({', '.join(pairs)}): stopping"
+        return f"; collision rows cannot hold with the other limits ({', '.join(pairs)}): {action}"
 
     def _stall_reasons(self, active: tuple[str, ...]) -> dict[str, str]:
         """Each task stalled (:data:`STALL_RATIO`) on the last ``stall_after`` s of ticks in a row,

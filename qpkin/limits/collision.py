@@ -339,6 +339,21 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._k = int(k)
         return self._k
 
+    def hard_gap_limit(self, robot: Robot, siblings: tuple[Limit, ...]) -> CollisionAvoidanceLimit:
+        """The same pairs, on the same scene, with only the hard gap bound: U(x) = x/Δt (γ = 1,
+        no damper) and no acceleration bound, so that the margin δ comes from the velocity limit
+        alone (s = Σ_i θ̇_max,i Δt). Its rows keep d ≥ d_safe after one Euler step for every θ̇
+        in the velocity box that meets them, whatever θ̇_prev was: the rows of the collision
+        evasion, which may break the acceleration bound (docs/derivations.md §11.5)."""
+        twin = CollisionAvoidanceLimit(
+            pairs=self.pair_names, d_safe=self.d_safe, d_influence=self.d_influence, gain=1.0
+        )
+        twin.bind_scene(self.scene)
+        from .velocity import JointAccelerationLimit
+
+        twin.bind(robot, tuple(s for s in siblings if not isinstance(s, JointAccelerationLimit)))
+        return twin
+
     def inequality_row_names(self, k: int) -> tuple[str, ...]:
         near, rows = self._near[: self._n_near], self._row_pair[:k]
         key = near.tobytes() + rows.tobytes()

@@ -213,6 +213,14 @@ class LimitSet:
             kernels.combine_boxes(self.boxes, hard, lb, ub)
         return lb, ub
 
+    def left_boxes(self, qdot: Array, tol: float) -> tuple[str, ...]:
+        """Names of this tick's boxes that ``qdot`` leaves by more than ``tol`` (rad/s), in rank
+        order (what a command outside the combined box, e.g. the collision evasion, relaxed)."""
+        boxes = self.boxes
+        out = [self.box_names[j][0] for j in self.order.tolist()
+               if np.any(qdot < boxes[j, 0] - tol) or np.any(qdot > boxes[j, 1] + tol)]  # fmt: skip
+        return tuple(dict.fromkeys(out))
+
     def row_names(self) -> tuple[str, ...]:
         """The names of this tick's rows of G θ̇ ≤ h, in order."""
         return tuple(name for names in self._row_names for name in names)

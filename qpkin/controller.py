@@ -82,8 +82,15 @@ RESIDUAL_MEMORY = 0.5
 STOPPING = "stopping"
 #: ... the smallest command that keeps every pair (the stop would not) ...
 EVADING = "evading"
-#: ... no command in the velocity and position-range boxes keeps them: the stop.
+#: ... no command in the velocity and position-range boxes keeps them: the stop when it keeps
+#: every pair at d ≥ d_safe (all are, and no obstacle of theirs moves) ...
 PINNED = "stopping: no command within the velocity and position limits keeps them"
+#: ... else the escape (a stop would let a moving obstacle close at its full speed, or leave a
+#: pair inside d_safe for good).
+PINNED_ESCAPE = "escaping: no command within the velocity and position limits keeps them"
+#: Weight of ‖θ̇‖² against the rows' squared violations in the escape (s²/rad²; it only makes
+#: the problem strictly convex).
+ESCAPE_REGULARISATION = 1e-6
 _new_command = object.__new__
 
 
@@ -423,7 +430,7 @@ class Controller:
             lb, ub = limits.hard_box()
             x, safe_command = self._collision_fallback(lb, ub, q_base, G, h)
             stop_relaxed = self._stop_relaxes
-            if safe_command == EVADING:
+            if safe_command in (EVADING, PINNED_ESCAPE):
                 stop_relaxed = tuple(dict.fromkeys((*stop_relaxed, *limits.left_boxes(x, 1e-9))))
         any_active = limit_kernels.finish(
             x, lb, ub, G, h, q_base, dt, robot.q_min, robot.q_max, ACTIVE_TOL, qdot, q_next
@@ -504,9 +511,9 @@ class Controller:
         self, lb: Array, ub: Array, q_base: Array, G: Array, h: Array
     ) -> tuple[Array, str]:
         """The command of a tick whose QP failed with a collision row broken, and what it does
-        (:data:`STOPPING`, :data:`EVADING`, :data:`PINNED`), in the hard box (lb, ub): the
-        velocity and position-range boxes, the acceleration bound and the position damper left
-        out (docs/derivations.md §11.5).
+        (:data:`STOPPING`, :data:`EVADING`, :data:`PINNED`, :data:`PINNED_ESCAPE`), in the hard
+        box (lb, ub): the velocity and position-range boxes, the acceleration bound and the
+        position damper left out (docs/derivations.md §11.5).
 
         The rows it keeps: the hard-gap rows G_gap θ̇ ≤ h_gap of every collision limit (U = x/Δt,
         δ from the velocity limit alone, :meth:`CollisionAvoidanceLimit.hard_gap_limit`: d ≥ d_safe
@@ -516,8 +523,10 @@ class Controller:
 
             minimise ½‖θ̇‖²   subject to   lb ≤ θ̇ ≤ ub,   G_gap θ̇ ≤ h_gap,   G_o θ̇ ≤ h_o
 
-        (rad/s; the smallest command that keeps every pair, solved by the controller's backend);
-        the stop again when the evasion is infeasible (no command keeps them)."""
+        (rad/s; the smallest command that keeps every pair, solved by the controller's backend).
+        When the evasion is infeasible (no command keeps them): the stop if it keeps every pair
+        at d ≥ d_safe (:meth:`_stop_keeps_pairs`), else the escape (:meth:`_escape`: the
+        command that breaks the rows least)."""
         robot, dt = self.robot, self.dt
         stop = np.clip(np.zeros(robot.n), lb, ub)
         solver = self._evasion_solver
@@ -535,9 +544,43 @@ class Controller:
             return stop, STOPPING
         qp = QP(H=np.eye(robot.n), g=np.zeros(robot.n), lb=lb.copy(), ub=ub.copy(), G=G_e, h=h_e)
         sol = solver.solve(qp)
-        if not sol.ok or qp.primal_residual(sol.x) > RESIDUAL_TOL:
+        if sol.ok and qp.primal_residual(sol.x) <= RESIDUAL_TOL:
+            return np.asarray(np.clip(sol.x, lb, ub)), EVADING
+        if self._stop_keeps_pairs():
             return stop, PINNED
-        return np.asarray(np.clip(sol.x, lb, ub)), EVADING
+        escape = self._escape(solver, lb, ub, G_e, h_e)
+        return (stop, PINNED) if escape is None else (escape, PINNED_ESCAPE)
+
+    def _stop_keeps_pairs(self) -> bool:
+        """True when a stop keeps every pair within d_influence at d ≥ d_safe: each is at least
+        d_safe apart now and no obstacle of theirs moves (a stop then leaves them where they are)."""
+        scene = self.scene
+        for twin, _, _ in self._evasion_rows:
+            for pair, d in twin.distances.items():
+                if d < twin.d_safe:
+                    return False
+                i = -1 if scene is None else scene.index.get(pair.rsplit("|", 1)[1], -1)
+                if scene is not None and i >= scene.n_robot and np.any(scene.twists[i] != 0.0):
+                    return False
+        return True
+
+    def _escape(self, solver: Solver, lb: Array, ub: Array, G: Array, h: Array) -> Array | None:
+        """The command that breaks the hard-gap rows G θ̇ ≤ h least, in the hard box (lb, ub)::
+
+            minimise ½(ε‖θ̇‖² + ‖σ‖²)   subject to   lb ≤ θ̇ ≤ ub,  σ ≥ 0,  G θ̇ − σ ≤ h
+
+        (σ the rows' violations, m/s; ε = :data:`ESCAPE_REGULARISATION`): against an obstacle the
+        arm cannot outrun, the pairs close at the least rate the joint limits allow. None if the
+        backend fails."""
+        n, m = self.robot.n, h.shape[0]
+        H = np.diag(np.concatenate((np.full(n, ESCAPE_REGULARISATION), np.ones(m))))
+        qp = QP(H=H, g=np.zeros(n + m), lb=np.concatenate((lb, np.zeros(m))),
+                ub=np.concatenate((ub, np.full(m, np.inf))), G=np.hstack((G, -np.eye(m))),
+                h=h.copy())  # fmt: skip
+        sol = solver.solve(qp)
+        if not sol.ok or qp.primal_residual(sol.x) > RESIDUAL_TOL:
+            return None
+        return np.asarray(np.clip(sol.x[:n], lb, ub))
 
     def _collision_message(self, qdot: Array, G: Array, h: Array, action: str) -> str:
         """When the tick fell back with collision rows present: the pairs that could not be

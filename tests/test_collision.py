@@ -8,9 +8,13 @@ Truths used here, independent of the limit's code:
 - positions for the workspace limits: ``robot.fk`` after the step;
 - joint limits: the model's ranges.
 
-Tolerances: the guarantee is d ≥ d_safe − 1e-4 m after every non-fallback step (the issue's
-figure; the limit's own margin δ makes it hold with d ≥ d_safe up to round-off); distances
-agree with the tests' own ``mj_geomDistance`` to 1e-9 m (same library, same poses).
+Tolerances: the guarantee is d ≥ d_safe − 1e-4 m after every step, fallback or not (the issue's
+figure; the limit's own margin δ makes it hold with d ≥ d_safe up to round-off), except on a
+tick whose evasion is infeasible (the pinned stop) and where the tests' own first-order check
+(:func:`_best_first_order_distance`, their own Jacobians at their own witness points) shows that
+no θ̇ within the joint velocity and position limits keeps some pair that ended below at
+d_safe; distances agree with the tests' own ``mj_geomDistance`` to 1e-9 m (same library, same
+poses).
 """
 
 from __future__ import annotations
@@ -141,6 +145,65 @@ def test_reported_distances_equal_an_independent_geom_distance_and_only_near_pai
 
 
 # ---------------------------------------------------------------------- the guarantee
+#: The end of the fallback message: the collision fallback evades, stops (keeping every pair), or
+#: finds that no command within the joint limits keeps the pairs and stops (still obstacles) or
+#: escapes (a moving one) (qpkin.controller).
+EVADING = "): evading"
+PINNED = "no command within the velocity and position limits keeps them"
+
+
+def _best_first_order_command(
+    robot: qpkin.Robot, truth: Truth, q: np.ndarray, poses: dict[str, np.ndarray],
+    twists: dict[str, np.ndarray], pairs: tuple[str, ...],
+) -> np.ndarray:  # fmt: skip
+    """The θ̇ with |θ̇| ≤ θ̇_max and θ_min ≤ q + θ̇Δt ≤ θ_max that maximises the smallest
+    distance of ``pairs`` after one step from q, to first order, from the tests' own model (an
+    LP, scipy's HiGHS): the witness points p_a, p_b and n = (p_b − p_a)/d of
+    ``mj_geomDistance``, the point Jacobians of ``mj_jac``, and
+
+        d' ≈ d + Δt (nᵀ v_b − c θ̇),   c = nᵀ(J_a(p_a) − J_b(p_b))   (J_b = 0 for an obstacle).
+
+    ``twists``: obstacle → (v, ω) in world axes, at its origin."""
+    from scipy.optimize import linprog
+
+    m, d = truth.model, truth.data
+    truth.distances(q, poses, ())  # the poses into the model and its kinematics
+    mujoco.mj_comPos(m, d)
+    n = q.shape[0]
+
+    def point_jacobian(point: np.ndarray, geom: int) -> np.ndarray:
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jacp, None, point, int(m.geom_bodyid[geom]))
+        return jacp[:, :n]
+
+    # variables (θ̇, t): maximise t subject to t ≤ d + Δt(nᵀv_b − c θ̇) for each pair
+    A, b = [], []
+    for pair in pairs:
+        ga, gb = (m.geom(g).id for g in pair.split("|"))
+        fromto = np.zeros(6)
+        dist = mujoco.mj_geomDistance(m, d, ga, gb, 10.0, fromto)
+        pa, pb = fromto[:3], fromto[3:]
+        normal = (pb - pa) / dist
+        c = normal @ point_jacobian(pa, ga)
+        v_b = 0.0
+        name_b = pair.split("|")[1]
+        if name_b in truth.names:
+            v, w = twists[name_b][:3], twists[name_b][3:]
+            v_b = float(normal @ (v + np.cross(w, pb - poses[name_b][:3, 3])))
+        else:
+            c = c - normal @ point_jacobian(pb, gb)
+        A.append(np.concatenate((DT * c, [1.0])))
+        b.append(dist + DT * v_b)
+    lo = np.maximum(-robot.v_max, (robot.q_min - q) / DT)
+    hi = np.minimum(robot.v_max, (robot.q_max - q) / DT)
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    res = linprog(cost, A_ub=np.array(A), b_ub=np.array(b), bounds=[*zip(lo, hi, strict=True), (None, None)],
+                  method="highs")  # fmt: skip
+    assert res.status == 0, res.message
+    return np.asarray(res.x[:n])
+
+
 def _check_step(
     robot: qpkin.Robot,
     cmd: qpkin.Command,
@@ -148,28 +211,51 @@ def _check_step(
     poses: dict[str, np.ndarray],
     lim: limits.CollisionAvoidanceLimit,
     stats: dict[str, float],
-    moving: bool = False,
+    before: tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]],
 ) -> None:
     """The command is finite and in the joint limits, and after it every monitored pair is at
-    d ≥ d_safe − 1e-4 — also after a fallback (the collision stop) unless an obstacle moves
-    (then no command of the arm may exist that keeps the pair: the tick must say so)."""
+    d ≥ d_safe − 1e-4, on every tick, fallback or not, the obstacle moving or not.
+
+    The one exception is a pinned tick (the controller found no command in the joint limits
+    that keeps the pairs) that ends with a pair below: then the tests' own best command
+    (:func:`_best_first_order_command`, over the pairs that ended below) must not keep them
+    either, measured after the step by the tests' own distances. ``before``: q, the obstacles'
+    poses and twists at the start of the tick."""
     assert np.all(np.isfinite(cmd.qdot)) and np.all(np.isfinite(cmd.q_next))
     assert np.all(cmd.q_next >= robot.q_min - 1e-12) and np.all(cmd.q_next <= robot.q_max + 1e-12)
     assert np.all(np.abs(cmd.qdot) <= robot.v_max + 1e-9)
     after = truth.distances(cmd.q_next, poses, lim.pair_names)
     d_min = min(after.values())
     stats["ticks"] += 1
+    bad = {p: d for p, d in after.items() if d < lim.d_safe - D_TOL}
     if cmd.status is qpkin.Status.FALLBACK:
         stats["fallback"] += 1
         assert "collision rows cannot hold" in cmd.message, cmd.message
-        if moving:
-            return
+        if cmd.message.endswith(EVADING):
+            stats["evading"] += 1
+        elif cmd.message.endswith(PINNED):
+            stats["pinned"] += 1
+            if bad:
+                q, poses_before, twists = before
+                best = _best_first_order_command(robot, truth, q, poses_before, twists, tuple(bad))
+                kept = truth.distances(q + best * DT, poses, tuple(bad))
+                assert min(kept.values()) < lim.d_safe - D_TOL, (
+                    f"pinned, yet the tests' command keeps {kept} (the controller's: {bad})"
+                )
+                stats["pinned_below"] += 1
+                stats["pinned_d_min"] = min(stats["pinned_d_min"], d_min)
+                return
+        else:
+            stats["stopping"] += 1
     stats["d_min"] = min(stats["d_min"], d_min)
-    bad = {p: d for p, d in after.items() if d < lim.d_safe - D_TOL}
-    assert not bad, f"pairs below d_safe after the step: {bad}"
+    assert not bad, f"pairs below d_safe after the step: {bad} ({cmd.status.value}: {cmd.message})"
 
 
-STATS: dict[str, float] = {"ticks": 0, "fallback": 0, "d_min": np.inf}
+STATS: dict[str, float] = {
+    "ticks": 0, "fallback": 0, "evading": 0, "stopping": 0, "pinned": 0, "pinned_below": 0,
+    "d_min": np.inf, "pinned_d_min": np.inf,
+}  # fmt: skip
+STILL: dict[str, np.ndarray] = {}  # no obstacle twists
 TICKS = 200
 
 
@@ -196,9 +282,10 @@ def test_targets_behind_inside_and_through_obstacles_keep_d_safe(
     Td = T0.copy()
     Td[:3, 3] = goal
     ctrl.set_target("tcp", pose=Td)
+    still = {"ball": np.zeros(6), "box": np.zeros(6)}
     for _ in range(TICKS):
         cmd = ctrl.step(q)
-        _check_step(robot, cmd, truth, poses, lim, STATS)
+        _check_step(robot, cmd, truth, poses, lim, STATS, (q, poses, still))
         q = cmd.q_next
 
 
@@ -228,7 +315,8 @@ def test_obstacles_moving_toward_the_arm_keep_d_safe(seed: int, speed: float, ac
         ctrl.set_obstacle("ball", pose=_pose(p), twist=twist)
         cmd = ctrl.step(q)
         p_next = p + twist[:3] * DT
-        _check_step(robot, cmd, truth, {"ball": _pose(p_next)}, lim, STATS, moving=moving)
+        before = (q, {"ball": _pose(p)}, {"ball": twist})
+        _check_step(robot, cmd, truth, {"ball": _pose(p_next)}, lim, STATS, before)
         q, p = cmd.q_next, p_next
 
 
@@ -254,7 +342,7 @@ def test_postures_that_fold_the_arm_onto_itself_keep_d_safe(
     q = robot.q_home.copy()
     for _ in range(TICKS):
         cmd = ctrl.step(q)
-        _check_step(robot, cmd, truth, {}, col, STATS)
+        _check_step(robot, cmd, truth, {}, col, STATS, (q, {}, STILL))
         q = cmd.q_next
 
 
@@ -263,11 +351,14 @@ def test_the_property_tests_ran_ten_thousand_ticks() -> None:
     if STATS["ticks"] == 0:
         pytest.skip("run with the property tests above (this test counts their ticks)")
     print(
-        f"\nproperty ticks {STATS['ticks']:.0f}, fallbacks {STATS['fallback']:.0f}, "
-        f"min distance after a step {STATS['d_min']:.5f} m"
+        f"\nproperty ticks {STATS['ticks']:.0f}, fallbacks {STATS['fallback']:.0f} (evading "
+        f"{STATS['evading']:.0f}, stopping {STATS['stopping']:.0f}, pinned {STATS['pinned']:.0f}, "
+        f"of which ended below d_safe {STATS['pinned_below']:.0f}), min distance after a step "
+        f"{STATS['d_min']:.5f} m (pinned ticks: {STATS['pinned_d_min']:.5f} m)"
     )
     assert STATS["ticks"] >= 10_000
     assert STATS["d_min"] >= 0.01 - D_TOL
+    assert STATS["fallback"] == STATS["evading"] + STATS["stopping"] + STATS["pinned"]
     assert STATS["fallback"] <= 0.005 * STATS["ticks"]
 
 

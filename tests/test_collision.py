@@ -436,27 +436,97 @@ def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
 
 
 # ---------------------------------------------------------------------- infeasible, bad input
-def test_an_obstacle_the_arm_cannot_escape_gives_a_stop_naming_the_pair() -> None:
+def test_a_ball_coming_at_a_free_arm_under_a_tight_acceleration_limit_is_evaded() -> None:
+    """A ball at 0.5 m/s comes at link4 from the side (+y, the direction joint 1 turns the elbow);
+    at θ̈_max = 2 rad/s² the arm cannot brake or start in time, so the tick's QP is infeasible and
+    the command is the evasion: it breaks the acceleration bound (``relaxed_limits``), names the
+    pairs, and keeps every pair at d ≥ d_safe − 1e-4 after every step (the tests' own distances),
+    on ticks where a stop would have let the ball within d_safe."""
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home.copy()
+    toward = np.array([0.0, -1.0, 0.0])
+    p = robot.fk(q, "link4")[:3, 3] - 0.3 * toward
+    ball = qpkin.Obstacle("ball", "sphere", [0.04], _pose(p))
+    truth = Truth("panda", [ball])
+    ctrl, lim = _controller(robot, [ball], acc=2.0)
+    evasions = stop_would_lose = 0
+    for k in range(300):
+        moving = k * DT * 0.5 < 0.24  # 24 cm, then the ball stays
+        twist = np.concatenate((0.5 * toward if moving else np.zeros(3), np.zeros(3)))
+        ctrl.set_obstacle("ball", pose=_pose(p), twist=twist)
+        cmd = ctrl.step(q)
+        p_next = p + twist[:3] * DT
+        assert np.all(np.isfinite(cmd.qdot)) and np.all(np.abs(cmd.qdot) <= robot.v_max + 1e-9)
+        assert np.all(cmd.q_next >= robot.q_min) and np.all(cmd.q_next <= robot.q_max)
+        after = truth.distances(cmd.q_next, {"ball": _pose(p_next)}, lim.pair_names)
+        assert min(after.values()) >= lim.d_safe - D_TOL, (k, after, cmd.message)
+        if cmd.message.endswith(EVADING):
+            evasions += 1
+            assert cmd.status is qpkin.Status.FALLBACK
+            assert "joint_acceleration" in cmd.relaxed_limits, cmd.relaxed_limits
+            named = cmd.message.rsplit("(", 1)[1].split(")")[0].split(", ")
+            assert named and all(n.endswith("|ball") and n in cmd.distances for n in named), named
+            stopped = truth.distances(q, {"ball": _pose(p_next)}, lim.pair_names)
+            stop_would_lose += min(stopped.values()) < lim.d_safe - D_TOL
+        q, p = cmd.q_next, p_next
+    assert evasions >= 10
+    assert stop_would_lose >= 5  # the evasion, not luck, kept the distance
+
+
+def test_an_obstacle_the_arm_cannot_escape_gives_a_stop_then_the_escape_naming_the_pair() -> None:
     """A ball rushing at 3 m/s at the base column (link1 only turns about its own axis): the
-    ticks are feasible while the ball is far, then the command is the collision stop."""
+    ticks are feasible while the ball is far; then the collision stop, while a stop still keeps
+    the pair for the tick; then, when no command can, the escape (the command that breaks the
+    rows least), naming the pair, never losing more distance than a stop would (the tests' own
+    distances)."""
     robot = qpkin.Robot.builtin("panda")
     col_p = robot.fk(robot.q_home, "link1")[:3, 3] + np.array([0.0, 0.0, -0.15])
     p = col_p + np.array([0.3, 0.0, 0.0])
     v = np.array([-3.0, 0.0, 0.0])
     ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(p), twist=[*v, 0, 0, 0])
-    ctrl, _ = _controller(robot, [ball])
+    truth = Truth("panda", [ball])
+    ctrl, lim = _controller(robot, [ball])
     q = robot.q_home.copy()
-    for _ in range(50):
+    fallbacks: list[qpkin.Command] = []
+    for _ in range(40):
         ctrl.set_obstacle("ball", pose=_pose(p))
         cmd = ctrl.step(q)
+        p_next = p + v * DT
         if cmd.status is qpkin.Status.FALLBACK:
-            break
-        q, p = cmd.q_next, p + v * DT
+            fallbacks.append(cmd)
+            assert "link1|ball" in cmd.message, cmd.message
+            assert "link1|ball" in cmd.distances
+            after = truth.distances(cmd.q_next, {"ball": _pose(p_next)}, lim.pair_names)
+            stopped = truth.distances(q, {"ball": _pose(p_next)}, lim.pair_names)
+            assert after["link1|ball"] >= stopped["link1|ball"] - 1e-9
+        q, p = cmd.q_next, p_next
+    first = fallbacks[0]
+    assert first.message.endswith("): stopping"), first.message
+    np.testing.assert_array_equal(first.qdot, np.zeros(robot.n))
+    assert first.distances["link1|ball"] > 0.0  # it stopped before the ball arrived
+    escaping = [c for c in fallbacks if c.message.endswith("): escaping: " + PINNED)]
+    assert len(escaping) >= 5, [c.message[-60:] for c in fallbacks]
+
+
+def test_a_still_obstacle_no_command_can_leave_gives_the_stop_naming_the_pair() -> None:
+    """A still ball 10.3 mm from the base column (d_safe 10 mm, inside the margin δ of a step at
+    full speed, 0.8 mm): no command moves link1's capsule off the ball, so no evasion exists;
+    the stop keeps the pair where it is, and the message says so and names the pair."""
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home.copy()
+    p = robot.fk(q, "link1")[:3, 3] + np.array([0.3, 0.0, -0.15])
+    truth = Truth("panda", [qpkin.Obstacle("ball", "sphere", [0.05], _pose(p))])
+    for _ in range(3):  # move the ball along x until the link1 pair is 10.3 mm apart
+        d = truth.distances(q, {"ball": _pose(p)}, ("link1|ball",))["link1|ball"]
+        p = p + np.array([0.0103 - d, 0.0, 0.0])
+    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(p))
+    ctrl, lim = _controller(robot, [ball])
+    cmd = ctrl.step(q)
     assert cmd.status is qpkin.Status.FALLBACK
-    assert "link1|ball" in cmd.message, cmd.message
+    assert cmd.message.endswith("(link1|ball): stopping: " + PINNED), cmd.message
     np.testing.assert_array_equal(cmd.qdot, np.zeros(robot.n))
-    assert "link1|ball" in cmd.distances
-    assert cmd.distances["link1|ball"] > 0.0  # it stopped before the ball arrived
+    after = truth.distances(cmd.q_next, {"ball": ball.pose}, lim.pair_names)
+    assert after["link1|ball"] == pytest.approx(0.0103, abs=1e-9)
 
 
 def test_a_binding_pair_is_named_in_active_limits() -> None:

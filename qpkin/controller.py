@@ -565,7 +565,7 @@ class Controller:
         return True
 
     def _escape(self, solver: Solver, lb: Array, ub: Array, G: Array, h: Array) -> Array | None:
-        """The command that breaks the hard-gap rows G θ̇ ≤ h least, in the hard box (lb, ub)::
+        """The command that breaks the rows G θ̇ ≤ h of the evasion least, in the hard box (lb, ub)::
 
             minimise ½(ε‖θ̇‖² + ‖σ‖²)   subject to   lb ≤ θ̇ ≤ ub,  σ ≥ 0,  G θ̇ − σ ≤ h
 

@@ -203,9 +203,9 @@ class LimitSet:
     # ------------------------------------------------------------------ reading the buffers
     def hard_box(self) -> tuple[Array, Array]:
         """(lb, ub) of the boxes ranked above the acceleration bound alone (joint velocity and the
-        position range with braking): the box of the collision stop, which may break the
-        acceleration bound (the rank order of the module docstring, with collision rows ranked
-        with the position range)."""
+        position range with braking): the box of the collision fallback (the stop, the evasion,
+        the escape: docs/derivations.md §11.5), which may break the acceleration bound (the rank
+        order of the module docstring, with collision rows ranked with the position range)."""
         lb, ub = np.full(self.n, -np.inf), np.full(self.n, np.inf)
         hard = np.array([j for j in self.order.tolist() if self.box_names[j][1] < RANK_ACCELERATION],
                         dtype=np.intp)  # fmt: skip

@@ -13,9 +13,10 @@ Each :meth:`Controller.step`:
    When collision rows are present and the hold still violates one (an acceleration bound
    that cannot stop in time, an obstacle coming faster than the damper lets the arm leave),
    the command is the collision fallback, in the velocity and position-range boxes with the
-   acceleration bound relaxed (``relaxed_limits``): the *evasion*, the command closest to the
-   previous one that meets the pairs' hard-gap rows (d ≥ d_safe after the step), or, when no
-   command can, the *stop* θ̇ = 0; the message names the pairs and says which
+   acceleration bound relaxed (``relaxed_limits``): the *stop* θ̇ = 0 when it meets the pairs'
+   hard-gap rows (d ≥ d_safe after the step), else the *evasion*, the smallest command that
+   meets them; when no command can, the stop if it keeps every pair at d ≥ d_safe, else the
+   *escape*, the command that breaks them least. The message names the pairs and says which
    (docs/collision.md, docs/derivations.md §11.5).
 
 Integration (``integrate_from``):
@@ -426,7 +427,7 @@ class Controller:
         safe_command = ""
         if status is Status.FALLBACK and self._scene_limits and G.shape[0] and np.any(G @ x > h + 1e-9):
             # the collision fallback (docs/collision.md): in the velocity and position-range
-            # boxes, the acceleration bound giving way, first the evasion, else the stop
+            # boxes, the acceleration bound giving way: the stop, the evasion or the escape
             lb, ub = limits.hard_box()
             x, safe_command = self._collision_fallback(lb, ub, q_base, G, h)
             stop_relaxed = self._stop_relaxes
@@ -586,7 +587,7 @@ class Controller:
         """When the tick fell back with collision rows present: the pairs that could not be
         held (the rows the fallback command ``qdot`` violates, else those that demand
         separation, h < 0), and what the command does (``action``: :data:`STOPPING`,
-        :data:`EVADING`, :data:`PINNED`)."""
+        :data:`EVADING`, :data:`PINNED`, :data:`PINNED_ESCAPE`)."""
         names = self._limit_set.row_names()
         slack = h - G @ qdot if h.shape[0] else np.zeros(0)
         rows = [(n, s, v) for n, s, v in zip(names, slack.tolist(), h.tolist(), strict=True)

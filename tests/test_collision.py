@@ -529,6 +529,40 @@ def test_a_still_obstacle_no_command_can_leave_gives_the_stop_naming_the_pair() 
     assert after["link1|ball"] == pytest.approx(0.0103, abs=1e-9)
 
 
+def test_a_pair_inside_d_safe_of_a_still_ball_escapes_instead_of_freezing() -> None:
+    """A still ball 8 mm from link4 (d_safe 10 mm) at θ̈_max = 20 rad/s²: no command restores
+    d_safe in one tick, and a stop would keep the pair inside for good (every tick would fail
+    the same way); the escape moves away at once, and from then on the distance (the tests' own)
+    grows every tick until it is back above d_safe, with the plain QP in charge again."""
+    robot = qpkin.Robot.builtin("panda")
+    q = robot.q_home.copy()
+    p = robot.fk(q, "link4")[:3, 3] + np.array([0.0, 0.2, 0.0])
+    truth = Truth("panda", [qpkin.Obstacle("ball", "sphere", [0.04], _pose(p))])
+    for _ in range(4):  # move the ball along y until the link4 pair is 8 mm apart
+        d = truth.distances(q, {"ball": _pose(p)}, ("link4|ball",))["link4|ball"]
+        p = p + np.array([0.0, 0.008 - d, 0.0])
+    ball = qpkin.Obstacle("ball", "sphere", [0.04], _pose(p))
+    ctrl, lim = _controller(robot, [ball], acc=20.0)
+    cmd = ctrl.step(q)
+    assert cmd.status is qpkin.Status.FALLBACK
+    assert cmd.message.endswith("(link4|ball): escaping: " + PINNED), cmd.message
+    assert "joint_acceleration" in cmd.relaxed_limits
+    d_prev = truth.distances(q, {"ball": ball.pose}, lim.pair_names)["link4|ball"]
+    assert d_prev == pytest.approx(0.008, abs=1e-9)
+    q = cmd.q_next
+    for k in range(20):
+        d = truth.distances(q, {"ball": ball.pose}, lim.pair_names)["link4|ball"]
+        if d_prev < lim.d_safe:
+            assert d > d_prev, (k, d, d_prev)
+        else:
+            assert d >= lim.d_safe - D_TOL
+        d_prev = d
+        cmd = ctrl.step(q)
+        assert cmd.status is not qpkin.Status.FALLBACK, (k, cmd.message)
+        q = cmd.q_next
+    assert d_prev >= lim.d_safe
+
+
 def test_a_binding_pair_is_named_in_active_limits() -> None:
     robot = qpkin.Robot.builtin("panda")
     T0 = robot.fk(robot.q_home, "tcp")

@@ -27,8 +27,11 @@ reply (packing, the transport both ways, the server's parse, session tick and pa
 
 Then: **sessions**: 8 driver processes (one session each, at 500 Hz, UDP; the ``one_level``
 stack by default, ``--sessions-stack panda_circle`` for the served one, whose QP alone costs
-8 × 500 × ≈ 170 µs ≈ 0.7 of a core, more than one tick thread can serve at a 1 ms p99), started
-together, every tick counted (a reply that does not come within 100 ms is unanswered); and
+8 × 500 × ≈ 170 µs ≈ 0.7 of a core, more than one tick thread can serve at a 1 ms p99), every
+tick counted (a reply that does not come within 100 ms is unanswered), three times
+(:data:`SESSION_RUNS`): Python drivers at seeded random phases of the 2 ms period (independent
+robots), Python drivers all started at the same instant (the worst case: eight requests arrive
+together), and clients/cpp drivers at random phases; and
 **flood**: ``one_level`` at 1 kHz over UDP, quiet and then while another
 process sends garbage datagrams (random bytes, some with the magic, some with a random
 token) at ``--flood-rate`` per second to the same port.
@@ -269,9 +272,11 @@ def cpp_client(exe: Path, srv: ServerProcess, transport: str, source: dict[str, 
 
 
 # ---------------------------------------------------------------------- several sessions
-def session_driver(address: str, transport: str, rate: float, ticks: int, out: str, stack: str) -> int:
+def session_driver(address: str, transport: str, rate: float, ticks: int, out: str, stack: str,
+                   phase_s: float = 0.0) -> int:
     """One of the sessions' driver processes (``--_session-driver``): opens its session, says
-    ready, waits for "go" on stdin, ticks, writes its round trips (s) and unanswered count."""
+    ready, waits for "go" on stdin, waits ``phase_s``, ticks, writes its round trips (s) and
+    unanswered count."""
     source = sources()[stack]
     _, q, T0 = start_pose(source)
     with Client(address, name="robot", transport=transport, tick_timeout=SESSION_TIMEOUT_S, **source) as c:
@@ -285,6 +290,7 @@ def session_driver(address: str, transport: str, rate: float, ticks: int, out: s
         gc.freeze()
         print("ready", flush=True)
         sys.stdin.readline()
+        time.sleep(phase_s)
         rtt, unanswered, echoed = [], 0, 0
         wait = pacer(rate)
         for k in range(ticks):
@@ -302,12 +308,31 @@ def session_driver(address: str, transport: str, rate: float, ticks: int, out: s
     return 0
 
 
+#: The several-sessions runs: (driver, phases). "aligned": every driver starts its 500 Hz loop at
+#: the same instant (one "go" for all), so the requests of a period arrive together and the last
+#: one waits for the other seven (the worst case); "random": each driver starts at its own phase
+#: of the period, seeded (independent robots, each on its own clock). The C++ drivers are started
+#: one after another, each after its own phase offset.
+SESSION_RUNS = (("python", "random"), ("python", "aligned"), ("cpp", "random"))
+SESSION_PHASE_SEED = 20261216
+
+
+def session_phases(n: int, rate: float, phases: str) -> list[float]:
+    """Each driver's delay (s) before its first tick: 0 for "aligned", else seeded uniform in
+    one period."""
+    if phases == "aligned":
+        return [0.0] * n
+    return [float(x) for x in np.random.default_rng(SESSION_PHASE_SEED).uniform(0.0, 1.0 / rate, n)]
+
+
 def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup: int,
-                     stack: str) -> dict[str, Any]:
+                     stack: str, phases: str = "random") -> dict[str, Any]:
+    """``n`` Python driver processes, one session each, at ``rate`` Hz (:func:`session_phases`)."""
     tmp = Path(tempfile.mkdtemp(prefix="qpkin-sessions-"))
+    delays = session_phases(n, rate, phases)
     procs = [subprocess.Popen([sys.executable, __file__, "--_session-driver", srv.address, "udp", str(rate),
-                               str(ticks), str(tmp / f"{i}.json"), stack], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True) for i in range(n)]
+                               str(ticks), str(tmp / f"{i}.json"), stack, repr(float(delays[i]))],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True) for i in range(n)]
     for p in procs:
         assert p.stdout is not None and p.stdout.readline().strip() == "ready"
     for p in procs:
@@ -318,12 +343,45 @@ def several_sessions(srv: ServerProcess, n: int, rate: float, ticks: int, warmup
         p.wait(timeout=600)
     results = [json.loads((tmp / f"{i}.json").read_text()) for i in range(n)]
     shutil.rmtree(tmp, ignore_errors=True)
-    pooled = [t for r in results for t in r["rtt_s"][warmup:]]
-    return {"sessions": n, "stack": stack, "rate_hz": rate, "ticks_each": ticks,
-            "round_trip": percentiles(pooled),
-            "unanswered": sum(r["unanswered"] for r in results),
-            "answered": sum(r["echoed"] for r in results),
-            "per_session_p99_us": [percentiles(r["rtt_s"][warmup:])["p99_us"] for r in results]}
+    rtts = [r["rtt_s"][warmup:] for r in results]
+    return _sessions_result(n, stack, rate, ticks, "python", phases, rtts,
+                            sum(r["unanswered"] for r in results), sum(r["echoed"] for r in results))
+
+
+def several_cpp_sessions(exe: Path, srv: ServerProcess, n: int, rate: float, ticks: int, warmup: int,
+                         stack: str, phases: str = "random") -> dict[str, Any]:
+    """``n`` clients/cpp driver processes, one session each (opened here over gRPC), on UDP."""
+    import contextlib
+
+    tmp = Path(tempfile.mkdtemp(prefix="qpkin-cpp-sessions-"))
+    source = sources()[stack]
+    _, q0, T0 = start_pose(source)
+    center = [*T0[:3, 3], *matrix_to_quat(T0[:3, :3])]
+    delays = session_phases(n, rate, phases)
+    with contextlib.ExitStack() as stack_:
+        openers = [stack_.enter_context(Client(srv.address, name=f"bench-cpp-{i}", **source))
+                   for i in range(n)]
+        procs = [subprocess.Popen(
+            [str(exe), "--endpoint", f"udp://127.0.0.1:{srv.udp_port}", "--token", o.session_token.hex(),
+             "--q0", ",".join(repr(float(v)) for v in q0), "--ticks", str(ticks), "--rate", str(rate),
+             "--warmup", str(warmup), "--circle", ",".join(repr(float(v)) for v in center),
+             "--target-dt", repr(1.0 / rate), "--timeout-us", str(int(SESSION_TIMEOUT_S * 1e6)),
+             "--samples", str(tmp / f"{i}.txt"), "--phase-us", str(int(delays[i] * 1e6))],
+            stdout=subprocess.PIPE, text=True) for i, o in enumerate(openers)]
+        outs = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
+    rtts = [list(np.loadtxt(tmp / f"{i}.txt", ndmin=1) * 1e-6) for i in range(n)]
+    shutil.rmtree(tmp, ignore_errors=True)
+    unanswered = sum(int(o["timeouts"]) for o in outs)
+    return _sessions_result(n, stack, rate, ticks, "cpp", phases, rtts, unanswered,
+                            sum(int(o["ticks"]) for o in outs) - unanswered)
+
+
+def _sessions_result(n: int, stack: str, rate: float, ticks: int, client: str, phases: str,
+                     rtts: list[list[float]], unanswered: int, answered: int) -> dict[str, Any]:
+    pooled = [t for r in rtts for t in r]
+    return {"sessions": n, "stack": stack, "rate_hz": rate, "ticks_each": ticks, "client": client,
+            "phases": phases, "round_trip": percentiles(pooled), "unanswered": unanswered,
+            "answered": answered, "per_session_p99_us": [percentiles(r)["p99_us"] for r in rtts]}
 
 
 # ---------------------------------------------------------------------- the flood
@@ -399,7 +457,14 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
                     stack["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup)
             stack["in_process"] = in_process(source, qs, rate, warmup)
             res["stacks"][name] = stack
-        res["sessions"] = several_sessions(srv, n_sessions, 500.0, ticks, warmup, sessions_stack)
+        res["sessions"] = []
+        for client, phases in SESSION_RUNS:
+            if client == "python":
+                res["sessions"].append(several_sessions(srv, n_sessions, 500.0, ticks, warmup,
+                                                        sessions_stack, phases))
+            elif exe is not None:
+                res["sessions"].append(several_cpp_sessions(exe, srv, n_sessions, 500.0, ticks, warmup,
+                                                            sessions_stack, phases))
         res["flood"] = flood(srv, flood_rate, ticks, warmup)
     if busy_poll_us > 0:
         res["busy_poll"] = busy_polling(exe, busy_poll_us, ticks, warmup, tmp)
@@ -427,10 +492,10 @@ def verdicts(res: dict[str, Any]) -> dict[str, bool]:
                                                      <= TARGETS_US["datagram_one_level_p99.9"])
             out[f"{tag}: panda_circle p99 <= 400 us"] = (circle_["round_trip"]["p99_us"]
                                                         <= TARGETS_US["datagram_panda_circle_p99"])
-    s = res["sessions"]
-    out[f"{s['sessions']} sessions at 500 Hz: p99 <= 1 ms"] = (s["round_trip"]["p99_us"]
-                                                               <= TARGETS_US["sessions_p99"])
-    out[f"{s['sessions']} sessions at 500 Hz: nothing unanswered"] = s["unanswered"] == 0
+    for s in res["sessions"]:
+        tag = f"{s['sessions']} sessions at 500 Hz ({s['client']} drivers, {s['phases']} phases)"
+        out[f"{tag}: p99 <= 1 ms"] = s["round_trip"]["p99_us"] <= TARGETS_US["sessions_p99"]
+        out[f"{tag}: nothing unanswered"] = s["unanswered"] == 0
     out["garbage flood: p99 within 2x quiet"] = bool(res["flood"]["within_2x"])
     return out
 
@@ -457,9 +522,10 @@ def report(res: dict[str, Any]) -> str:
         row("in-process set_target + step", st["in_process"])
         srv_solve = st["python"]["udp"]["server_solve"]
         row("server QP solve (udp run)", srv_solve)
-    s = res["sessions"]
-    lines.append(f"{s['sessions']} sessions, {s['stack']} at 500 Hz each, python udp, one process each")
-    row("pooled", s["round_trip"], f"unanswered {s['unanswered']} of {s['answered'] + s['unanswered']}")
+    for s in res["sessions"]:
+        lines.append(f"{s['sessions']} sessions, {s['stack']} at 500 Hz each, {s['client']} udp, "
+                     f"one process each, {s['phases']} phases")
+        row("pooled", s["round_trip"], f"unanswered {s['unanswered']} of {s['answered'] + s['unanswered']}")
     f = res["flood"]
     lines.append(f"garbage flood at {f['flood_rate_per_s']:.0f}/s ({f['garbage_sent']} sent), "
                  "one_level 1 kHz udp")
@@ -503,9 +569,9 @@ def markdown(res: dict[str, Any]) -> str:
             for transport, r in st[client].items():
                 line(f"{name}, {client} {transport}", rate, r["round_trip"], r["unanswered"])
         line(f"{name}, in-process step", rate, st["in_process"])
-    s = res["sessions"]
-    line(f"{s['sessions']} sessions ({s['stack']}, python udp, pooled)", "500 Hz each", s["round_trip"],
-         f"{s['unanswered']} of {s['answered'] + s['unanswered']}")
+    for s in res["sessions"]:
+        line(f"{s['sessions']} sessions ({s['stack']}, {s['client']} udp, {s['phases']} phases, pooled)",
+             "500 Hz each", s["round_trip"], f"{s['unanswered']} of {s['answered'] + s['unanswered']}")
     f = res["flood"]
     line("one_level, python udp, quiet", "1 kHz", f["quiet"]["round_trip"], f["quiet"]["unanswered"])
     line(f"… under a {f['flood_rate_per_s']:.0f}/s garbage flood", "1 kHz", f["flooded"]["round_trip"],
@@ -534,8 +600,8 @@ def render(res: dict[str, Any], files: tuple[Path, ...] = DOCS) -> None:
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--_session-driver":
-        address, transport, rate, ticks, out, stack = sys.argv[2:8]
-        return session_driver(address, transport, float(rate), int(ticks), out, stack)
+        address, transport, rate, ticks, out, stack, phase = sys.argv[2:9]
+        return session_driver(address, transport, float(rate), int(ticks), out, stack, float(phase))
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ticks", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=250)

@@ -3,7 +3,7 @@
 //   qpkin_driver --endpoint udp://127.0.0.1:50052 --token <32 hex> --q0 0,0,0,-1.57,0,1.57,0.78
 //                [--ticks 5000] [--rate 1000] [--warmup 250]
 //                [--circle x,y,z,qw,qx,qy,qz --task tcp --radius 0.1 --period 2.1 --target-dt 0.002]
-//                [--log ticks.csv]
+//                [--log ticks.csv] [--samples rtt.txt] [--phase-us 0]
 //
 // Each period: tick(q) -> the command; the "robot" here is ideal (q <- q_next), as a position-
 // controlled arm would be. With --circle, every request also carries a frame target moving on a
@@ -13,7 +13,9 @@
 //
 // Prints one JSON line: ticks, timeouts, statuses, and the round-trip percentiles (µs) of
 // tick() after the warmup. --log writes one CSV line per tick: seq, status, final, the q sent,
-// the target sent (position, quaternion w x y z, twist), qdot and q_next received.
+// the target sent (position, quaternion w x y z, twist), qdot and q_next received. --samples
+// writes each round trip after the warmup (µs, one per line). --phase-us delays the first tick
+// by that much, so that several drivers started together tick at different phases of the period.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -50,7 +52,8 @@ void usage() {
   std::fprintf(stderr,
                "usage: qpkin_driver --endpoint udp://HOST:PORT|uds://PATH --token HEX --q0 a,b,... "
                "[--ticks N] [--rate HZ] [--warmup N] [--timeout-us US] [--circle x,y,z,qw,qx,qy,qz] "
-               "[--task NAME] [--radius M] [--period S] [--target-dt S] [--log FILE]\n");
+               "[--task NAME] [--radius M] [--period S] [--target-dt S] [--log FILE] [--samples FILE] "
+               "[--phase-us US]\n");
 }
 
 }  // namespace
@@ -87,6 +90,10 @@ int main(int argc, char** argv) {
   std::map<int, long> statuses;
   const auto period_ns = std::chrono::nanoseconds(static_cast<long>(1e9 / rate));
   auto next = std::chrono::steady_clock::now();
+  if (opt.count("--phase-us")) {
+    next += std::chrono::microseconds(std::stol(opt["--phase-us"]));
+    std::this_thread::sleep_until(next);
+  }
   const double w = 2.0 * M_PI / period;
   long k = 0;
   for (; k < ticks; ++k) {
@@ -146,6 +153,12 @@ int main(int argc, char** argv) {
     std::this_thread::sleep_until(next);
   }
   if (log != nullptr) std::fclose(log);
+  if (opt.count("--samples")) {
+    if (FILE* f = std::fopen(opt["--samples"].c_str(), "w")) {
+      for (double v : rtt_us) std::fprintf(f, "%.1f\n", v);
+      std::fclose(f);
+    }
+  }
   std::printf("{\"ticks\": %ld, \"timeouts\": %llu, \"discarded\": %llu, \"statuses\": {", k,
               static_cast<unsigned long long>(client.timeouts()),
               static_cast<unsigned long long>(client.discarded()));

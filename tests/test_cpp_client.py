@@ -13,6 +13,7 @@ import json
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -132,3 +133,31 @@ def test_the_cpp_driver_reports_a_wrong_token_as_timeouts(driver: Path, server: 
     bad = subprocess.run([str(driver), "--endpoint", "tcp://x", "--token", "00", "--q0", "0"],
                          capture_output=True, text=True, timeout=60, check=False)
     assert bad.returncode != 0
+
+
+def test_the_cpp_driver_writes_its_round_trips_and_waits_its_phase(driver: Path, server: ServerProcess,
+                                                                    tmp_path: Path) -> None:
+    """--samples: one round trip per tick after the warm-up, the same numbers the JSON summary
+    reports; --phase-us: the loop starts that much later (wall time of the whole run)."""
+    q0 = load_session_config(name=CONFIG).build().robot.q_home
+    samples = tmp_path / "rtt.txt"
+    ticks, warmup, rate, phase_us = 60, 10, 200.0, 300_000
+    with Client(server.address, config_name=CONFIG, name="cpp-samples") as opener:
+        t0 = time.perf_counter()
+        out = subprocess.run(
+            [str(driver), "--endpoint", f"udp://127.0.0.1:{server.udp_port}", "--token",
+             opener.session_token.hex(), "--q0", floats(q0), "--ticks", str(ticks), "--rate", str(rate),
+             "--warmup", str(warmup), "--timeout-us", "1000000", "--samples", str(samples),
+             "--phase-us", str(phase_us)],
+            capture_output=True, text=True, timeout=60, check=True,
+        )
+        wall = time.perf_counter() - t0
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["ticks"] == ticks and summary["timeouts"] == 0, summary
+    rtt = np.loadtxt(samples, ndmin=1)
+    assert rtt.shape == (ticks - warmup,)
+    assert np.all(rtt > 0.0)
+    # the file has 0.1 µs resolution, the summary the same percentiles of the unrounded values
+    assert abs(float(np.percentile(rtt, 50)) - summary["p50_us"]) <= 0.1
+    assert abs(float(rtt.max()) - summary["max_us"]) <= 0.1
+    assert wall >= phase_us * 1e-6 + (ticks - 1) / rate

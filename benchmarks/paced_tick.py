@@ -1,10 +1,14 @@
 """The panda tick back-to-back, paced at 500 Hz with sleeps, and paced by spin-waiting.
 
-    python benchmarks/paced_tick.py [--ticks 2000]
+    python benchmarks/paced_tick.py [--ticks 2000] [--gaps]
 
 Benchmarks run ticks back-to-back, with warm caches. A robot loop waits between ticks, and on a
 VM the wait makes the next tick slower. This script measures all three in one run, on the
 scenario of benchmarks/tick.py, and prints median and p99 in µs.
+
+``--gaps`` also spins (the CPU busy, nothing else run) for 0, 20, 100, 300, 1000 and 2000 µs
+before each tick: how the tick's cost grows with the time since the last one. On a VM whose
+host runs other work, it grows even while this process spins, because the caches are shared.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ DT = 0.002
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ticks", type=int, default=2000)
+    ap.add_argument("--gaps", action="store_true", help="also the spin-gap sweep (module docstring)")
     args = ap.parse_args()
     robot = qpkin.Robot.builtin("panda")
     ctrl = qpkin.Controller(
@@ -36,7 +41,7 @@ def main() -> None:
     w, r = np.pi, 0.1
     k_all = 0
 
-    def run(pace: str) -> tuple[float, float]:
+    def run(pace: str, gap_s: float = DT) -> tuple[float, float]:
         nonlocal q, k_all
         times = []
         deadline = time.perf_counter()
@@ -47,7 +52,11 @@ def main() -> None:
             Td[0, 3] += r * (np.cos(w * t) - 1.0)
             Td[1, 3] += r * np.sin(w * t)
             V = np.array([-r * w * np.sin(w * t), r * w * np.cos(w * t), 0.0, 0.0, 0.0, 0.0])
-            if pace != "back-to-back":
+            if pace == "gap":
+                deadline = time.perf_counter() + gap_s
+                while time.perf_counter() < deadline:
+                    pass
+            elif pace != "back-to-back":
                 deadline += DT
                 while (left := deadline - time.perf_counter()) > 0:
                     if pace == "sleep":
@@ -63,6 +72,10 @@ def main() -> None:
     for pace in ("back-to-back", "sleep", "spin"):
         med, p99 = run(pace)
         print(f"{pace:>13}: median {med:7.1f} µs   p99 {p99:7.1f} µs")
+    if args.gaps:
+        for gap_us in (0, 20, 100, 300, 1000, 2000):
+            med, p99 = run("gap", gap_us * 1e-6)
+            print(f"{f'spin {gap_us} µs':>13}: median {med:7.1f} µs   p99 {p99:7.1f} µs")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,8 @@ poses).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 import pytest
@@ -363,76 +365,145 @@ def test_the_property_tests_ran_ten_thousand_ticks() -> None:
 
 
 # ---------------------------------------------------------------------- null space at work
-def _elbow_pass(name: str) -> tuple[float, float, float]:
-    """A ball passes the elbow at 0.3 m/s on a line 8 cm outside it, the tcp holds its pose.
+#: Where each arm starts the pass: elbow up in its vertical plane, the tool pointing straight
+#: down. The panda's is its home posture. The iiwa14's home (joint 2 at 0.5 rad, 29° from the
+#: shoulder singularity where the axes of joints 1 and 3 line up) is not used: there the
+#: self-motion needs joint 3 at 1.84× and joint 1 at 1.14× the swivel rate, so the elbow moves
+#: along it at 0.22 m/s at most, slower than the ball. Joint 2 at 0.9 rad and the elbow at
+#: −1.6 rad give 0.40 m/s (the panda's home: 0.47 m/s).
+PASS_START: dict[str, tuple[float, ...] | None] = {
+    "panda": None,
+    "iiwa14": (0.0, 0.9, 0.0, -1.6, 0.0, np.pi - 2.5, 0.0),
+}
+#: m/s, the ball's speed; m, its radius; m, its line's distance from the elbow site.
+BALL_SPEED, BALL_RADIUS, BALL_OFFSET = 0.3, 0.05, 0.08
+#: The damper gain γ of the pass (per tick; the limit's default is 0.5). With γ = 0.01 a gap
+#: may close at γ(d − d_safe)/Δt = 5/s·(d − d_safe): the elbow starts giving way some 6 cm
+#: before d_safe, at the ball's speed, instead of 1.2 mm before it at 0.5; and a pair entering
+#: d_influence may still close at 0.45 m/s, faster than the ball, so a link that cannot get
+#: away is not made infeasible on entry.
+PASS_GAIN = 0.01
 
-    Returns (smallest ball–arm distance, largest tcp position error (m), how far the elbow
-    moved (m))."""
+
+class Pass(NamedTuple):
+    """What one elbow pass did (m, except ``peak``)."""
+
+    d_min: float  # smallest distance after a step, monitored pairs and every robot geom|ball
+    e_max: float  # largest tcp position error
+    moved: float  # largest elbow site displacement from its start
+    peak: float  # largest |θ̇_i|/θ̇_max,i over the joints and the ticks
+
+
+def _pass_start(name: str) -> tuple[qpkin.Robot, np.ndarray]:
     robot = qpkin.Robot.builtin(name)
-    q = robot.q_home.copy()
-    elbow0 = robot.fk(q, "elbow")[:3, 3]
+    start = PASS_START[name]
+    return robot, robot.q_home.copy() if start is None else np.array(start)
+
+
+def _self_motion(robot: qpkin.Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, v_e): the unit null vector of the 6×7 tcp Jacobian (rad/s) and the elbow site's
+    velocity along it (m/s per unit of n)."""
+    n = np.linalg.svd(robot.jacobian(q, "tcp"))[2][-1]
+    return n, robot.jacobian(q, "elbow")[:3] @ n
+
+
+def _elbow_capacity(robot: qpkin.Robot, q: np.ndarray) -> float:
+    """The fastest the elbow moves along the self-motion with every |θ̇_i| ≤ θ̇_max,i, m/s:
+    ‖v_e‖ / max_i |n_i|/θ̇_max,i."""
+    n, v_e = _self_motion(robot, q)
+    return float(np.linalg.norm(v_e) / np.max(np.abs(n) / robot.v_max))
+
+
+def _ball_line(robot: qpkin.Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(start, direction, side) of the ball's line, the same rule for every arm: parallel to
+    the shoulder (link2) → wrist (link6) line, BALL_OFFSET from the elbow site along ``side``,
+    the elbow's self-motion direction (the circle's tangent, axis × out), from 0.4 m before the
+    elbow to 0.4 m past it. The line touches the arm's plane only at the elbow."""
+    elbow = robot.fk(q, "elbow")[:3, 3]
     shoulder, wrist = robot.fk(q, "link2")[:3, 3], robot.fk(q, "link6")[:3, 3]
     axis = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
-    out = elbow0 - shoulder - np.dot(elbow0 - shoulder, axis) * axis
+    out = elbow - shoulder - np.dot(elbow - shoulder, axis) * axis
     out /= np.linalg.norm(out)
-    across = np.cross(axis, out)
-    start = elbow0 + 0.08 * out - 0.4 * across
-    ball = qpkin.Obstacle("ball", "sphere", [0.05], _pose(start))
-    lim = limits.CollisionAvoidanceLimit(obstacles=("ball",))
+    side = np.cross(axis, out)
+    return elbow + BALL_OFFSET * side - 0.4 * axis, axis, side
+
+
+def _elbow_pass(name: str, avoid: bool = True) -> Pass:
+    """A ball passes the elbow at 0.3 m/s, the tcp holds its pose (priority 0), a posture
+    task (priority 1, 2/s) holds the start posture; ``avoid=False``: without the collision
+    limit."""
+    robot, q = _pass_start(name)
+    q0, elbow0 = q.copy(), robot.fk(q, "elbow")[:3, 3]
+    start, direction, _ = _ball_line(robot, q)
+    ball = qpkin.Obstacle("ball", "sphere", [BALL_RADIUS], _pose(start))
+    lim = limits.CollisionAvoidanceLimit(obstacles=("ball",), gain=PASS_GAIN)
     ts = [tasks.FrameTask("tcp", frame="tcp", gain=20.0), tasks.PostureTask("posture", gain=2.0, priority=1)]
-    ctrl = qpkin.Controller(
-        robot,
-        ts,
-        [
-            limits.JointPositionLimit(margin=0.05),
-            limits.JointVelocityLimit(),
-            limits.JointAccelerationLimit(20.0),
-            lim,
-        ],
-        dt=DT,
-        obstacles=[ball],
-    )
+    joint_limits: list[limits.Limit] = [
+        limits.JointPositionLimit(margin=0.05),
+        limits.JointVelocityLimit(),
+        limits.JointAccelerationLimit(20.0),
+    ]
+    used = [*joint_limits, lim] if avoid else joint_limits
+    ctrl = qpkin.Controller(robot, ts, used, dt=DT, obstacles=[ball])
+    ctrl.set_target("tcp", pose=robot.fk(q0, "tcp"))
+    ctrl.set_target("posture", q=q0)
     truth = Truth(name, [ball])
-    v = 0.3 * across
-    d_min, e_max, moved = np.inf, 0.0, 0.0
+    geoms = [robot.model.geom(g).name for ids in robot.collision_geoms.values() for g in ids]
+    pairs = tuple(dict.fromkeys((*(lim.pair_names if avoid else ()), *(f"{g}|ball" for g in geoms))))
+    v = BALL_SPEED * direction
+    d_min, e_max, moved, peak = np.inf, 0.0, 0.0, 0.0
     p = start.copy()
-    for _ in range(int(0.8 / 0.3 / DT)):
+    for _ in range(int(0.8 / BALL_SPEED / DT)):
         ctrl.set_obstacle("ball", pose=_pose(p), twist=np.concatenate((v, np.zeros(3))))
         cmd = ctrl.step(q)
         assert cmd.status is not qpkin.Status.FALLBACK, cmd.message
         q, p = cmd.q_next, p + v * DT
-        d = truth.distances(q, {"ball": _pose(p)}, lim.pair_names)
-        d_min = min(d_min, min(d.values()))
+        d_min = min(d_min, min(truth.distances(q, {"ball": _pose(p)}, pairs).values()))
         e_max = max(e_max, float(np.linalg.norm(cmd.errors["tcp"][:3])))
         moved = max(moved, float(np.linalg.norm(robot.fk(q, "elbow")[:3, 3] - elbow0)))
-    return d_min, e_max, moved
+        peak = max(peak, float(np.max(np.abs(cmd.qdot) / robot.v_max)))
+    return Pass(d_min, e_max, moved, peak)
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "panda",
-        pytest.param(
-            "iiwa14",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="iiwa14: the elbow runs ahead of the ball, joint 3 reaches its velocity limit "
-                "and the tcp gives way (31 mm measured); the distance holds",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("name", ["panda", "iiwa14"])
 def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
-    """Without avoidance the ball would hit the elbow (its line passes 8 cm from the elbow
-    site, less than the two radii + d_safe); the elbow moves aside while the tcp stays put."""
-    d_min, e_max, moved = _elbow_pass(name)
+    """The ball's line passes 8 cm beside the elbow along the elbow's self-motion direction,
+    and runs across it: the elbow can get out of the way sideways in the null space. Without
+    the limit the ball comes closer than d_safe (the tests' own distances); with it the elbow
+    moves aside, the distance holds and the tcp stays within 1 mm."""
+    robot, q = _pass_start(name)
+    _, direction, side = _ball_line(robot, q)
+    _, v_e = _self_motion(robot, q)
+    # the self-motion moves the elbow along `side`, at right angles to the ball's path ...
+    assert abs(float(np.dot(v_e, side))) / np.linalg.norm(v_e) > 0.99
+    assert abs(float(np.dot(side, direction))) < 1e-12
+    # ... and faster than the ball with every joint within its velocity limit
+    capacity = _elbow_capacity(robot, q)
+    assert capacity > BALL_SPEED
+    free = _elbow_pass(name, avoid=False)
+    dodge = _elbow_pass(name)
     print(
-        f"\n{name}: min distance {d_min * 1e3:.2f} mm, max tcp error {e_max * 1e3:.4f} mm, "
-        f"elbow moved {moved * 1e3:.1f} mm"
+        f"\n{name}: self-motion capacity {capacity:.3f} m/s; without the limit the ball comes "
+        f"to {free.d_min * 1e3:.1f} mm; with it min distance {dodge.d_min * 1e3:.2f} mm, max tcp "
+        f"error {dodge.e_max * 1e3:.4f} mm, elbow moved {dodge.moved * 1e3:.1f} mm, peak "
+        f"|qdot|/v_max {dodge.peak:.3f}"
     )
-    assert d_min >= 0.01 - D_TOL
-    assert moved > 0.02
-    assert e_max < 1e-3
+    assert free.d_min < 0.01
+    assert dodge.d_min >= 0.01 - D_TOL
+    assert dodge.moved > 0.02
+    assert dodge.e_max < 1e-3
+
+
+def test_the_iiwa14_home_posture_is_too_slow_a_self_motion_for_the_ball() -> None:
+    """Why the pass does not start at the iiwa14's home: its self-motion moves the elbow at
+    0.22 m/s at most (joint 3 at its limit), below the ball's 0.3 m/s; the panda's home
+    and the iiwa14's pass start are faster (0.47 and 0.40 m/s)."""
+    iiwa = qpkin.Robot.builtin("iiwa14")
+    assert _elbow_capacity(iiwa, iiwa.q_home) == pytest.approx(0.219, abs=1e-3)
+    n, _ = _self_motion(iiwa, iiwa.q_home)
+    assert int(np.argmax(np.abs(n) / iiwa.v_max)) == 2  # joint 3 limits it
+    assert _elbow_capacity(*_pass_start("iiwa14")) == pytest.approx(0.401, abs=1e-3)
+    assert _elbow_capacity(*_pass_start("panda")) == pytest.approx(0.475, abs=1e-3)
 
 
 # ---------------------------------------------------------------------- infeasible, bad input

@@ -22,7 +22,7 @@ KEY_LINES = {
     "position_only_robot.py": r"^integrate_from=reference: tcp RMS +[0-9.]+ mm",
     "strict_vs_weighted.py": r"^strict \(tcp level 0, posture level 1\): tcp +[0-9.]+ mm",
     "unreachable_target.py": r"^after \(defaults\): max \|qdot\| over the last 2 s [0-9.e+-]+ rad/s",
-    "collision_elbow.py": r"^smallest ball-arm distance [0-9.]+ mm \(d_safe 10 mm\), largest tcp error",
+    "collision_elbow.py": r"^iiwa14: smallest ball-arm distance [0-9.]+ mm \(d_safe 10 mm\), largest tcp",
     "camera_look_at.py": r"^with feedforward: +max [0-9.]+ mrad",
 }
 
@@ -89,11 +89,14 @@ def test_unreachable_target_example_shows_the_arm_at_rest(tmp_path: Path) -> Non
 
 
 def test_collision_elbow_example_dodges_with_the_tool_held(tmp_path: Path) -> None:
+    """Both arms: the distance holds d_safe, the tcp stays within 1 mm, the elbow moves."""
     png = tmp_path / "plot.png"
     out = _run("collision_elbow.py", "--out", str(png))
-    assert _number(out, r"^smallest ball-arm distance ([0-9.]+) mm") >= 10.0 - 0.1
-    assert _number(out, r"largest tcp error ([0-9.]+) mm") < 1.0
-    assert _number(out, r"elbow moved up to ([0-9.]+) mm") > 20.0
+    for name in ("panda", "iiwa14"):
+        assert _number(out, rf"^{name}: smallest ball-arm distance ([0-9.]+) mm") >= 10.0 - 0.1
+        assert _number(out, rf"^{name}: .*largest tcp error ([0-9.]+) mm") < 1.0
+        assert _number(out, rf"^{name}: .*elbow moved up to ([0-9.]+) mm") > 20.0
+    assert png.stat().st_size > 10_000
 
 
 def test_camera_look_at_example_keeps_the_point_in_view(tmp_path: Path) -> None:

@@ -418,7 +418,8 @@ def _ball_line(robot: qpkin.Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """(start, direction, side) of the ball's line, the same rule for every arm: parallel to
     the shoulder (link2) → wrist (link6) line, BALL_OFFSET from the elbow site along ``side``,
     the elbow's self-motion direction (the circle's tangent, axis × out), from 0.4 m before the
-    elbow to 0.4 m past it. The line touches the arm's plane only at the elbow."""
+    elbow to 0.4 m past it. Seen along ``side``, the line is tangent to the shoulder–elbow–wrist
+    triangle at the elbow: the ball passes the elbow, not the other links."""
     elbow = robot.fk(q, "elbow")[:3, 3]
     shoulder, wrist = robot.fk(q, "link2")[:3, 3], robot.fk(q, "link6")[:3, 3]
     axis = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
@@ -468,7 +469,8 @@ def _elbow_pass(name: str, avoid: bool = True) -> Pass:
 @pytest.mark.parametrize("name", ["panda", "iiwa14"])
 def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
     """The ball's line passes 8 cm beside the elbow along the elbow's self-motion direction,
-    and runs across it: the elbow can get out of the way sideways in the null space. Without
+    and runs at right angles to it: the elbow can get out of the way sideways in the null space
+    (not by outrunning the ball along its path). Without
     the limit the ball comes closer than d_safe (the tests' own distances); with it the elbow
     moves aside, the distance holds and the tcp stays within 1 mm."""
     robot, q = _pass_start(name)

@@ -470,9 +470,9 @@ def _elbow_pass(name: str, avoid: bool = True) -> Pass:
 def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
     """The ball's line passes 8 cm beside the elbow along the elbow's self-motion direction,
     and runs at right angles to it: the elbow can get out of the way sideways in the null space
-    (not by outrunning the ball along its path). Without
-    the limit the ball comes closer than d_safe (the tests' own distances); with it the elbow
-    moves aside, the distance holds and the tcp stays within 1 mm."""
+    (not by outrunning the ball along its path). Without the limit the ball comes closer than
+    d_safe (the tests' own distances); with it the elbow moves aside, the distance holds and
+    the tcp stays within 1 mm."""
     robot, q = _pass_start(name)
     _, direction, side = _ball_line(robot, q)
     _, v_e = _self_motion(robot, q)
@@ -496,16 +496,31 @@ def test_the_elbow_dodges_a_passing_ball_in_the_null_space(name: str) -> None:
     assert dodge.e_max < 1e-3
 
 
-def test_the_iiwa14_home_posture_is_too_slow_a_self_motion_for_the_ball() -> None:
-    """Why the pass does not start at the iiwa14's home: its self-motion moves the elbow at
-    0.22 m/s at most (joint 3 at its limit), below the ball's 0.3 m/s; the panda's home
-    and the iiwa14's pass start are faster (0.47 and 0.40 m/s)."""
+def test_the_iiwa14_home_self_motion_is_slower_than_the_ball() -> None:
+    """Why the iiwa14 does not start the pass at its home: there the self-motion moves the
+    elbow at 0.22 m/s at most (joint 3 at its limit), below the ball's 0.3 m/s; at the pass
+    starts both arms are faster. The capacity is checked by central differences of fk: along
+    the fastest θ̇ on the null vector (one joint at its limit) the elbow moves at the capacity
+    (rel. 1e-6) and the tcp does not move (< 1e-6 of it)."""
     iiwa = qpkin.Robot.builtin("iiwa14")
-    assert _elbow_capacity(iiwa, iiwa.q_home) == pytest.approx(0.219, abs=1e-3)
+    starts = {"iiwa14 home": (iiwa, iiwa.q_home), **{n: _pass_start(n) for n in PASS_START}}
+    h = 1e-6
+    capacity = {}
+    for key, (robot, q) in starts.items():
+        n, _ = _self_motion(robot, q)
+        qdot = n / np.max(np.abs(n) / robot.v_max)
+        assert np.max(np.abs(qdot) / robot.v_max) == pytest.approx(1.0)
+        fd = {
+            f: (robot.fk(q + h * qdot, f)[:3, 3] - robot.fk(q - h * qdot, f)[:3, 3]) / (2 * h)
+            for f in ("elbow", "tcp")
+        }
+        capacity[key] = _elbow_capacity(robot, q)
+        assert np.linalg.norm(fd["elbow"]) == pytest.approx(capacity[key], rel=1e-6)
+        assert np.linalg.norm(fd["tcp"]) < 1e-6 * capacity[key]
+    print(f"\nelbow self-motion capacity (m/s): {capacity}")
+    assert capacity["iiwa14 home"] < BALL_SPEED < min(capacity["iiwa14"], capacity["panda"])
     n, _ = _self_motion(iiwa, iiwa.q_home)
-    assert int(np.argmax(np.abs(n) / iiwa.v_max)) == 2  # joint 3 limits it
-    assert _elbow_capacity(*_pass_start("iiwa14")) == pytest.approx(0.401, abs=1e-3)
-    assert _elbow_capacity(*_pass_start("panda")) == pytest.approx(0.475, abs=1e-3)
+    assert int(np.argmax(np.abs(n) / iiwa.v_max)) == 2  # joint 3 is the one at its limit
 
 
 # ---------------------------------------------------------------------- infeasible, bad input

@@ -196,30 +196,43 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._pair_names = tuple(f"{names[a]}|{names[b]}" for a, b in pairs)
         self._row_prefixed = tuple(PREFIX + p for p in self._pair_names)
         self._rows = tuple(r for r in self._row_prefixed for _ in range(4))
-        self._v_max, self._a_max = step_limits(robot, siblings)
+        v_max, a_max = step_limits(robot, siblings)
         self._reach = reach(robot)
         ng = len(scene.geoms)
-        self._core = np.array([g.core for g in scene.geoms], dtype=np.intp)
-        self._radius = np.array([g.radius for g in scene.geoms])
-        self._half = np.array([g.half_length for g in scene.geoms])
-        self._body = np.array([g.body for g in scene.geoms], dtype=np.intp)
-        self._is_obstacle = np.array([i >= scene.n_robot for i in range(ng)], dtype=np.bool_)
+        core = np.array([g.core for g in scene.geoms], dtype=np.intp)
         k = len(pairs)
-        self._cand = np.zeros(k, dtype=np.intp)
-        self._other = np.zeros(k, dtype=np.intp)
-        self._is_round = self._core > 0
-        self._fromto = np.zeros((k, 6))
+        # every constant input and scratch array of the tick in two buffers (kernels.pack_workspace);
+        # the attributes below are views into them
+        self._ints, self._floats, w = kernels.pack_workspace(
+            {
+                "pair_a": self._pair_a, "pair_b": self._pair_b, "cand": np.zeros(k), "is_round": core > 0,
+                "core": core, "near": np.zeros(k), "other": np.zeros(k),
+                "body": [g.body for g in scene.geoms], "is_obstacle": [i >= scene.n_robot for i in range(ng)],
+                "body_dofnum": m.body_dofnum, "body_dofadr": m.body_dofadr,
+                "body_parentid": m.body_parentid, "body_rootid": m.body_rootid,
+                "dof_parentid": m.dof_parentid, "done": np.zeros(m.nbody), "dof": robot.dof_index,
+                "row_pair": np.zeros(4 * k), "robot_ids": scene.robot_ids,
+            },
+            {
+                "rbound": scene.rbound, "radius": [g.radius for g in scene.geoms],
+                "half_length": [g.half_length for g in scene.geoms], "v_max": v_max, "a_max": a_max,
+                "dist": np.zeros(k), "fromto": np.zeros((k, 6)), "jac": np.zeros((m.nbody, 6, m.nv)),
+                "scalars": [self.d_influence, self._reach, self.d_safe, self.gain],
+            },
+        )  # fmt: skip
+        self._pair_a, self._pair_b = w["pair_a"], w["pair_b"]
+        self._v_max, self._a_max = w["v_max"], w["a_max"]
+        self._core, self._radius, self._half = w["core"], w["radius"], w["half_length"]
+        self._body, self._is_obstacle, self._is_round = w["body"], w["is_obstacle"], w["is_round"]
+        self._cand, self._other, self._near = w["cand"], w["other"], w["near"]
+        self._dist, self._fromto, self._jac = w["dist"], w["fromto"], w["jac"]
+        self._row_pair, self._body_done = w["row_pair"], w["done"]
         self._fromto_rows = list(self._fromto)  # one view per row, made once
         self._pa_list, self._pb_list = self._pair_a.tolist(), self._pair_b.tolist()
         self._names_key = b""
         self._names: tuple[str, ...] = ()
-        self._dist = np.zeros(k)
-        self._jac = np.zeros((m.nbody, 6, m.nv))
-        self._row_pair = np.zeros(4 * k, dtype=np.intp)
-        self._near = np.zeros(k, dtype=np.intp)
         self._n_near = 0
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
-        self._body_done = np.zeros(m.nbody, dtype=np.bool_)
         self._no_ids = np.zeros(0, dtype=np.intp)
         # every pair closed-form and no couplings to fold: the whole tick is one kernel call
         self._one_kernel = bool(
@@ -227,15 +240,13 @@ class CollisionAvoidanceLimit(SceneLimit):
             and not robot._coupled
             and all(self._is_round[a] and self._is_round[b] for a, b in pairs)
         )
-        self._jac_model = (
-            np.ascontiguousarray(m.body_dofnum, dtype=np.intp),
-            np.ascontiguousarray(m.body_dofadr, dtype=np.intp),
-            np.ascontiguousarray(m.body_parentid, dtype=np.intp),
-            np.ascontiguousarray(m.body_rootid, dtype=np.intp),
-            np.ascontiguousarray(m.dof_parentid, dtype=np.intp),
-        )
-        rd = robot.data
+        self._jac_model = (w["body_dofnum"], w["body_dofadr"], w["body_parentid"], w["body_rootid"],
+                           w["dof_parentid"])  # fmt: skip
+        rd, sd = robot.data, scene.data
         self._jac_data = (rd.cdof, rd.subtree_com, rd.xpos)  # views, updated by robot.update
+        #: the live inputs of the one-kernel tick (views: robot.update, the scene and
+        #: set_obstacle write into them)
+        self._live = (rd.geom_xpos, rd.geom_xmat, sd.geom_xpos, sd.geom_xmat, scene.twists, *self._jac_data)
 
     def _not_touching_at_home(self, robot: Robot, cand: list[tuple[int, int]]) -> list[tuple[int, int]]:
         """The candidate self pairs that are at least d_safe apart at the home pose."""
@@ -281,14 +292,7 @@ class CollisionAvoidanceLimit(SceneLimit):
         pa, pb = self._pair_a, self._pair_b
         names = self._pair_names
         if self._one_kernel:
-            t, k = kernels.round_pairs_tick(
-                rd.geom_xpos, rd.geom_xmat, robot_ids, xpos, xmat, scene.rbound, pa, pb, d_inf,
-                self._cand, self._is_round, self._core, self._radius, self._half, dist, fromto,
-                near, self._other, self._body, self._is_obstacle, scene.twists, *self._jac_model,
-                *self._jac_data, self._jac, self._body_done, robot.dof_index, self._v_max,
-                self._a_max, qdot_prev, self._reach, self.d_safe, self.gain, dt, G, h,
-                self._row_pair,
-            )  # fmt: skip
+            t, k = kernels.collision_tick(self._ints, self._floats, *self._live, qdot_prev, dt, G, h)
             self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
             self._n_near, self._k = int(t), int(k)
             return self._k

@@ -619,6 +619,93 @@ def near_pair_rows(
     )  # fmt: skip
 
 
+#: The parts of a collision workspace's int buffer (:func:`pack_workspace`), in order: the pairs'
+#: geoms, the broadphase candidates, per scene geom its roundness, core and body and whether it
+#: is an obstacle, the near pairs and the other (non-round) candidates, the robot model's body
+#: and dof tree (as :func:`near_body_jacobians` reads it), the bodies written, the controlled
+#: dofs, each row's near pair and the robot geom id of each robot scene geom.
+WORKSPACE_INTS = (
+    "pair_a", "pair_b", "cand", "is_round", "core", "near", "other", "body", "is_obstacle",
+    "body_dofnum", "body_dofadr", "body_parentid", "body_rootid", "dof_parentid", "done", "dof",
+    "row_pair", "robot_ids",
+)  # fmt: skip
+#: ... and of its float buffer: per scene geom r_bound, radius and half-length, the step's
+#: θ̇_max and θ̈_max (empty: none), the near pairs' distances and from-to witness points (k × 6),
+#: the body Jacobians (nbody × 6 × nv), and the scalars (d_influence, ρ, d_safe, γ).
+WORKSPACE_FLOATS = ("rbound", "radius", "half_length", "v_max", "a_max", "dist", "fromto", "jac", "scalars")
+_NI, _NF = len(WORKSPACE_INTS), len(WORKSPACE_FLOATS)
+(_PAIR_A, _PAIR_B, _CAND, _IS_ROUND, _CORE, _NEAR, _OTHER, _BODY, _IS_OBSTACLE, _DOFNUM, _DOFADR,
+ _PARENT, _ROOT, _DOF_PARENT, _DONE, _DOF, _ROW_PAIR, _ROBOT_IDS) = range(_NI)  # fmt: skip
+_RBOUND, _RADIUS, _HALF, _V_MAX, _A_MAX, _DIST, _FROMTO, _JAC, _SCALARS = range(_NF)
+
+
+def pack_workspace(ints: dict[str, Any], floats: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
+    """The constant inputs and the scratch arrays of a collision tick in two buffers, so that
+    :func:`collision_tick` takes 14 arguments instead of 42 (numba checks the type of every
+    argument of every call). ``ints`` / ``floats``: each part of :data:`WORKSPACE_INTS` /
+    :data:`WORKSPACE_FLOATS` by name (any shape; copied in C order; bools as 0/1).
+
+    The int buffer starts with a header: the offsets of its parts (``_NI + 1`` entries), then
+    those of the float buffer's parts (``_NF + 1``). Returns (int buffer, float buffer, each
+    part by name as a view into its buffer, in its own shape; writes through it reach the
+    kernel and the kernel's writes reach it)."""
+    if tuple(ints) != WORKSPACE_INTS or tuple(floats) != WORKSPACE_FLOATS:
+        raise ValueError("pack_workspace: the parts must be WORKSPACE_INTS and WORKSPACE_FLOATS, in order")
+    head = _NI + 1 + _NF + 1
+    int_parts = [np.ascontiguousarray(a, dtype=np.intp) for a in ints.values()]
+    float_parts = [np.ascontiguousarray(a, dtype=np.float64) for a in floats.values()]
+    int_off = np.cumsum([head] + [a.size for a in int_parts])
+    float_off = np.cumsum([0] + [a.size for a in float_parts])
+    ibuf = np.empty(int(int_off[-1]), dtype=np.intp)
+    fbuf = np.empty(int(float_off[-1]), dtype=np.float64)
+    ibuf[: _NI + 1] = int_off
+    ibuf[_NI + 1 : head] = float_off
+    views: dict[str, Any] = {}
+    for buf, names, parts, offsets in ((ibuf, WORKSPACE_INTS, int_parts, int_off),
+                                       (fbuf, WORKSPACE_FLOATS, float_parts, float_off)):  # fmt: skip
+        for name, part, o in zip(names, parts, offsets[:-1].tolist(), strict=True):
+            views[name] = buf[o : o + part.size].reshape(part.shape)
+            views[name][...] = part
+    return ibuf, fbuf, views
+
+
+@kernel
+def _part(buf: Any, head: Any, i: int) -> Any:
+    """Part i of a packed buffer (:func:`pack_workspace`): buf[head[i] : head[i + 1]], 1-D."""
+    return buf[head[i] : head[i + 1]]
+
+
+@kernel
+def collision_tick(
+    ints: Any, floats: Any, robot_xpos: Any, robot_xmat: Any, xpos: Any, xmat: Any, twists: Any,
+    cdof: Any, subtree_com: Any, body_xpos: Any, qdot_prev: Any, dt: float, G: Any, h: Any,
+) -> Any:  # fmt: skip
+    """:func:`round_pairs_tick` with its constant inputs and scratch arrays read from a
+    workspace (:func:`pack_workspace`); the other arguments are the live ones: the robot's geom
+    poses, the scene's geom poses and twists, the robot's motion axes, subtree centres of mass
+    and body origins (after ``robot.update``), θ̇_prev, Δt and the rows' slots. Returns (near
+    count, row count)."""
+    hf = ints[_NI + 1 : _NI + _NF + 2]
+    k = ints[_PAIR_A + 1] - ints[_PAIR_A]
+    nbody = ints[_DONE + 1] - ints[_DONE]
+    nv = ints[_DOF_PARENT + 1] - ints[_DOF_PARENT]
+    sc = _part(floats, hf, _SCALARS)
+    return round_pairs_tick(
+        robot_xpos, robot_xmat, _part(ints, ints, _ROBOT_IDS), xpos, xmat,
+        _part(floats, hf, _RBOUND), _part(ints, ints, _PAIR_A), _part(ints, ints, _PAIR_B), sc[0],
+        _part(ints, ints, _CAND), _part(ints, ints, _IS_ROUND), _part(ints, ints, _CORE),
+        _part(floats, hf, _RADIUS), _part(floats, hf, _HALF), _part(floats, hf, _DIST),
+        _part(floats, hf, _FROMTO).reshape((k, 6)), _part(ints, ints, _NEAR),
+        _part(ints, ints, _OTHER), _part(ints, ints, _BODY), _part(ints, ints, _IS_OBSTACLE),
+        twists, _part(ints, ints, _DOFNUM), _part(ints, ints, _DOFADR),
+        _part(ints, ints, _PARENT), _part(ints, ints, _ROOT), _part(ints, ints, _DOF_PARENT),
+        cdof, subtree_com, body_xpos, _part(floats, hf, _JAC).reshape((nbody, 6, nv)),
+        _part(ints, ints, _DONE), _part(ints, ints, _DOF), _part(floats, hf, _V_MAX),
+        _part(floats, hf, _A_MAX), qdot_prev, sc[1], sc[2], sc[3], dt, G, h,
+        _part(ints, ints, _ROW_PAIR),
+    )  # fmt: skip
+
+
 @kernel
 def round_pairs_tick(
     robot_xpos: Any, robot_xmat: Any, robot_ids: Any, xpos: Any, xmat: Any, rbound: Any,

@@ -229,8 +229,9 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._row_pair, self._body_done = w["row_pair"], w["done"]
         self._fromto_rows = list(self._fromto)  # one view per row, made once
         self._pa_list, self._pb_list = self._pair_a.tolist(), self._pair_b.tolist()
-        self._names_key = b""
+        self._names_key = self._near_key = b""
         self._names: tuple[str, ...] = ()
+        self._near_names: tuple[str, ...] = ()
         self._n_near = 0
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
         self._no_ids = np.zeros(0, dtype=np.intp)
@@ -279,6 +280,11 @@ class CollisionAvoidanceLimit(SceneLimit):
         then the body Jacobians, the step bound and the rows in one more
         (:func:`kernels.near_pair_rows`; with joint couplings, the Jacobians are folded in
         between)."""
+        if self._one_kernel:
+            t, k = kernels.collision_tick(self._ints, self._floats, *self._live, qdot_prev, dt, G, h)
+            self._n_near, self._k = t, k
+            self.distances = self._near_distances(t)
+            return self._k
         scene = self.scene
         assert scene is not None
         sd, rd = scene.data, robot.data
@@ -290,12 +296,6 @@ class CollisionAvoidanceLimit(SceneLimit):
         xpos, xmat = sd.geom_xpos, sd.geom_xmat
         dist, fromto, near, d_inf = self._dist, self._fromto, self._near, self.d_influence
         pa, pb = self._pair_a, self._pair_b
-        names = self._pair_names
-        if self._one_kernel:
-            t, k = kernels.collision_tick(self._ints, self._floats, *self._live, qdot_prev, dt, G, h)
-            self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
-            self._n_near, self._k = int(t), int(k)
-            return self._k
         t, n_other = kernels.near_round_pairs(
             rd.geom_xpos, rd.geom_xmat, robot_ids, xpos, xmat, scene.rbound, pa, pb, d_inf,
             self._cand, self._is_round, self._core, self._radius, self._half, dist, fromto, near,
@@ -311,7 +311,7 @@ class CollisionAvoidanceLimit(SceneLimit):
                     dist[t] = d
                     near[t] = c
                     t += 1
-        self.distances = {names[c]: d for c, d in zip(near[:t].tolist(), dist[:t].tolist(), strict=True)}
+        self.distances = self._near_distances(t)
         self._n_near = t
         if t == 0:
             self._k = 0
@@ -357,6 +357,17 @@ class CollisionAvoidanceLimit(SceneLimit):
 
         twin.bind(robot, tuple(s for s in siblings if not isinstance(s, JointAccelerationLimit)))
         return twin
+
+    def _near_distances(self, t: int) -> dict[str, float]:
+        """{pair name: distance} of the first t near pairs (a new dict; the names are looked up
+        again only when the near pairs change)."""
+        near = self._near[:t]
+        key = near.tobytes()
+        if key != self._near_key:
+            names = self._pair_names
+            self._near_names = tuple([names[c] for c in near.tolist()])
+            self._near_key = key
+        return dict(zip(self._near_names, self._dist[:t].tolist(), strict=True))
 
     def inequality_row_names(self, k: int) -> tuple[str, ...]:
         near, rows = self._near[: self._n_near], self._row_pair[:k]

@@ -116,7 +116,15 @@ class LimitSet:
         self.box_names = box_names
         self.boxes = np.zeros((len(box_names), 2, n))
         self.G, self.h = np.zeros((row_slots, n)), np.zeros(row_slots)
+        #: per limit: its slots as views (made once), for the tick's writes
+        self._slots = [
+            (lim, kind, self.boxes[b0:b1], self.G[r0:r1], self.h[r0:r1], r0, r1)
+            for lim, kind, b0, b1, r0, r1 in self._plan
+        ]
+        #: per limit: the names of its rows of this tick (a generic limit), else how many rows
+        #: it wrote, named on demand (:meth:`row_names`)
         self._row_names: list[tuple[str, ...]] = [() for _ in self._plan]
+        self._row_counts = [0 for _ in self._plan]
         self._sort_boxes()
         # the common case, limits that only write boxes: their writers and slots, bound once
         boxes_only = all(kind == _BOXES for _, kind, *_ in self._plan)
@@ -150,18 +158,19 @@ class LimitSet:
             return
         G, h = self.G, self.h
         m = 0
-        for j, (lim, kind, b0, b1, r0, r1) in enumerate(self._plan):
+        counts = self._row_counts
+        for j, (lim, kind, box_slot, G_slot, h_slot, r0, r1) in enumerate(self._slots):
             if kind == _GENERIC:
                 if self._write_generic(j, lim, TickState(robot, q, q_base, qdot_prev, dt), m):
                     return self.write(robot, q, q_base, qdot_prev, dt)  # re-sized: once more
                 k = r1 - r0
             else:
                 if kind & _BOXES:
-                    lim.write_boxes(q_base, qdot_prev, dt, self.boxes[b0:b1])
+                    lim.write_boxes(q_base, qdot_prev, dt, box_slot)
                 if not kind & _ROWS:
                     continue
-                k = lim.write_inequalities(robot, q_base, qdot_prev, dt, G[r0:r1], h[r0:r1])
-                self._row_names[j] = lim.inequality_row_names(k)
+                k = lim.write_inequalities(robot, q_base, qdot_prev, dt, G_slot, h_slot)
+                counts[j] = k
             if m != r0:  # an earlier slot was not full: keep the tick's rows contiguous
                 G[m : m + k] = G[r0 : r0 + k]
                 h[m : m + k] = h[r0 : r0 + k]
@@ -222,8 +231,16 @@ class LimitSet:
         return tuple(dict.fromkeys(out))
 
     def row_names(self) -> tuple[str, ...]:
-        """The names of this tick's rows of G θ̇ ≤ h, in order."""
-        return tuple(name for names in self._row_names for name in names)
+        """The names of this tick's rows of G θ̇ ≤ h, in order: a generic limit's as written,
+        the others' asked for now (``inequality_row_names`` names the rows of a limit's last
+        write, this tick's until the next :meth:`write`)."""
+        out: list[str] = []
+        for j, (lim, kind, *_) in enumerate(self._plan):
+            if kind == _GENERIC:
+                out += self._row_names[j]
+            elif kind & _ROWS:
+                out += lim.inequality_row_names(self._row_counts[j])
+        return tuple(out)
 
     def _provenance(self) -> tuple[list[int], list[int], list[bool]]:
         n, k = self.n, self.boxes.shape[0]

@@ -361,9 +361,10 @@ def collision_rows(
     """
     n = dof.shape[0]
     acc = a_max.shape[0] > 0
-    pts_a = np.empty((2, 3))
-    pts_b = np.empty((2, 3))
-    g = np.empty(n)
+    pts = np.empty((4, 3))  # the core points: of geom a in rows 0–1, of geom b in rows 2–3
+    pts_a, pts_b = pts[0:2], pts[2:4]
+    # each core point's part of g (a's +nᵀJ_a(c_k), b's −nᵀJ_b(c_l)), once per point, not per row
+    point_g = np.empty((4, n))
     rows = 0
     for t in range(near.shape[0]):
         k = near[t]
@@ -398,34 +399,46 @@ def collision_rows(
         kb = _core_points(core[b], xpos[b], xmat[b], half_length[b], fromto[t, 3:6], pts_b)
         ba, bb = body[a], body[b]
         for i in range(ka):
+            for c in range(n):
+                point_g[i, c] = 0.0
+            _point_row(jac[ba], body_xpos[ba], pts_a[i], nx, ny, nz, dof, 1.0, point_g[i])
+        # an obstacle's velocity nᵀv_b at each of its core points; else b's part of g
+        nv_0 = nv_1 = 0.0
+        if ob:
+            o = xpos[b]
+            wx, wy, wz = twists[b, 3], twists[b, 4], twists[b, 5]
+            for j in range(kb):
+                rx, ry, rz = pts_b[j, 0] - o[0], pts_b[j, 1] - o[1], pts_b[j, 2] - o[2]
+                vx = twists[b, 0] + wy * rz - wz * ry
+                vy = twists[b, 1] + wz * rx - wx * rz
+                vz = twists[b, 2] + wx * ry - wy * rx
+                if j == 0:
+                    nv_0 = nx * vx + ny * vy + nz * vz
+                else:
+                    nv_1 = nx * vx + ny * vy + nz * vz
+        else:
+            for j in range(kb):
+                for c in range(n):
+                    point_g[2 + j, c] = 0.0
+                _point_row(jac[bb], body_xpos[bb], pts_b[j], nx, ny, nz, dof, -1.0, point_g[2 + j])
+        for i in range(ka):
             for j in range(kb):
                 x = (nx * (pts_b[j, 0] - pts_a[i, 0]) + ny * (pts_b[j, 1] - pts_a[i, 1])
                      + nz * (pts_b[j, 2] - pts_a[i, 2]) - radius[a] - radius[b] - d_safe - delta)  # fmt: skip
-                for c in range(n):
-                    g[c] = 0.0
-                _point_row(jac[ba], body_xpos[ba], pts_a[i], nx, ny, nz, dof, 1.0, g)
-                nv = 0.0
-                if ob:
-                    o = xpos[b]
-                    rx, ry, rz = pts_b[j, 0] - o[0], pts_b[j, 1] - o[1], pts_b[j, 2] - o[2]
-                    wx, wy, wz = twists[b, 3], twists[b, 4], twists[b, 5]
-                    vx = twists[b, 0] + wy * rz - wz * ry
-                    vy = twists[b, 1] + wz * rx - wx * rz
-                    vz = twists[b, 2] + wx * ry - wy * rx
-                    nv = nx * vx + ny * vy + nz * vz
-                else:
-                    _point_row(jac[bb], body_xpos[bb], pts_b[j], nx, ny, nz, dof, -1.0, g)
+                # g = 0 + nᵀJ_a(c_k) − nᵀJ_b(c_l), summed in this order (both parts start at 0 and
+                # never hold −0, so the sum of the parts equals the running sum bit for bit)
+                nv = (nv_0 if j == 0 else nv_1) if ob else 0.0
                 a_d = 0.0
                 prev = -nv
-                for c in range(n):
-                    G[rows, c] = g[c]
-                    prev += g[c] * qdot_prev[c]
-                    if acc:
-                        a_d += abs(g[c]) * a_max[c]
-                bound = gap_bound(x, gain, dt, a_d, prev) + nv
                 g_sum = 0.0
                 for c in range(n):
-                    g_sum += abs(g[c])
+                    gc = point_g[i, c] if ob else point_g[i, c] + point_g[2 + j, c]
+                    G[rows, c] = gc
+                    prev += gc * qdot_prev[c]
+                    if acc:
+                        a_d += abs(gc) * a_max[c]
+                    g_sum += abs(gc)
+                bound = gap_bound(x, gain, dt, a_d, prev) + nv
                 if g_sum < 1e-12 and bound >= 0.0:
                     continue  # no joint moves this gap, and it holds: no row
                 h[rows] = bound

@@ -35,7 +35,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -51,7 +51,7 @@ from .limits import (
 )
 from .limits import kernels as limit_kernels
 from .limits.collision import PREFIX as COLLISION_PREFIX
-from .obstacles import Obstacle, Scene, TwistFrame, UnknownObstacle, check_obstacles
+from .obstacles import NearPairs, Obstacle, Scene, TwistFrame, UnknownObstacle, check_obstacles, distances_of
 from .qp import ACTIVE_TOL, QP, Array, Solution
 from .robot import Robot
 from .solvers import DEFAULT as DEFAULT_SOLVER
@@ -119,6 +119,17 @@ class Command:
     relaxed_limits: tuple[str, ...] = field(default=())
     stalled: dict[str, str] = field(default_factory=dict)
     distances: dict[str, float] = field(default_factory=dict)
+
+    if not TYPE_CHECKING:  # hidden from mypy, so that a misspelt attribute stays an error
+
+        def __getattr__(self, name: str) -> Any:
+            """``distances`` of a command from :meth:`Controller.step`, made from the tick's
+            near pairs (copies) when first read, and kept (:func:`qpkin.obstacles.distances_of`)."""
+            near = self.__dict__.get("_near_pairs") if name == "distances" else None
+            if near is None:
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+            out = self.__dict__["distances"] = distances_of(near)
+            return out
 
 
 class Controller:
@@ -459,11 +470,12 @@ class Controller:
                 status = Status.CONSTRAINED
             elif feedback & 1:
                 status = Status.NEAR_SINGULAR
-        distances: dict[str, float] = {}
+        near: tuple[NearPairs, ...] = ()  # the scene limits' pairs within d_influence (copies)
         for lim in self._scene_limits:
-            if lim.distances:
-                distances.update(lim.distances)
-        if status is Status.FALLBACK and distances:
+            pairs = lim.near_pairs()
+            if pairs is not None:
+                near += (pairs,)
+        if status is Status.FALLBACK and near:
             message += self._collision_message(x_fallback, G, h, safe_command or STOPPING)
         stalled: dict[str, str] = {}
         if feedback & 2 or self._stall_counting:
@@ -486,7 +498,10 @@ class Controller:
         fields["message"] = message
         fields["relaxed_limits"] = relaxed
         fields["stalled"] = stalled
-        fields["distances"] = distances
+        if near:
+            fields["_near_pairs"] = near  # Command.distances is made from them when first read
+        else:
+            fields["distances"] = {}
         self.last_command = cmd
         return cmd
 

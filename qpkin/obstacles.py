@@ -48,6 +48,7 @@ from typing import Any, Literal
 
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import InvalidInput, UnknownObstacle
 from .robot import Robot
@@ -325,6 +326,22 @@ def _scene_geom(name: str, robot_geom: int, body: int, gtype: int, size: Array) 
     return SceneGeom(name, robot_geom, body, 0, 0.0, 0.0)
 
 
+#: One collision limit's monitored pairs within its d_influence at one tick (a copy, which later
+#: ticks do not change): (the name of each of its pairs, the indices of the near ones, their
+#: distances in m).
+NearPairs = tuple[tuple[str, ...], NDArray[np.intp], Array]
+
+
+def distances_of(near: Sequence[NearPairs]) -> dict[str, float]:
+    """``Command.distances`` from the near pairs of each collision limit, in the limits' order:
+    {pair name: distance (m)}, a later limit's value of a pair replacing an earlier one's."""
+    out: dict[str, float] = {}
+    for names, index, dist in near:
+        for c, d in zip(index.tolist(), dist.tolist(), strict=True):
+            out[names[c]] = d
+    return out
+
+
 def check_obstacles(obstacles: Any) -> tuple[Obstacle, ...]:
     """``obstacles`` as a tuple of :class:`Obstacle` (InvalidInput naming ``obstacles`` otherwise)."""
     if obstacles is None:
@@ -341,4 +358,7 @@ def check_obstacles(obstacles: Any) -> tuple[Obstacle, ...]:
     return out
 
 
-__all__ = ["SHAPES", "Obstacle", "Scene", "SceneGeom", "UnknownObstacle", "check_obstacles"]
+__all__ = [
+    "SHAPES", "NearPairs", "Obstacle", "Scene", "SceneGeom", "UnknownObstacle", "check_obstacles",
+    "distances_of",
+]  # fmt: skip

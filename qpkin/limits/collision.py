@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from ..errors import InvalidInput
-from ..obstacles import Scene
+from ..obstacles import NearPairs, Scene, distances_of
 from ..robot import Robot
 from . import kernels
 from .base import Array, InequalityLimit, Limit, register
@@ -78,15 +78,23 @@ def check_gain(gain: float, field: str) -> float:
 class SceneLimit(InequalityLimit):
     """An inequality limit that reads the controller's :class:`qpkin.obstacles.Scene`: the
     controller calls :meth:`bind_scene` before :meth:`bind` (a limit bound without one builds
-    the robot's own scene, without obstacles), and reads :attr:`distances` after each tick."""
+    the robot's own scene, without obstacles), and reads :meth:`near_pairs` after each tick."""
 
     scene: Scene | None = None
-    #: Pair name → distance (m) of the monitored pairs within d_influence at the last tick.
-    distances: dict[str, float]
 
     def bind_scene(self, scene: Scene | None) -> None:
         """Use ``scene`` (the controller's)."""
         self.scene = scene
+
+    def near_pairs(self) -> NearPairs | None:
+        """The monitored pairs within d_influence at the last tick, as a copy (None: none)."""
+        return None
+
+    @property
+    def distances(self) -> dict[str, float]:
+        """Pair name → distance (m) of the monitored pairs within d_influence at the last tick."""
+        near = self.near_pairs()
+        return {} if near is None else distances_of((near,))
 
 
 @register
@@ -146,10 +154,9 @@ class CollisionAvoidanceLimit(SceneLimit):
         self.pair_spec = None if pairs is None else tuple(pairs)
         self.d_safe, self.d_influence = d_safe_f, d_inf_f
         self.gain = check_gain(gain, "collision.gain")
-        self.distances = {}
         self._pair_names: tuple[str, ...] = ()
         self._rows: tuple[str, ...] = ()
-        self._k = 0
+        self._k = self._n_near = 0
 
     # ------------------------------------------------------------------ bind time
     def bind(self, robot: Robot, siblings: tuple[Limit, ...]) -> None:
@@ -229,9 +236,8 @@ class CollisionAvoidanceLimit(SceneLimit):
         self._row_pair, self._body_done = w["row_pair"], w["done"]
         self._fromto_rows = list(self._fromto)  # one view per row, made once
         self._pa_list, self._pb_list = self._pair_a.tolist(), self._pair_b.tolist()
-        self._names_key = self._near_key = b""
+        self._names_key = b""
         self._names: tuple[str, ...] = ()
-        self._near_names: tuple[str, ...] = ()
         self._n_near = 0
         self._bodies_moving = {g.body for g in scene.geoms[: scene.n_robot] if ancestors[g.body]}
         self._no_ids = np.zeros(0, dtype=np.intp)
@@ -283,7 +289,6 @@ class CollisionAvoidanceLimit(SceneLimit):
         if self._one_kernel:
             t, k = kernels.collision_tick(self._ints, self._floats, *self._live, qdot_prev, dt, G, h)
             self._n_near, self._k = t, k
-            self.distances = self._near_distances(t)
             return self._k
         scene = self.scene
         assert scene is not None
@@ -311,7 +316,6 @@ class CollisionAvoidanceLimit(SceneLimit):
                     dist[t] = d
                     near[t] = c
                     t += 1
-        self.distances = self._near_distances(t)
         self._n_near = t
         if t == 0:
             self._k = 0
@@ -358,16 +362,11 @@ class CollisionAvoidanceLimit(SceneLimit):
         twin.bind(robot, tuple(s for s in siblings if not isinstance(s, JointAccelerationLimit)))
         return twin
 
-    def _near_distances(self, t: int) -> dict[str, float]:
-        """{pair name: distance} of the first t near pairs (a new dict; the names are looked up
-        again only when the near pairs change)."""
-        near = self._near[:t]
-        key = near.tobytes()
-        if key != self._near_key:
-            names = self._pair_names
-            self._near_names = tuple([names[c] for c in near.tolist()])
-            self._near_key = key
-        return dict(zip(self._near_names, self._dist[:t].tolist(), strict=True))
+    def near_pairs(self) -> NearPairs | None:
+        t = self._n_near
+        if t == 0:
+            return None
+        return self._pair_names, self._near[:t].copy(), self._dist[:t].copy()
 
     def inequality_row_names(self, k: int) -> tuple[str, ...]:
         near, rows = self._near[: self._n_near], self._row_pair[:k]

@@ -106,7 +106,10 @@ class Command:
     (its rows are not met and no limit is active: the target is out of reach or at a
     singularity) or ``"held by <active limits>"``; a task is in it once it has achieved less
     than half of what it asks for (:data:`STALL_RATIO`) for the controller's ``stall_after``
-    seconds in a row.
+    seconds in a row. ``distances`` maps each monitored collision pair within its limit's
+    ``d_influence`` to its distance (m) (:mod:`qpkin.obstacles`); a command from
+    :meth:`Controller.step` makes that dict when it is first read, from copies of the tick's
+    near pairs.
     """
 
     qdot: Array

@@ -20,7 +20,9 @@ The minimum distance is measured after every step, independently of both librari
 ``mj_geomDistance`` on the benchmark's own model at the next state and the next ball poses,
 in every run (the collision-free one too: the same work between the timed ticks in each run).
 Tick times: median and p99 of perf_counter_ns around one ``step`` (qpkin) or
-``solve_ik`` + ``integrate_inplace`` (mink); ratios of medians within this run.
+``solve_ik`` + ``integrate_inplace`` (mink); ratios of medians within this run. The three runs
+alternate in blocks of ``--block`` ticks (default 50), so that a change of the machine's load
+during the benchmark falls on all three alike.
 
 Run:  python -m benchmarks.collision                  (2000 ticks, both libraries, < 1 min)
       python -m benchmarks.collision --ticks 1000000 --no-mink   (the minimum distance over 10⁶)
@@ -32,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import mujoco
@@ -125,7 +128,8 @@ def _summary(ns: list[int]) -> dict[str, float]:
     }
 
 
-def run_qpkin(ticks: int, collision: bool, truth: Truth | None) -> dict[str, Any]:
+def run_qpkin(ticks: int, collision: bool, truth: Truth | None, out: dict[str, Any]) -> Iterator[None]:
+    """qpkin's run, one tick per ``next``; its results go into ``out`` when it ends."""
     import qpkin
     from qpkin import limits, tasks
 
@@ -162,15 +166,17 @@ def run_qpkin(ticks: int, collision: bool, truth: Truth | None) -> dict[str, Any
             err_max = max(err_max, float(np.linalg.norm(cmd.errors["tcp"][:3])))
         if truth is not None:
             d_min = min(d_min, truth.min_distance(q, ball_motion(t + DT, home)))
-    return {
+        yield
+    out.update({
         "tick": _summary(ns),
         "min_distance_m": d_min if truth is not None else None,
         "max_tcp_error_m": err_max,
         "statuses": statuses,
-    }
+    })  # fmt: skip
 
 
-def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth) -> dict[str, Any]:
+def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth, out: dict[str, Any]) -> Iterator[None]:
+    """mink's run, one tick per ``next``; its results go into ``out`` when it ends."""
     import mink
 
     model = world_model()
@@ -220,7 +226,20 @@ def run_mink(ticks: int, pairs: tuple[str, ...], truth: Truth) -> dict[str, Any]
                 float(np.linalg.norm(cfg.get_transform_frame_to_world("tcp", "site").translation() - p)),
             )
         d_min = min(d_min, truth.min_distance(q, ball_motion(t + DT, home)))
-    return {"tick": _summary(ns), "min_distance_m": d_min, "max_tcp_error_m": err_max}
+        yield
+    out.update({"tick": _summary(ns), "min_distance_m": d_min, "max_tcp_error_m": err_max})
+
+
+def interleave(runs: list[Iterator[None]], block: int) -> None:
+    """Advance the runs in turn, ``block`` ticks each, until every one has ended: a change of
+    the machine's load during the benchmark falls on all of them alike."""
+    active = list(runs)
+    while active:
+        for run in tuple(active):
+            for _ in range(block):
+                if next(run, StopIteration) is StopIteration:
+                    active.remove(run)
+                    break
 
 
 def _pose(p: Array) -> Array:
@@ -233,6 +252,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--no-mink", action="store_true", help="qpkin only (for the 10⁶-tick run)")
+    ap.add_argument("--block", type=int, default=50, help="ticks of one run before the next run's turn")
     ap.add_argument("--out", default=str(RESULTS_DIR / "collision.json"))
     args = ap.parse_args()
     import qpkin
@@ -257,11 +277,17 @@ def main() -> None:
         "d_safe": D_SAFE,
         "d_influence": D_INFLUENCE,
     }
-    run_qpkin(200, True, None)  # warm-up: numba kernels compiled or loaded
-    out["qpkin"] = run_qpkin(args.ticks, True, truth)
-    out["qpkin_free"] = run_qpkin(args.ticks, False, truth)
+    interleave([run_qpkin(200, True, None, {})], 200)  # warm-up: numba kernels compiled or loaded
+    out["qpkin"], out["qpkin_free"] = {}, {}
+    runs = [
+        run_qpkin(args.ticks, True, truth, out["qpkin"]),
+        run_qpkin(args.ticks, False, truth, out["qpkin_free"]),
+    ]
     if not args.no_mink:
-        out["mink"] = run_mink(args.ticks, pairs, truth)
+        out["mink"] = {}
+        runs.append(run_mink(args.ticks, pairs, truth, out["mink"]))
+    out["block"] = args.block
+    interleave(runs, args.block)
     qc, qf = out["qpkin"]["tick"]["median_us"], out["qpkin_free"]["tick"]["median_us"]
     out["ratio_collision_over_free"] = qc / qf
     if "mink" in out:

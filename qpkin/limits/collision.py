@@ -285,7 +285,9 @@ class CollisionAvoidanceLimit(SceneLimit):
         (:func:`kernels.near_round_pairs`), ``mj_geomDistance`` for the other candidate pairs,
         then the body Jacobians, the step bound and the rows in one more
         (:func:`kernels.near_pair_rows`; with joint couplings, the Jacobians are folded in
-        between)."""
+        between). When every pair is closed-form and there are no couplings, all of it is one
+        call, :func:`kernels.collision_tick`, on the workspace packed at bind time. The near pairs
+        stay in the workspace until the next tick (:meth:`near_pairs` copies them)."""
         if self._one_kernel:
             t, k = kernels.collision_tick(self._ints, self._floats, *self._live, qdot_prev, dt, G, h)
             self._n_near, self._k = t, k

@@ -273,7 +273,9 @@ def run_cmd(
         raise typer.Exit(EXIT_FAILED)
     # forked before the controller stack is imported: matplotlib loads on the other core meanwhile
     report = BackgroundReport().start()
+    signals = ExitStack()
     try:
+        signals.enter_context(_TerminateAsInterrupt())  # after the fork: the report keeps its own
         import_mujoco_headless()
         from . import config as cfgmod
         from .run.runner import plant_spec, resolved_servo, run, run_start
@@ -357,12 +359,39 @@ def run_cmd(
         raise typer.Exit(EXIT_INTERRUPTED) from None
     finally:
         startup.close()
+        signals.close()
 
 
 def _no_view(console: Console, exc: ImportError) -> typer.Exit:
     """The exit of a view command when rerun is not installed."""
     console.print(f"[bold red]the view needs rerun:[/] pip install 'qpkin[view]' ({exc})", highlight=False)
     return typer.Exit(EXIT_FAILED)
+
+
+class _TerminateAsInterrupt:
+    """While active, SIGTERM stops ``qpkin run`` as Ctrl-C does (the loop ends, what was computed
+    is written, exit 130), and a live view then stops too instead of staying up: the signal a
+    supervisor or ``kill`` sends ends the whole command, the view's process included. The
+    previous handler is put back on exit (the command may run inside another program)."""
+
+    received = False
+
+    def __enter__(self) -> _TerminateAsInterrupt:
+        import signal
+
+        type(self).received = False
+        self._previous = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        signal.signal(signal.SIGTERM, self._previous)
+
+    @classmethod
+    def _handle(cls, signum: int, frame: Any) -> None:
+        cls.received = True
+        raise KeyboardInterrupt
 
 
 def _wait_for_ctrl_c() -> None:
@@ -395,11 +424,12 @@ def _start_view(
 
 
 def _finish_view(publisher: Any, view: bool, record: Path | None, console: Console) -> None:
-    """Flush the view; with --view keep serving until Ctrl-C (which then exits 0)."""
+    """Flush the view; with --view keep serving until Ctrl-C (which then exits 0), unless the run
+    was ended by SIGTERM (:class:`_TerminateAsInterrupt`)."""
     publisher.finish()
     if record is not None:
         console.print(f"recorded {publisher.sent} frames to {record} (play: rerun {record})", highlight=False)
-    if not view:
+    if not view or _TerminateAsInterrupt.received:
         publisher.stop()
         return
     console.print(f"the view stays up at {publisher.url} — Ctrl-C to stop", highlight=False, soft_wrap=True)

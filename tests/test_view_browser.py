@@ -13,7 +13,6 @@ for up to :data:`LOAD_TIMEOUT_S`.
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from view_processes import qpkin_process, read_url, stop
 
 pytest.importorskip("rerun")
 playwright_api = pytest.importorskip("playwright.sync_api")
@@ -102,51 +102,14 @@ def _save(name: str) -> Path | None:
     return IMG / name if os.environ.get("QPKIN_SAVE_SCREENSHOTS") == "1" else None
 
 
-def _read_url(proc: subprocess.Popen[str], timeout: float = 90.0) -> str:
-    """The ``view: URL`` line a qpkin command prints."""
-    assert proc.stdout is not None
-    deadline = time.monotonic() + timeout
-    lines: list[str] = []
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"view: (http://\S+)", line)
-        if m:
-            threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep the pipe drained
-            return m.group(1)
-    raise AssertionError("no 'view: URL' line; output:\n" + "".join(lines))
-
-
-def _stop(proc: subprocess.Popen[str]) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
-def _qpkin(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "qpkin.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL,
-        text=True,
-        env={**os.environ, "COLUMNS": "200"},
-    )
-
-
 def test_the_page_of_a_running_qpkin_run_view_draws_the_arm_moving(tmp_path: Path) -> None:
-    proc = _qpkin("run", "--view", "--view-port", "0", "--duration", "300", "--out", str(tmp_path), "-q")
+    proc = qpkin_process("run", "--view", "--view-port", "0", "--duration", "300", "--out", str(tmp_path),
+                         "-q")
     try:
-        url = _read_url(proc)
+        url = read_url(proc)
         links, changed = watch_page(url, _save("view_run.png"))
     finally:
-        _stop(proc)
+        stop(proc, signal.SIGTERM)  # ends the run and its view (Ctrl-C once would leave the view up)
     assert links >= 5000, f"the robot was not drawn ({links} link pixels)"
     assert changed >= 0.002, f"the arm did not move on the page ({changed:.4%} of the region changed)"
 
@@ -198,12 +161,12 @@ def test_the_page_of_qpkin_view_on_a_served_session_draws_the_arm_moving(
     served_session: tuple[str, str],
 ) -> None:
     address, session_id = served_session
-    proc = _qpkin("view", "--address", address, "--session", session_id, "--port", "0")
+    proc = qpkin_process("view", "--address", address, "--session", session_id, "--port", "0")
     try:
-        url = _read_url(proc)
+        url = read_url(proc)
         links, changed = watch_page(url, _save("view_session.png"))
     finally:
-        _stop(proc)
+        stop(proc, signal.SIGTERM)  # ends the run and its view (Ctrl-C once would leave the view up)
     assert links >= 5000, f"the robot was not drawn ({links} link pixels)"
     assert changed >= 0.002, f"the arm did not move on the page ({changed:.4%} of the region changed)"
 
@@ -214,10 +177,10 @@ def test_qpkin_view_plays_a_recording_in_the_same_page(tmp_path: Path) -> None:
     cmd += ["--record", str(rrd)]
     done = subprocess.run([*cmd, "-q"], capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert done.returncode == 0, done.stdout + done.stderr
-    proc = _qpkin("view", str(rrd), "--port", "0")
+    proc = qpkin_process("view", str(rrd), "--port", "0")
     try:
-        url = _read_url(proc)
+        url = read_url(proc)
         links, _ = watch_page(url, None)
     finally:
-        _stop(proc)
+        stop(proc)
     assert links >= 5000, f"the recorded robot was not drawn ({links} link pixels)"

@@ -461,7 +461,8 @@ class BackgroundReport:
             return self
         ctx = mp.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_report_worker, args=(child,), daemon=True, name="qpkin-report")
+        self._proc = ctx.Process(target=_report_worker, args=(child, self._conn), daemon=True,
+                                 name="qpkin-report")
         self._proc.start()
         child.close()
         return self
@@ -523,9 +524,13 @@ def _warm_up() -> None:
     plt.close(fig)
 
 
-def _report_worker(conn: Any) -> None:  # pragma: no cover - runs in the forked child
+def _report_worker(conn: Any, parent_end: Any = None) -> None:  # pragma: no cover - forked child
     """Draw one report: ``("start", RunStart)`` (optional) lays it out, ``("draw", result, path)``
     finishes it (laid out anew if it is not of that start) and answers "" or the error.
+
+    ``parent_end``, the parent's end of the pipe that the fork copied here, is closed first: then
+    the parent's end lives only in the parent, and a parent that dies however it dies (a SIGKILL
+    too) gives this process end-of-file, and it exits.
 
     The garbage collector stays off: a one-shot process whose drawing makes little garbage,
     where collections walking the inherited heap cost ~15 % of the drawing. It runs at a lower
@@ -537,6 +542,8 @@ def _report_worker(conn: Any) -> None:  # pragma: no cover - runs in the forked 
     import os
     import signal
 
+    if parent_end is not None:
+        parent_end.close()
     gc.disable()
     with contextlib.suppress(OSError):  # not allowed here: draw at the caller's priority
         os.nice(10)

@@ -41,6 +41,8 @@ DEFAULT_RATE_HZ = 30.0
 QUEUE_FRAMES = 64
 #: Seconds to wait for the child to come up (import rerun, load the model, bind ports).
 START_TIMEOUT_S = 60.0
+#: How often (s) the drawing process, waiting for a frame, checks that its parent still runs.
+PARENT_POLL_S = 0.5
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -116,15 +118,24 @@ def make_scene(spec: ViewSpec, rec: Any) -> Any:
 
 
 def _child(spec: ViewSpec, frames: Any, ready: Any, done: Any) -> None:  # pragma: no cover - child
+    """The drawing process: frames from the queue until None, then (live view) serve until the
+    parent ends it. It also ends when the parent is gone, however the parent ended (a SIGKILL
+    runs none of the parent's clean-up), so a view never outlives its run."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the view ends
+    parent = mp.parent_process()
     rec = open_stream(spec)
     scene = make_scene(spec, rec)
     scene.log_static()
     ready.set()
     while True:
-        fr = frames.get()
+        try:
+            fr = frames.get(timeout=PARENT_POLL_S)
+        except queue.Empty:
+            if parent is not None and not parent.is_alive():
+                return
+            continue
         if fr is None:
             break
         scene.log(fr)
@@ -132,11 +143,8 @@ def _child(spec: ViewSpec, frames: Any, ready: Any, done: Any) -> None:  # pragm
     if spec.record is not None and spec.serve is None:
         rec.disconnect()
     done.set()
-    if spec.serve is not None:  # keep serving until the parent ends this process
-        import time
-
-        while True:
-            time.sleep(3600)
+    if spec.serve is not None and parent is not None:  # serve until the parent ends or ends us
+        parent.join()
 
 
 class ViewPublisher:

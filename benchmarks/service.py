@@ -254,18 +254,25 @@ def cpp_driver(skip: bool) -> Path | None:
     return exe if exe.is_file() else None
 
 
+def driver_args(exe: Path, endpoint: str, token: bytes, q0: np.ndarray, center: list[float], ticks: int,
+                rate: float, warmup: int, timeout_us: int) -> list[str]:
+    """The command line of clients/cpp's driver: ``ticks`` at ``rate`` Hz on ``endpoint``, the
+    circle target through ``center`` (x, y, z, qw, qx, qy, qz) in every request."""
+    return [str(exe), "--endpoint", endpoint, "--token", token.hex(),
+            "--q0", ",".join(repr(float(v)) for v in q0), "--ticks", str(ticks), "--rate", str(rate),
+            "--warmup", str(warmup), "--circle", ",".join(repr(float(v)) for v in center),
+            "--target-dt", repr(1.0 / rate), "--timeout-us", str(timeout_us)]
+
+
 def cpp_client(exe: Path, srv: ServerProcess, transport: str, source: dict[str, str], rate: float,
                ticks: int, warmup: int) -> dict[str, Any]:
     _, q0, T0 = start_pose(source)
     endpoint = f"udp://127.0.0.1:{srv.udp_port}" if transport == "udp" else f"uds://{srv.uds_path}"
     center = [*T0[:3, 3], *matrix_to_quat(T0[:3, :3])]
     with Client(srv.address, name="bench-cpp-session", **source) as opener:
-        out = subprocess.run(
-            [str(exe), "--endpoint", endpoint, "--token", opener.session_token.hex(),
-             "--q0", ",".join(repr(float(v)) for v in q0), "--ticks", str(ticks), "--rate", str(rate),
-             "--warmup", str(warmup), "--circle", ",".join(repr(float(v)) for v in center),
-             "--target-dt", repr(1.0 / rate), "--timeout-us", "500000"],
-            capture_output=True, text=True, timeout=600, check=True)
+        out = subprocess.run(driver_args(exe, endpoint, opener.session_token, q0, center, ticks, rate, warmup,
+                                         500_000),
+                             capture_output=True, text=True, timeout=600, check=True)
     r: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return {"round_trip": {k: r[k] for k in ("p50_us", "p99_us", "p99.9_us", "max_us")},
             "statuses": r["statuses"], "unanswered": r["timeouts"]}
@@ -362,10 +369,8 @@ def several_cpp_sessions(exe: Path, srv: ServerProcess, n: int, rate: float, tic
         openers = [stack_.enter_context(Client(srv.address, name=f"bench-cpp-{i}", **source))
                    for i in range(n)]
         procs = [subprocess.Popen(
-            [str(exe), "--endpoint", f"udp://127.0.0.1:{srv.udp_port}", "--token", o.session_token.hex(),
-             "--q0", ",".join(repr(float(v)) for v in q0), "--ticks", str(ticks), "--rate", str(rate),
-             "--warmup", str(warmup), "--circle", ",".join(repr(float(v)) for v in center),
-             "--target-dt", repr(1.0 / rate), "--timeout-us", str(int(SESSION_TIMEOUT_S * 1e6)),
+            [*driver_args(exe, f"udp://127.0.0.1:{srv.udp_port}", o.session_token, q0, center, ticks, rate,
+                          warmup, int(SESSION_TIMEOUT_S * 1e6)),
              "--samples", str(tmp / f"{i}.txt"), "--phase-us", str(int(delays[i] * 1e6))],
             stdout=subprocess.PIPE, text=True) for i, o in enumerate(openers)]
         outs = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]

@@ -493,7 +493,7 @@ class Session:
                 errors=cmd.errors,
                 solve_time_s=cmd.solve_time_s,
                 active_limits=cmd.active_limits,
-                distances=dict(cmd.distances),
+                distances=cmd.distances,  # a dict of its own per command (Controller.step)
             )
         )
 

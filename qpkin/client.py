@@ -52,7 +52,13 @@ from .errors import InvalidInput, QpkinError
 from .proto.qpkin.v1 import controller_pb2 as pb
 from .proto.qpkin.v1 import controller_pb2_grpc as pb_grpc
 from .status import Status
-from .transport import DEFAULT_TICK_TIMEOUT_S, TRANSPORTS, ChannelSecurity, DatagramTransport
+from .transport import (
+    DEFAULT_TICK_TIMEOUT_S,
+    MAX_BUSY_POLL_S,
+    TRANSPORTS,
+    ChannelSecurity,
+    DatagramTransport,
+)
 
 Array = wire.Array
 Targets = Mapping[str, Mapping[str, Any]]
@@ -151,6 +157,10 @@ class Client:
         transport: where :meth:`tick` goes: ``"grpc"`` (the Control stream), ``"udp"`` or
             ``"uds"`` (the server's datagram socket, ``serve --udp`` / ``--uds``).
         tick_timeout: seconds a datagram tick waits for its reply (:class:`TickTimeout`).
+        busy_poll_us: on ``udp`` and ``uds``, poll for each reply without blocking for up to
+            this long (µs) before blocking for the rest of ``tick_timeout`` (0, the default:
+            block at once). It spares the tick the wake-up of a sleeping thread, and costs the
+            CPU it spins; docs/service.md, "For the tightest latency".
         datagram_address: override the datagram endpoint the server announced
             (``(host, port)`` for UDP, a path for UDS).
         security: TLS and the auth token (:class:`qpkin.transport.ChannelSecurity`).
@@ -171,6 +181,7 @@ class Client:
         timeout: float = 10.0,
         transport: str = "grpc",
         tick_timeout: float = DEFAULT_TICK_TIMEOUT_S,
+        busy_poll_us: float = 0.0,
         datagram_address: Any = None,
         security: ChannelSecurity | None = None,
     ) -> None:
@@ -180,6 +191,7 @@ class Client:
             raise InvalidInput("transport", f"must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
         if not tick_timeout > 0:
             raise InvalidInput("tick_timeout", f"must be > 0 s, got {tick_timeout!r}")
+        busy_poll_s = _busy_poll_s(busy_poll_us, transport)
         self.address = address
         self.timeout = timeout
         self.transport = transport
@@ -194,7 +206,7 @@ class Client:
         try:
             self._run(self._open(config_yaml, config_name, name, role, session_id))
             if transport != "grpc":
-                self._datagram = self._open_datagram(transport, datagram_address, tick_timeout)
+                self._datagram = self._open_datagram(transport, datagram_address, tick_timeout, busy_poll_s)
         except BaseException:
             self._shutdown_loop()
             raise
@@ -247,7 +259,8 @@ class Client:
             raw=r,
         )
 
-    def _open_datagram(self, transport: str, address: Any, tick_timeout: float) -> DatagramTransport:
+    def _open_datagram(self, transport: str, address: Any, tick_timeout: float,
+                       busy_poll_s: float) -> DatagramTransport:
         r = self.info.raw
         if not r.session_token:
             raise InvalidInput("transport", f"a {self.info.role} gets no session token; only a writer ticks")
@@ -260,7 +273,7 @@ class Client:
                 if not r.uds_path:
                     raise InvalidInput("transport", "the server has no Unix tick socket (serve --uds PATH)")
                 address = r.uds_path
-        return DatagramTransport(transport, address, r.session_token, tick_timeout)
+        return DatagramTransport(transport, address, r.session_token, tick_timeout, busy_poll_s)
 
     @property
     def datagram(self) -> DatagramTransport | None:
@@ -516,6 +529,19 @@ class Client:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _busy_poll_s(busy_poll_us: Any, transport: str) -> float:
+    """The busy-poll window of a Client (s) from its ``busy_poll_us``; InvalidInput naming the
+    field when it is not a number in [0, MAX_BUSY_POLL_S] or the transport is gRPC."""
+    limit_us = MAX_BUSY_POLL_S * 1e6
+    if isinstance(busy_poll_us, bool) or not isinstance(busy_poll_us, (int, float)) \
+            or not 0.0 <= busy_poll_us <= limit_us:  # also False for NaN
+        raise InvalidInput("busy_poll_us", f"must be a number of µs in [0, {limit_us:g}], "
+                                           f"got {busy_poll_us!r}")
+    if busy_poll_us and transport == "grpc":
+        raise InvalidInput("busy_poll_us", "applies to the datagram transports (udp, uds), not grpc")
+    return float(busy_poll_us) * 1e-6
 
 
 def _raise_invalid(field_name: str, message: str) -> None:

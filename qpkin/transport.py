@@ -7,16 +7,25 @@ the reply that echoes ``seq``; replies to earlier seqs (late ones) and datagrams
 replies are discarded. On a timeout it returns None and the caller moves on with the next seq:
 the server then sees a seq gap and answers that next tick with a STALE_STATE hold (see
 docs/service.md, "Loss").
+
+**Busy polling** (opt-in, ``busy_poll_s``): after sending, the socket is read without blocking
+(``MSG_DONTWAIT``) for up to that long before the receive blocks for the rest of the timeout.
+A blocked thread pays, when its reply comes, the kernel's wake-up and, on a virtual machine, the
+wake-up of a halted vCPU; a polling one is already running. The same helper,
+:func:`poll_receive`, serves the server's tick thread (``qpkin serve --busy-poll-us``).
 """
 
 from __future__ import annotations
 
+import math
 import os
+import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import grpc
 from google.protobuf.message import DecodeError
@@ -27,6 +36,24 @@ from .service import framing
 #: The per-tick reply timeout of the datagram transports (s), when the client gives none.
 DEFAULT_TICK_TIMEOUT_S = 0.05
 TRANSPORTS = ("grpc", "udp", "uds")
+#: The longest busy-poll window accepted, on the server and in the client (s): beyond a tick
+#: period it only burns CPU.
+MAX_BUSY_POLL_S = 0.1
+
+R = TypeVar("R")
+
+
+def poll_receive(recv: Callable[..., R], window_s: float, *args: Any) -> R | None:
+    """``recv(*args, MSG_DONTWAIT)`` retried until it returns or ``window_s`` s have passed
+    (then None). The socket stays blocking for every other call."""
+    clock = time.perf_counter
+    deadline = clock() + window_s
+    while True:
+        try:
+            return recv(*args, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            if clock() >= deadline:
+                return None
 
 
 @dataclass(frozen=True)
@@ -81,9 +108,14 @@ class DatagramTransport:
         address: ``(host, port)`` for UDP, the server's socket path for UDS.
         token: the ``session_token`` from OpenSession.
         timeout: seconds to wait for each reply.
+        busy_poll_s: poll for the reply without blocking for up to this long (s) before
+            blocking (module docstring; 0: block at once). At most :data:`MAX_BUSY_POLL_S`.
     """
 
-    def __init__(self, transport: str, address: Any, token: bytes, timeout: float) -> None:
+    def __init__(self, transport: str, address: Any, token: bytes, timeout: float,
+                 busy_poll_s: float = 0.0) -> None:
+        if not (math.isfinite(busy_poll_s) and 0.0 <= busy_poll_s <= MAX_BUSY_POLL_S):
+            raise ValueError(f"busy_poll_s must be in [0, {MAX_BUSY_POLL_S:g}] s, got {busy_poll_s!r}")
         if transport == "udp":
             host, port = address
             family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -98,7 +130,11 @@ class DatagramTransport:
         self.transport = transport
         self.token = token
         self.timeout = timeout
-        self.sock.settimeout(timeout)
+        self.busy_poll_s = float(busy_poll_s)
+        # polling reads need a socket in blocking mode (a timeout socket waits before reading)
+        self.sock.settimeout(None if self.busy_poll_s > 0.0 else timeout)
+        self._first_wait = True  # no datagram read yet in this exchange
+        self._retimed = False  # the blocking receive changed the socket's timeout this exchange
         #: Ticks that got no reply within the timeout, and datagrams discarded while waiting.
         self.timeouts = 0
         self.discarded = 0
@@ -108,27 +144,53 @@ class DatagramTransport:
         or None after ``timeout`` s."""
         self.sock.send(framing.pack_request(self.token, payload))
         deadline = time.monotonic() + self.timeout
-        wait = self.timeout
+        receive = self._receive_polling if self.busy_poll_s > 0.0 else self._receive_blocking
+        self._first_wait = True
         try:
             while True:
-                if wait != self.timeout:  # settimeout is a system call: only when it changes
-                    self.sock.settimeout(wait)
-                try:
-                    data = self.sock.recv(framing.MAX_REPLY_BYTES)
-                except (TimeoutError, BlockingIOError):
+                data = receive(deadline)
+                if data is None:
                     self.timeouts += 1
                     return None
                 reply = _reply(data)
                 if reply is not None and (reply.seq == seq or reply.final):
                     return reply
                 self.discarded += 1  # a late reply to an earlier seq, or not a reply
-                wait = deadline - time.monotonic()
-                if wait <= 0:
+                if time.monotonic() >= deadline:
                     self.timeouts += 1
                     return None
         finally:
-            if wait != self.timeout:
+            if self._retimed:
                 self.sock.settimeout(self.timeout)
+                self._retimed = False
+
+    def _receive_blocking(self, deadline: float) -> bytes | None:
+        """One datagram before ``deadline`` (time.monotonic), blocking; None after it."""
+        if not self._first_wait:  # after a discarded datagram: what is left of the timeout
+            wait = deadline - time.monotonic()
+            if wait <= 0:
+                return None
+            self.sock.settimeout(wait)  # a system call: only when the wait changes
+            self._retimed = True
+        self._first_wait = False
+        try:
+            return self.sock.recv(framing.MAX_REPLY_BYTES)
+        except (TimeoutError, BlockingIOError):
+            return None
+
+    def _receive_polling(self, deadline: float) -> bytes | None:
+        """One datagram before ``deadline``: polled for up to ``busy_poll_s``, then waited for
+        with ``select`` (the socket is in blocking mode, so ``MSG_DONTWAIT`` reads never wait)."""
+        window = min(self.busy_poll_s, deadline - time.monotonic())
+        data = poll_receive(self.sock.recv, window, framing.MAX_REPLY_BYTES) if window > 0 else None
+        while data is None:
+            wait = deadline - time.monotonic()
+            if wait <= 0:
+                return None
+            ready, _, _ = select.select([self.sock], [], [], wait)
+            if ready:
+                data = poll_receive(self.sock.recv, 0.0, framing.MAX_REPLY_BYTES)
+        return data
 
     def close(self) -> None:
         self.sock.close()

@@ -10,6 +10,7 @@ toolchain fails the test: CI installs it (``.ci/run``).
 from __future__ import annotations
 
 import json
+import resource
 import shutil
 import subprocess
 import tempfile
@@ -62,20 +63,29 @@ def floats(values: object) -> str:
 
 
 def run_driver(exe: Path, endpoint: str, token: bytes, q0: np.ndarray, T0: np.ndarray, dt: float,
-               log: Path, ticks: int = TICKS, rate: float = 500.0) -> dict[str, object]:
+               log: Path, ticks: int = TICKS, rate: float = 500.0,
+               extra: tuple[str, ...] = ()) -> dict[str, object]:
     center = [*T0[:3, 3], *matrix_to_quat(T0[:3, :3])]
     out = subprocess.run(
         [str(exe), "--endpoint", endpoint, "--token", token.hex(), "--q0", floats(q0),
          "--ticks", str(ticks), "--rate", str(rate), "--circle", floats(center),
-         "--target-dt", repr(dt), "--timeout-us", "1000000", "--log", str(log)],
+         "--target-dt", repr(dt), "--timeout-us", "1000000", "--log", str(log), *extra],
         capture_output=True, text=True, timeout=300, check=True,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
-@pytest.mark.parametrize("transport", ["udp", "uds"])
+#: The driver's polling options: the reply polled for (DatagramClient::set_busy_poll) and the
+#: period waited out by spinning.
+POLLING = ("--busy-poll-us", "2000", "--spin-pace", "1")
+
+
+@pytest.mark.parametrize(("transport", "extra", "ticks"),
+                         [("udp", (), TICKS), ("uds", (), TICKS), ("uds", POLLING, 1000)],
+                         ids=["udp", "uds", "uds-polling"])
 def test_the_cpp_driver_matches_the_in_process_controller(
-    driver: Path, server: ServerProcess, transport: str, tmp_path: Path
+    driver: Path, server: ServerProcess, transport: str, extra: tuple[str, ...], ticks: int,
+    tmp_path: Path,
 ) -> None:
     ref = load_session_config(name=CONFIG).build()
     robot, dt = ref.robot, ref.dt
@@ -85,12 +95,13 @@ def test_the_cpp_driver_matches_the_in_process_controller(
     endpoint = f"udp://127.0.0.1:{server.udp_port}" if transport == "udp" else f"uds://{server.uds_path}"
     log = tmp_path / "ticks.csv"
     with Client(server.address, config_name=CONFIG, name="cpp-session") as opener:
-        summary = run_driver(driver, endpoint, opener.session_token, q0, T0, dt, log)
-        assert opener.status().tick == TICKS
-    assert summary["ticks"] == TICKS and summary["timeouts"] == 0, summary
+        summary = run_driver(driver, endpoint, opener.session_token, q0, T0, dt, log, ticks=ticks,
+                             extra=extra)
+        assert opener.status().tick == ticks
+    assert summary["ticks"] == ticks and summary["timeouts"] == 0, summary
     rows = np.loadtxt(log, delimiter=",", ndmin=2)
-    assert rows.shape == (TICKS, 3 + N + 13 + 2 * N)
-    np.testing.assert_array_equal(rows[:, 0], np.arange(1, TICKS + 1))  # every seq echoed
+    assert rows.shape == (ticks, 3 + N + 13 + 2 * N)
+    np.testing.assert_array_equal(rows[:, 0], np.arange(1, ticks + 1))  # every seq echoed
     holds = 0
     worst = 0.0
     for k, row in enumerate(rows):
@@ -115,8 +126,8 @@ def test_the_cpp_driver_matches_the_in_process_controller(
         worst = max(worst, float(np.max(np.abs(qdot - mine.qdot))),
                     float(np.max(np.abs(q_next - mine.q_next))))
     assert worst <= 1e-9, worst
-    assert holds <= TICKS // 100, (holds, [e.get("detail") for e in server.events("stale_state")])
-    print(f"\nC++ {transport}: {TICKS} ticks, |Δ| ≤ {worst:.1e}, {holds} holds, round trip "
+    assert holds <= ticks // 100, (holds, [e.get("detail") for e in server.events("stale_state")])
+    print(f"\nC++ {transport} {' '.join(extra)}: {ticks} ticks, |Δ| ≤ {worst:.1e}, {holds} holds, round trip "
           f"p50 {summary['p50_us']} µs, p99 {summary['p99_us']} µs")
 
 
@@ -133,6 +144,34 @@ def test_the_cpp_driver_reports_a_wrong_token_as_timeouts(driver: Path, server: 
     bad = subprocess.run([str(driver), "--endpoint", "tcp://x", "--token", "00", "--q0", "0"],
                          capture_output=True, text=True, timeout=60, check=False)
     assert bad.returncode != 0
+
+
+@pytest.mark.parametrize("busy_poll_us", [5_000, 50_000])  # within and beyond the timeout
+def test_a_polling_cpp_driver_still_times_out_on_time(driver: Path, server: ServerProcess,
+                                                      busy_poll_us: int) -> None:
+    """No reply (a wrong token): each tick polls for min(window, timeout), then blocks for the
+    rest of the 20 ms timeout; either way a timeout per tick, and no tick waits much longer.
+    The polling is seen in the driver's CPU time: it spins through each window."""
+    q0 = load_session_config(name=CONFIG).build().robot.q_home
+    ticks, timeout_us = 5, 20_000
+    cpu0 = _children_cpu_s()
+    out = subprocess.run(
+        [str(driver), "--endpoint", f"udp://127.0.0.1:{server.udp_port}", "--token", "00" * 16,
+         "--q0", floats(q0), "--ticks", str(ticks), "--rate", "100", "--warmup", "0",
+         "--timeout-us", str(timeout_us), "--busy-poll-us", str(busy_poll_us)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["timeouts"] == ticks and summary["statuses"] == {"-1": ticks}
+    assert timeout_us <= summary["p50_us"] <= timeout_us + 5_000, summary  # µs
+    spun_s = ticks * min(busy_poll_us, timeout_us) * 1e-6
+    assert _children_cpu_s() - cpu0 >= 0.6 * spun_s
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU time of this process's finished children (s)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def test_the_cpp_driver_writes_its_round_trips_and_waits_its_phase(driver: Path, server: ServerProcess,

@@ -5,7 +5,9 @@ A server that busy-polls answers exactly as one that blocks: every seq echoed, t
 equal to the in-process controller's to 1e-9 (an independent run of the same controller), on
 UDP and on a Unix socket, with pauses longer than the poll window in between (so both the
 polling and the blocking receive serve ticks), and SIGTERM still gives the stream a final
-hold.
+hold. A client that busy-polls for its replies (``Client(busy_poll_us=...)``) gets the same
+answers; its bad windows are refused naming the field (and the loss test of
+tests/test_service_datagram.py runs with a polling client too).
 """
 
 from __future__ import annotations
@@ -23,20 +25,24 @@ from hypothesis import strategies as st
 from test_service_e2e import circle_target
 
 from qpkin import Status, wire
+from qpkin import client as client_module
 from qpkin.client import Client
 from qpkin.errors import InvalidInput
 from qpkin.service import commands, datagram
 from qpkin.service.configs import load_session_config
 from qpkin.service.convert import matrix_to_quat, quat_to_matrix
 from qpkin.service.process import ServerProcess
+from qpkin.transport import DatagramTransport, poll_receive
 
 CONFIG = "panda_circle"
 BUSY_POLL_US = 3000
 TICKS = 600
 
 
-@pytest.mark.parametrize("transport", ["udp", "uds"])
-def test_a_busy_polling_server_answers_like_the_in_process_controller(transport: str) -> None:
+@pytest.mark.parametrize(("transport", "client_poll_us"), [("udp", 0), ("uds", 0), ("udp", BUSY_POLL_US)])
+def test_a_busy_polling_server_answers_like_the_in_process_controller(
+    transport: str, client_poll_us: int
+) -> None:
     ref = load_session_config(name=CONFIG).build()
     robot, dt = ref.robot, ref.dt
     q = robot.q_home.copy()
@@ -50,7 +56,8 @@ def test_a_busy_polling_server_answers_like_the_in_process_controller(transport:
             assert serving["busy_poll_us"] == BUSY_POLL_US
             assert serving["gil_switch_interval_s"] == pytest.approx(commands.GIL_SWITCH_INTERVAL_S)
             with Client(srv.address, config_name=CONFIG, name="busy", transport=transport,
-                        tick_timeout=2.0) as c:
+                        tick_timeout=2.0, busy_poll_us=client_poll_us) as c:
+                assert c.datagram is not None and c.datagram.busy_poll_s == client_poll_us * 1e-6
                 for k in range(TICKS):
                     T_d, V_d = circle_target(T0, k * dt)
                     cmd = c.tick(q, targets={"tcp": {"pose": T_d, "twist": V_d, "twist_frame": "world"}})
@@ -86,10 +93,10 @@ def test_poll_returns_a_waiting_datagram_and_none_after_the_window() -> None:
     with a, b:
         buf = bytearray(64)
         t0 = time.perf_counter()
-        assert datagram._poll(a.recvfrom_into, buf, 0.002) is None
+        assert poll_receive(a.recvfrom_into, 0.002, buf, 0) is None
         assert time.perf_counter() - t0 >= 0.002  # it polled through the window
         b.send(b"tick")
-        got = datagram._poll(a.recvfrom_into, buf, 0.5)
+        got = poll_receive(a.recvfrom_into, 0.5, buf, 0)
         assert got is not None and got[0] == 4 and bytes(buf[:4]) == b"tick"
         assert a.getblocking()  # polling leaves the socket blocking
 
@@ -99,6 +106,40 @@ def test_a_busy_poll_window_outside_its_range_is_refused(bad: float) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s, \
             pytest.raises(ValueError, match="busy_poll_s"):
         datagram.DatagramEndpoint(s, "udp", None, bad)  # type: ignore[arg-type]  # refused first
+
+
+_POLL_VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(min_value=-10**7, max_value=10**7),
+    st.sampled_from([True, False, None, "100", [100], -0.0, datagram.MAX_BUSY_POLL_S * 1e6]),
+)
+
+
+@seed(20261218)
+@settings(max_examples=300, derandomize=True, deadline=None, database=None)
+@given(value=_POLL_VALUES, transport=st.sampled_from(["grpc", "udp", "uds"]))
+def test_a_client_busy_poll_window_is_a_number_of_us_in_range_on_a_datagram_transport(
+    value: object, transport: str
+) -> None:
+    """``busy_poll_us``: a real number in [0, MAX_BUSY_POLL_S · 10⁶] µs, and nonzero only on udp
+    and uds; anything else is InvalidInput naming ``busy_poll_us``, raised before any connection
+    (the address here has no server)."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok = number and 0.0 <= value <= datagram.MAX_BUSY_POLL_S * 1e6  # type: ignore[operator]
+    if ok and value and transport == "grpc":
+        ok = False
+    if not ok:
+        with pytest.raises(InvalidInput) as info:
+            Client("127.0.0.1:9", transport=transport, busy_poll_us=value, timeout=0.01)  # type: ignore[arg-type]
+        assert info.value.field == "busy_poll_us"
+    else:
+        assert client_module._busy_poll_s(value, transport) == pytest.approx(float(value) * 1e-6)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", [-1e-6, math.nan, math.inf, datagram.MAX_BUSY_POLL_S * 2])
+def test_a_datagram_transport_refuses_a_poll_window_outside_its_range(bad: float) -> None:
+    with pytest.raises(ValueError, match="busy_poll_s"):
+        DatagramTransport("udp", ("127.0.0.1", 9), b"\0" * 16, 0.05, bad)
 
 
 def test_serve_options_check_busy_poll() -> None:

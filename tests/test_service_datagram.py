@@ -381,7 +381,10 @@ class LossyProxy:
         self.back.close()
 
 
-def test_injected_datagram_loss_gives_the_documented_recovery(server: ServerProcess) -> None:
+@pytest.mark.parametrize("busy_poll_us", [0, 20_000, 100_000])  # off, within and beyond the timeout
+def test_injected_datagram_loss_gives_the_documented_recovery(
+    server: ServerProcess, busy_poll_us: int
+) -> None:
     assert server.udp_port is not None
     proxy = LossyProxy(("127.0.0.1", server.udp_port))
     proxy.drop_request.add(11)
@@ -389,19 +392,26 @@ def test_injected_datagram_loss_gives_the_documented_recovery(server: ServerProc
     proxy.delay_reply[31] = 0.08
     try:
         with Client(server.address, config_name=CONFIG, transport="udp", tick_timeout=0.05,
-                    datagram_address=proxy.address) as c:
+                    busy_poll_us=busy_poll_us, datagram_address=proxy.address) as c:
             replies: dict[int, Any] = {}
+            cpu0 = time.process_time()
             for k in range(1, 81):
+                t0 = time.perf_counter()
                 try:
                     replies[k] = c.tick(Q)
                     assert replies[k].seq == k
                 except TickTimeout:
                     replies[k] = None
+                    waited = time.perf_counter() - t0
+                    assert 0.05 <= waited < 0.05 + 0.5, waited  # the tick timeout, polling or not
                 time.sleep(0.002)
+            cpu_s = time.process_time() - cpu0
             assert c.datagram is not None
             timeouts, discarded = c.datagram.timeouts, c.datagram.discarded
     finally:
         proxy.close()
+    # a polling client spins through its window on each of the three timeouts (50 ms each)
+    assert cpu_s >= 0.6 * 3 * min(busy_poll_us * 1e-6, 0.05)
     # a lost request: no reply; the server sees a gap at the next seq and holds, then resumes
     assert replies[11] is None
     assert replies[12].status is Status.STALE_STATE and "gap: got 12 after 10" in replies[12].message

@@ -54,6 +54,8 @@ from google.protobuf.message import DecodeError
 
 from ..errors import InvalidInput
 from ..proto.qpkin.v1 import controller_pb2 as pb
+from ..transport import MAX_BUSY_POLL_S as MAX_BUSY_POLL_S  # the limit of every busy-poll window
+from ..transport import poll_receive
 from . import convert, framing
 from .logs import EventLog
 from .metrics import Metrics
@@ -136,7 +138,7 @@ class DatagramEndpoint:
         poll_s = self.busy_poll_s
         while not self.closing:
             try:
-                got = _poll(recv, buf, poll_s) if poll_s > 0.0 else None
+                got = poll_receive(recv, poll_s, buf, 0) if poll_s > 0.0 else None
                 n, addr = got if got is not None else recv(buf)
             except OSError:
                 if self.closing:
@@ -262,24 +264,6 @@ class DatagramEndpoint:
 
 
 DROP_REASONS = ("oversized", "malformed", "bad_token", "send_failed", "error")
-#: The longest busy-poll window accepted (s): beyond a tick period it only burns CPU.
-MAX_BUSY_POLL_S = 0.1  # = commands.MAX_BUSY_POLL_US
-
-
-def _poll(
-    recv: Callable[..., tuple[int, Address]], buf: bytearray, window_s: float
-) -> tuple[int, Address] | None:
-    """``recv(buf)`` without blocking, retried for up to ``window_s`` s; None when nothing came."""
-    clock = time.perf_counter
-    deadline = clock() + window_s
-    while True:
-        try:
-            return recv(buf, 0, socket.MSG_DONTWAIT)
-        except BlockingIOError:
-            if clock() >= deadline:
-                return None
-
-
 def udp_socket(host: str, port: int) -> socket.socket:
     """A UDP socket bound to ``host:port`` (0: any free port)."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET

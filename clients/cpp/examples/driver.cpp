@@ -4,6 +4,7 @@
 //                [--ticks 5000] [--rate 1000] [--warmup 250]
 //                [--circle x,y,z,qw,qx,qy,qz --task tcp --radius 0.1 --period 2.1 --target-dt 0.002]
 //                [--log ticks.csv] [--samples rtt.txt] [--phase-us 0]
+//                [--busy-poll-us 0] [--spin-pace 0]
 //
 // Each period: tick(q) -> the command; the "robot" here is ideal (q <- q_next), as a position-
 // controlled arm would be. With --circle, every request also carries a frame target moving on a
@@ -16,6 +17,10 @@
 // the target sent (position, quaternion w x y z, twist), qdot and q_next received. --samples
 // writes each round trip after the warmup (µs, one per line). --phase-us delays the first tick
 // by that much, so that several drivers started together tick at different phases of the period.
+// --busy-poll-us N polls for each reply for up to N µs before blocking
+// (DatagramClient::set_busy_poll); --spin-pace 1 waits for the next period by spinning instead
+// of sleeping, as a driver whose loop never sleeps does (ur_rtde's waitPeriod spins the last
+// part of its period): both keep the driver's CPU awake at the cost of spinning it.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -53,7 +58,7 @@ void usage() {
                "usage: qpkin_driver --endpoint udp://HOST:PORT|uds://PATH --token HEX --q0 a,b,... "
                "[--ticks N] [--rate HZ] [--warmup N] [--timeout-us US] [--circle x,y,z,qw,qx,qy,qz] "
                "[--task NAME] [--radius M] [--period S] [--target-dt S] [--log FILE] [--samples FILE] "
-               "[--phase-us US]\n");
+               "[--phase-us US] [--busy-poll-us US] [--spin-pace 0|1]\n");
 }
 
 }  // namespace
@@ -61,7 +66,8 @@ void usage() {
 int main(int argc, char** argv) {
   std::map<std::string, std::string> opt = {{"--ticks", "5000"}, {"--rate", "1000"},   {"--warmup", "250"},
                                             {"--task", "tcp"},    {"--radius", "0.1"},  {"--period", "2.1"},
-                                            {"--timeout-us", "50000"}};
+                                            {"--timeout-us", "50000"}, {"--busy-poll-us", "0"},
+                                            {"--spin-pace", "0"}};
   if (const char* t = std::getenv("QPKIN_TOKEN")) opt["--token"] = t;
   for (int i = 1; i + 1 < argc; i += 2) opt[argv[i]] = argv[i + 1];
   if (argc % 2 == 0 || !opt.count("--endpoint") || !opt.count("--token") || !opt.count("--q0")) {
@@ -84,6 +90,8 @@ int main(int argc, char** argv) {
 
   qpkin::DatagramClient client(qpkin::Endpoint::parse(opt["--endpoint"]), opt["--token"],
                                std::chrono::microseconds(std::stol(opt["--timeout-us"])));
+  client.set_busy_poll(std::chrono::microseconds(std::stol(opt["--busy-poll-us"])));
+  const bool spin_pace = opt["--spin-pace"] != "0";
   qpkin::Command cmd;
   std::vector<double> rtt_us;
   rtt_us.reserve(static_cast<size_t>(ticks));
@@ -150,7 +158,12 @@ int main(int argc, char** argv) {
     }
     if (ok && !cmd.q_next.empty()) q = cmd.q_next;  // an ideal position-controlled arm
     next += period_ns;
-    std::this_thread::sleep_until(next);
+    if (spin_pace) {
+      while (std::chrono::steady_clock::now() < next) {
+      }
+    } else {
+      std::this_thread::sleep_until(next);
+    }
   }
   if (log != nullptr) std::fclose(log);
   if (opt.count("--samples")) {

@@ -8,6 +8,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
@@ -150,7 +151,22 @@ TickResult DatagramClient::tick(const std::vector<double>& q, Command& out, cons
   bool shortened = false;
   TickResult result = TickResult::kTimeout;
   for (;;) {
-    ssize_t n = ::recv(fd_, recv_buf_.data(), recv_buf_.size(), 0);
+    ssize_t n = -1;
+    bool polled = false;
+    if (busy_poll_.count() > 0) {  // spin until a datagram, the poll window or the deadline
+      const auto poll_end = std::min(deadline, std::chrono::steady_clock::now() + busy_poll_);
+      do {
+        n = ::recv(fd_, recv_buf_.data(), recv_buf_.size(), MSG_DONTWAIT);
+      } while (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK) && std::chrono::steady_clock::now() < poll_end);
+      polled = n >= 0 || errno == EINTR || errno == ECONNREFUSED;
+      if (!polled) {  // nothing within the window: block for what is left of the timeout
+        auto left = std::chrono::duration_cast<std::chrono::microseconds>(deadline - std::chrono::steady_clock::now());
+        if (left.count() <= 0) break;
+        set_timeout(left);
+        shortened = true;
+      }
+    }
+    if (!polled) n = ::recv(fd_, recv_buf_.data(), recv_buf_.size(), 0);
     if (n < 0) {
       if (errno == EINTR) continue;
       if (errno != EAGAIN && errno != EWOULDBLOCK && errno != ECONNREFUSED) fail("recv");

@@ -85,6 +85,16 @@ class DatagramClient {
   // The request the next tick sends: add targets here (e.g. add_targets()->mutable_frame()).
   qpkin::v1::ControlRequest& next_request() { return request_; }
 
+  // Busy polling (0, the default: off): after sending, read the socket without blocking for up
+  // to `window` before blocking for the rest of the timeout. A blocked thread pays the kernel's
+  // wake-up (and, on a VM, a halted vCPU's) when its reply comes; a polling one is running
+  // already. It spins the CPU for as long as it waits (docs/service.md, "For the tightest
+  // latency"). Negative windows count as 0.
+  void set_busy_poll(std::chrono::microseconds window) {
+    busy_poll_ = window.count() > 0 ? window : std::chrono::microseconds(0);
+  }
+  std::chrono::microseconds busy_poll() const { return busy_poll_; }
+
   uint64_t seq() const { return seq_; }          // the seq of the last tick sent
   uint64_t timeouts() const { return timeouts_; }  // ticks without a reply
   uint64_t discarded() const { return discarded_; }  // late or foreign datagrams ignored
@@ -95,6 +105,7 @@ class DatagramClient {
   int fd_ = -1;
   Token token_{};
   std::chrono::microseconds timeout_;
+  std::chrono::microseconds busy_poll_{0};
   uint64_t seq_ = 0;
   uint64_t timeouts_ = 0;
   uint64_t discarded_ = 0;

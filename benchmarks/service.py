@@ -2,7 +2,7 @@
 one run against one ``qpkin serve`` (default mode: no root, no pinning, no real-time tuning).
 
     python benchmarks/service.py [--ticks 5000] [--warmup 250] [--json F] [--skip-cpp]
-                                 [--flood-rate 20000] [--sessions 8] [--busy-poll-us 1000]
+                                 [--flood-rate 20000] [--sessions 8] [--busy-poll-us 2000]
                                  [--render]
 
 ``--render`` rewrites the latency table of README.md and docs/service.md from the run.
@@ -36,10 +36,19 @@ together), and clients/cpp drivers at random phases; and
 process sends garbage datagrams (random bytes, some with the magic, some with a random
 token) at ``--flood-rate`` per second to the same port.
 
-Last, **busy polling** (informational, not a target: the default mode is what the targets are
-about): ``one_level`` at 1 kHz against a second server started with ``--busy-poll-us``
-(``--busy-poll-us 0`` leaves it out), whose datagram thread polls through the whole tick period
-instead of sleeping, for one CPU core.
+Last, the **polling mode** (opt-in, no root and no pinning either; ``--busy-poll-us 0`` leaves
+it out): a second server started with ``--busy-poll-us`` (2000 µs by default: one 500 Hz
+period, so its tick thread never sleeps while drivers tick), and
+
+- per stack, clients that poll for their replies (``Client(busy_poll_us=...)``, the C++
+  driver's ``--busy-poll-us``, one tick period) and wait for the next period by spinning
+  (:func:`pacer` ``spin``, the C++ driver's ``--spin-pace 1``): neither side sleeps;
+- the 8 sessions (Python and C++ drivers at random phases) with the drivers as in the default
+  mode (blocking, sleeping between ticks): only the server polls, since 8 spinning drivers on
+  2 CPUs would take the CPU from the server.
+
+Each polling side spins one CPU while it waits. Its targets are reported on their own, next to
+the default mode's.
 
 Targets (the issue's, on the 2-core machine): datagram one_level p99 ≤ 300 µs and p99.9 ≤
 1 ms; datagram panda_circle p99 ≤ 400 µs; 8 sessions p99 ≤ 1 ms with nothing unanswered;
@@ -122,18 +131,23 @@ def start_pose(source: dict[str, str]) -> tuple[Any, np.ndarray, np.ndarray]:
     return ref, q0, T0
 
 
-def pacer(rate: float) -> Callable[[], None]:
-    """Sleeps to the next absolute deadline of a ``rate`` Hz loop."""
+def pacer(rate: float, spin: bool = False) -> Callable[[], None]:
+    """Waits to the next absolute deadline of a ``rate`` Hz loop: sleeping, or with ``spin``
+    busy-waiting (the thread never sleeps)."""
     dt = 1.0 / rate
     state = {"deadline": time.perf_counter()}
+    clock = time.perf_counter
 
     def wait() -> None:
         state["deadline"] += dt
-        pause = state["deadline"] - time.perf_counter()
-        if pause > 0:
-            time.sleep(pause)
+        pause = state["deadline"] - clock()
+        if pause <= 0:
+            state["deadline"] = clock()
+        elif spin:
+            while clock() < state["deadline"]:
+                pass
         else:
-            state["deadline"] = time.perf_counter()
+            time.sleep(pause)
 
     return wait
 
@@ -198,16 +212,19 @@ def echo_floor(kind: str, rate: float, ticks: int, warmup: int) -> dict[str, flo
 
 # ---------------------------------------------------------------------- one client
 def python_client(srv: ServerProcess, transport: str, source: dict[str, str], rate: float, ticks: int,
-                  warmup: int) -> tuple[dict[str, Any], list[np.ndarray]]:
-    """``Client.tick`` with the circle target in every request; returns the stats and the qs."""
+                  warmup: int, polling: bool = False) -> tuple[dict[str, Any], list[np.ndarray]]:
+    """``Client.tick`` with the circle target in every request; returns the stats and the qs.
+    ``polling``: the client polls for each reply for up to a period and spins between ticks."""
     _, q, T0 = start_pose(source)
     rtt: list[float] = []
     solve: list[float] = []
     qs: list[np.ndarray] = []
     statuses: dict[str, int] = {}
     unanswered = 0
-    with Client(srv.address, name=f"bench-{transport}", transport=transport, tick_timeout=0.5, **source) as c:
-        wait = pacer(rate)
+    poll_us = 1e6 / rate if polling else 0.0
+    with Client(srv.address, name=f"bench-{transport}", transport=transport, tick_timeout=0.5,
+                busy_poll_us=poll_us, **source) as c:
+        wait = pacer(rate, spin=polling)
         for k in range(ticks):
             T_d, V_d = circle(T0, k / rate)
             qs.append(q)
@@ -265,13 +282,15 @@ def driver_args(exe: Path, endpoint: str, token: bytes, q0: np.ndarray, center: 
 
 
 def cpp_client(exe: Path, srv: ServerProcess, transport: str, source: dict[str, str], rate: float,
-               ticks: int, warmup: int) -> dict[str, Any]:
+               ticks: int, warmup: int, polling: bool = False) -> dict[str, Any]:
+    """The C++ driver on one session; ``polling``: ``--busy-poll-us`` one period, ``--spin-pace``."""
     _, q0, T0 = start_pose(source)
+    extra = ["--busy-poll-us", str(int(1e6 / rate)), "--spin-pace", "1"] if polling else []
     endpoint = f"udp://127.0.0.1:{srv.udp_port}" if transport == "udp" else f"uds://{srv.uds_path}"
     center = [*T0[:3, 3], *matrix_to_quat(T0[:3, :3])]
     with Client(srv.address, name="bench-cpp-session", **source) as opener:
-        out = subprocess.run(driver_args(exe, endpoint, opener.session_token, q0, center, ticks, rate, warmup,
-                                         500_000),
+        out = subprocess.run([*driver_args(exe, endpoint, opener.session_token, q0, center, ticks, rate,
+                                           warmup, 500_000), *extra],
                              capture_output=True, text=True, timeout=600, check=True)
     r: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return {"round_trip": {k: r[k] for k in ("p50_us", "p99_us", "p99.9_us", "max_us")},
@@ -425,21 +444,32 @@ def flood(srv: ServerProcess, rate_per_s: float, ticks: int, warmup: int) -> dic
 
 
 # ---------------------------------------------------------------------- the run
-def busy_polling(exe: Path | None, busy_poll_us: int, ticks: int, warmup: int, tmp: str) -> dict[str, Any]:
-    """``one_level`` at 1 kHz, every client and transport, against a ``--busy-poll-us`` server."""
-    source, rate = sources()["one_level"], STACK_RATE_HZ["one_level"]
-    out: dict[str, Any] = {"busy_poll_us": busy_poll_us, "rate_hz": rate, "python": {}, "cpp": {}}
+def polling_mode(exe: Path | None, busy_poll_us: int, ticks: int, warmup: int, n_sessions: int,
+                 sessions_stack: str, tmp: str) -> dict[str, Any]:
+    """The polling mode (module docstring) against a ``--busy-poll-us`` server."""
+    out: dict[str, Any] = {"busy_poll_us": busy_poll_us, "stacks": {}, "sessions": []}
     with ServerProcess(metrics_port=-1, udp=0, uds=Path(tmp) / "busy.sock",
                        args=["--allow-config-upload", "--busy-poll-us", str(busy_poll_us)]) as srv:
-        for transport in ("udp", "uds"):
-            out["python"][transport], _ = python_client(srv, transport, source, rate, ticks, warmup)
-            if exe is not None:
-                out["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup)
+        for name, source in sources().items():
+            rate = STACK_RATE_HZ[name]
+            stack: dict[str, Any] = {"rate_hz": rate, "python": {}, "cpp": {}}
+            for transport in ("udp", "uds"):
+                stack["python"][transport], _ = python_client(srv, transport, source, rate, ticks, warmup,
+                                                              polling=True)
+                if exe is not None:
+                    stack["cpp"][transport] = cpp_client(exe, srv, transport, source, rate, ticks, warmup,
+                                                         polling=True)
+            out["stacks"][name] = stack
+        out["sessions"].append(several_sessions(srv, n_sessions, 500.0, ticks, warmup, sessions_stack))
+        if exe is not None:
+            out["sessions"].append(several_cpp_sessions(exe, srv, n_sessions, 500.0, ticks, warmup,
+                                                        sessions_stack))
     return out
 
 
 def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: int,
         sessions_stack: str, busy_poll_us: int = 0) -> dict[str, Any]:
+    """The whole benchmark (module docstring); ``busy_poll_us`` 0 leaves out the polling mode."""
     tmp = tempfile.mkdtemp(prefix="qpkin-bench-")
     gc.collect()
     gc.freeze()  # as a driver would after its set-up (the server does the same, see docs)
@@ -472,7 +502,7 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
                                                             sessions_stack, phases))
         res["flood"] = flood(srv, flood_rate, ticks, warmup)
     if busy_poll_us > 0:
-        res["busy_poll"] = busy_polling(exe, busy_poll_us, ticks, warmup, tmp)
+        res["polling"] = polling_mode(exe, busy_poll_us, ticks, warmup, n_sessions, sessions_stack, tmp)
     shutil.rmtree(tmp, ignore_errors=True)
     res["verdicts"] = verdicts(res)
     res["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
@@ -482,26 +512,34 @@ def run(ticks: int, warmup: int, skip_cpp: bool, flood_rate: float, n_sessions: 
 
 
 def verdicts(res: dict[str, Any]) -> dict[str, bool]:
-    """Each target of the issue, met or not, for the Python client on UDP (and C++ when built)."""
+    """Each target of the issue, met or not, per client and transport: the default mode's, then
+    (when run) the polling mode's, those prefixed "polling:"."""
+    out = _mode_verdicts(res["stacks"], res["sessions"], "")
+    out["garbage flood: p99 within 2x quiet"] = bool(res["flood"]["within_2x"])
+    if "polling" in res:
+        out.update(_mode_verdicts(res["polling"]["stacks"], res["polling"]["sessions"], "polling: "))
+    return out
+
+
+def _mode_verdicts(stacks: dict[str, Any], sessions: list[dict[str, Any]], prefix: str) -> dict[str, bool]:
     out: dict[str, bool] = {}
     for client in ("python", "cpp"):
         for transport in ("udp", "uds"):
-            one = res["stacks"]["one_level"][client].get(transport)
-            circle_ = res["stacks"]["panda_circle"][client].get(transport)
+            one = stacks["one_level"][client].get(transport)
+            circle_ = stacks["panda_circle"][client].get(transport)
             if one is None or circle_ is None:
                 continue
-            tag = f"{client}_{transport}"
+            tag = f"{prefix}{client}_{transport}"
             out[f"{tag}: one_level p99 <= 300 us"] = (one["round_trip"]["p99_us"]
                                                      <= TARGETS_US["datagram_one_level_p99"])
             out[f"{tag}: one_level p99.9 <= 1 ms"] = (one["round_trip"]["p99.9_us"]
                                                      <= TARGETS_US["datagram_one_level_p99.9"])
             out[f"{tag}: panda_circle p99 <= 400 us"] = (circle_["round_trip"]["p99_us"]
                                                         <= TARGETS_US["datagram_panda_circle_p99"])
-    for s in res["sessions"]:
-        tag = f"{s['sessions']} sessions at 500 Hz ({s['client']} drivers, {s['phases']} phases)"
+    for s in sessions:
+        tag = f"{prefix}{s['sessions']} sessions at 500 Hz ({s['client']} drivers, {s['phases']} phases)"
         out[f"{tag}: p99 <= 1 ms"] = s["round_trip"]["p99_us"] <= TARGETS_US["sessions_p99"]
         out[f"{tag}: nothing unanswered"] = s["unanswered"] == 0
-    out["garbage flood: p99 within 2x quiet"] = bool(res["flood"]["within_2x"])
     return out
 
 
@@ -536,13 +574,20 @@ def report(res: dict[str, Any]) -> str:
                  "one_level 1 kHz udp")
     row("quiet", f["quiet"]["round_trip"])
     row("flooded", f["flooded"]["round_trip"], f"p99 ratio {f['p99_ratio']:.2f}")
-    bp = res.get("busy_poll")
-    if bp:
-        lines.append(f"one_level at {bp['rate_hz']:.0f} Hz, server --busy-poll-us {bp['busy_poll_us']} "
-                     "(one core polling; not the default)")
-        for client in ("python", "cpp"):
-            for transport, r in bp[client].items():
-                row(f"{client} {transport}", r["round_trip"], f"unanswered {r['unanswered']}")
+    pm = res.get("polling")
+    if pm:
+        lines.append(f"polling mode: server --busy-poll-us {pm['busy_poll_us']}; one-session clients poll "
+                     "for replies and spin between ticks (opt-in)")
+        for name, st in pm["stacks"].items():
+            lines.append(f"{name} at {st['rate_hz']:.0f} Hz, polling")
+            for client in ("python", "cpp"):
+                for transport, r in st[client].items():
+                    row(f"{client} {transport}", r["round_trip"], f"unanswered {r['unanswered']}")
+        for s in pm["sessions"]:
+            lines.append(f"{s['sessions']} sessions, {s['stack']} at 500 Hz each, {s['client']} udp "
+                         f"(blocking drivers), {s['phases']} phases, polling server")
+            total = s["answered"] + s["unanswered"]
+            row("pooled", s["round_trip"], f"unanswered {s['unanswered']} of {total}")
     lines.append("targets:")
     for what, ok in res["verdicts"].items():
         lines.append(f"  {'meets ' if ok else 'MISSES'} {what}")
@@ -581,14 +626,26 @@ def markdown(res: dict[str, Any]) -> str:
     line("one_level, python udp, quiet", "1 kHz", f["quiet"]["round_trip"], f["quiet"]["unanswered"])
     line(f"… under a {f['flood_rate_per_s']:.0f}/s garbage flood", "1 kHz", f["flooded"]["round_trip"],
          f["flooded"]["unanswered"])
-    bp = res.get("busy_poll")
-    if bp:
-        for client in ("python", "cpp"):
-            for transport, r in bp[client].items():
-                line(f"one_level, {client} {transport}, server `--busy-poll-us {bp['busy_poll_us']}`",
-                     "1 kHz", r["round_trip"], r["unanswered"])
-    out += ["", "Targets: " + "; ".join(f"{'met' if ok else '**missed**'}: {what}"
-                                        for what, ok in res["verdicts"].items()) + "."]
+    pm = res.get("polling")
+    if pm:
+        poll = f"server `--busy-poll-us {pm['busy_poll_us']}`"
+        for name, st in pm["stacks"].items():
+            rate = f"{st['rate_hz'] / 1000:g} kHz"
+            for client in ("python", "cpp"):
+                for transport, r in st[client].items():
+                    line(f"**polling:** {name}, {client} {transport} polling and spin-paced, {poll}", rate,
+                         r["round_trip"], r["unanswered"])
+        for s in pm["sessions"]:
+            line(f"**polling:** {s['sessions']} sessions ({s['stack']}, {s['client']} udp, blocking drivers, "
+                 f"{s['phases']} phases, pooled), {poll}", "500 Hz each", s["round_trip"],
+                 f"{s['unanswered']} of {s['answered'] + s['unanswered']}")
+    default = {w: ok for w, ok in res["verdicts"].items() if not w.startswith("polling: ")}
+    polling = {w.removeprefix("polling: "): ok for w, ok in res["verdicts"].items()
+               if w.startswith("polling: ")}
+    for title, vs in (("Targets, default mode", default), ("Targets, polling mode", polling)):
+        if vs:
+            out += ["", f"{title}: " + "; ".join(f"{'met' if ok else '**missed**'}: {what}"
+                                                 for what, ok in vs.items()) + "."]
     return "\n".join(out)
 
 
@@ -615,8 +672,8 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=8)
     ap.add_argument("--sessions-stack", choices=tuple(STACK_RATE_HZ), default="one_level",
                     help="the task stack of the several-sessions run")
-    ap.add_argument("--busy-poll-us", type=int, default=1000,
-                    help="also run one_level against a server with this --busy-poll-us (0: not)")
+    ap.add_argument("--busy-poll-us", type=int, default=2000,
+                    help="the polling mode's server --busy-poll-us (0: leave the polling mode out)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--render", action="store_true",
                     help="re-render the latency tables of README.md and docs/service.md")

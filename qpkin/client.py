@@ -27,6 +27,8 @@ private grpc.aio event loop on the calling thread, so a tick adds no thread hand
 and ticks over the server's datagram socket (one blocking socket, :mod:`qpkin.transport`): a
 reply that does not come within ``tick_timeout`` raises :class:`TickTimeout`, and the next tick
 goes on with the next seq (the server answers it with a STALE_STATE hold: docs/service.md).
+With ``busy_poll_us`` the datagram tick polls for its reply before it blocks (a driver on a
+core of its own, against a server that polls too: docs/service.md, "For the tightest latency").
 
 >>> with Client(addr, config_name="panda_circle", transport="udp") as c:  # doctest: +SKIP
 ...     cmd = c.tick(q)

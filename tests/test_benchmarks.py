@@ -249,3 +249,60 @@ def test_unreachable_benchmark_runs_qpkin_and_mink(tmp_path: Path) -> None:
     assert runs[("out", "qpkin")]["residual_speed_rad_s"] < 1e-2
     assert runs[("out", "qpkin")]["sign_changes"] == 0
     assert runs[("out", "mink-lm0")]["residual_speed_rad_s"] > 1.0  # swings at v_max (2 rad/s)
+
+
+def test_service_benchmark_pacer_keeps_its_rate_sleeping_or_spinning() -> None:
+    """benchmarks/service.py's pacer: n waits at 1 kHz take about n ms either way; the spinning
+    one keeps the CPU busy through them (process CPU time ≈ wall time)."""
+    import time
+
+    from benchmarks import service
+
+    for spin in (False, True):
+        wait = service.pacer(1000.0, spin=spin)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(50):
+            wait()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        assert 0.049 <= wall < 0.5, (spin, wall)
+        if spin:
+            assert cpu >= 0.5 * wall, (cpu, wall)
+
+
+def test_service_benchmark_reports_the_polling_mode_targets_apart() -> None:
+    """The verdicts and the rendered table keep the default mode's and the polling mode's
+    targets apart, each from its own rows."""
+    from benchmarks import service
+
+    def rt(p99: float) -> dict[str, float]:
+        return {"n": 100, "p50_us": p99 / 2, "p99_us": p99, "p99.9_us": 2 * p99, "max_us": 3 * p99}
+
+    def stacks(p99: float) -> dict[str, object]:
+        client = {t: {"round_trip": rt(p99), "unanswered": 0} for t in ("udp", "uds")}
+        return {name: {"rate_hz": service.STACK_RATE_HZ[name], "python": client, "cpp": client,
+                       "in_process": rt(p99 / 3)} for name in service.STACK_RATE_HZ}
+
+    def sessions(p99: float) -> list[dict[str, object]]:
+        return [{"sessions": 8, "stack": "one_level", "client": "cpp", "phases": "random",
+                 "round_trip": rt(p99), "unanswered": 0, "answered": 40000}]
+
+    res: dict[str, object] = {
+        "ticks": 100, "warmup": 10, "floor": {"udp": rt(150.0)}, "stacks": stacks(600.0),
+        "sessions": sessions(2500.0),
+        "flood": {"within_2x": True, "quiet": {"round_trip": rt(600.0), "unanswered": 0},
+                  "flooded": {"round_trip": rt(700.0), "unanswered": 0}, "flood_rate_per_s": 20000.0},
+        "polling": {"busy_poll_us": 2000, "stacks": stacks(250.0), "sessions": sessions(900.0)},
+        "machine": {"cpus": 2, "load_avg": (1.0, 1.0, 1.0)}, "date": "today",
+    }
+    res["verdicts"] = v = service.verdicts(res)
+    assert v["cpp_uds: one_level p99 <= 300 us"] is False           # 600 µs, default mode
+    assert v["polling: cpp_uds: one_level p99 <= 300 us"] is True   # 250 µs, polling mode
+    assert v["polling: cpp_uds: one_level p99.9 <= 1 ms"] is True   # 500 µs
+    assert v["8 sessions at 500 Hz (cpp drivers, random phases): p99 <= 1 ms"] is False
+    assert v["polling: 8 sessions at 500 Hz (cpp drivers, random phases): p99 <= 1 ms"] is True
+    table = service.markdown(res)
+    default_line = next(ln for ln in table.splitlines() if ln.startswith("Targets, default mode"))
+    polling_line = next(ln for ln in table.splitlines() if ln.startswith("Targets, polling mode"))
+    assert "polling:" not in default_line and "garbage flood" in default_line
+    assert "met: cpp_uds: one_level p99 <= 300 us" in polling_line
+    assert "| **polling:** one_level, cpp uds polling and spin-paced, server `--busy-poll-us 2000` |" in table

@@ -22,7 +22,8 @@ The operations, smallest first:
   row block, its normal equations solved, the velocity and position box applied. It is not
   qpkin's controller (no hierarchy, no limits objects, no checks): a lower bound on the cost
   of any tick of this size compiled into one call;
-- ``qpkin tick``: ``set_target`` + ``Controller.step`` on benchmarks/tick.py's stack.
+- ``qpkin tick``: ``set_target`` + ``Controller.step`` on benchmarks/tick.py's stack
+  (:func:`benchmarks.paced_tick.one_level_controller`).
 
 A benchmark, not a test: quote the numbers with the machine's load (printed first).
 """
@@ -45,10 +46,9 @@ if __package__ in (None, ""):  # run as a script from a checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import qpkin
-from qpkin import limits, tasks
+from benchmarks.paced_tick import DT, one_level_controller
 
-DT = 0.002
-GAIN, POSTURE_WEIGHT, DAMPING = 25.0, 0.1, 1e-6
+GAIN, POSTURE_WEIGHT, DAMPING = 25.0, 0.1, 1e-6  # the compiled tick's (GAIN as the qpkin tick's)
 
 
 def series(call: Callable[[], object], calls: int, pause_s: float, spin: bool) -> tuple[float, float]:
@@ -131,13 +131,8 @@ def main() -> int:
     def trivial(x: np.ndarray) -> float:  # pragma: no cover (compiled)
         return float(x[0] + 1.0)
 
-    robot = qpkin.Robot.builtin("panda")
-    ctrl = qpkin.Controller(
-        robot,
-        tasks=[tasks.FrameTask("tcp", frame="tcp", gain=GAIN), tasks.PostureTask("posture", weight=1e-2)],
-        limits=[limits.JointPositionLimit(), limits.JointVelocityLimit()],
-        dt=DT,
-    )
+    ctrl = one_level_controller()
+    robot = ctrl.robot
     q = robot.q_home.copy()
     T0 = robot.fk(q, "tcp")
     small = np.zeros(3)

@@ -24,18 +24,24 @@ from qpkin import limits, tasks
 DT = 0.002
 
 
+def one_level_controller() -> qpkin.Controller:
+    """benchmarks/tick.py's stack on the panda: FrameTask("tcp", gain 25) + PostureTask
+    (weight 1e-2) on one level, position and velocity limits, Δt = :data:`DT`."""
+    return qpkin.Controller(
+        qpkin.Robot.builtin("panda"),
+        tasks=[tasks.FrameTask("tcp", frame="tcp", gain=25.0), tasks.PostureTask("posture", weight=1e-2)],
+        limits=[limits.JointPositionLimit(), limits.JointVelocityLimit()],
+        dt=DT,
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--gaps", action="store_true", help="also the spin-gap sweep (module docstring)")
     args = ap.parse_args()
-    robot = qpkin.Robot.builtin("panda")
-    ctrl = qpkin.Controller(
-        robot,
-        tasks=[tasks.FrameTask("tcp", frame="tcp", gain=25.0), tasks.PostureTask("posture", weight=1e-2)],
-        limits=[limits.JointPositionLimit(), limits.JointVelocityLimit()],
-        dt=DT,
-    )
+    ctrl = one_level_controller()
+    robot = ctrl.robot
     q = robot.q_home.copy()
     T0 = robot.fk(q, "tcp")
     w, r = np.pi, 0.1

@@ -544,8 +544,8 @@ class Controller:
 
         (rad/s; the smallest command that keeps every pair, solved by the controller's backend).
         When the evasion is infeasible (no command keeps them): the stop if it keeps every pair
-        at d ≥ d_safe (:meth:`_stop_keeps_pairs`), else the escape (:meth:`_escape`: the
-        command that breaks the rows least)."""
+        at d ≥ d_safe (:meth:`CollisionAvoidanceLimit.stop_keeps_pairs`), else the escape
+        (:meth:`_escape`: the command that breaks the rows least)."""
         robot, dt = self.robot, self.dt
         stop = np.clip(np.zeros(robot.n), lb, ub)
         solver = self._evasion_solver
@@ -565,23 +565,10 @@ class Controller:
         sol = solver.solve(qp)
         if sol.ok and qp.primal_residual(sol.x) <= RESIDUAL_TOL:
             return np.asarray(np.clip(sol.x, lb, ub)), EVADING
-        if self._stop_keeps_pairs():
+        if all(twin.stop_keeps_pairs() for twin, _, _ in self._evasion_rows):
             return stop, PINNED
         escape = self._escape(solver, lb, ub, G_e, h_e)
         return (stop, PINNED) if escape is None else (escape, PINNED_ESCAPE)
-
-    def _stop_keeps_pairs(self) -> bool:
-        """True when a stop keeps every pair within d_influence at d ≥ d_safe: each is at least
-        d_safe apart now and no obstacle of theirs moves (a stop then leaves them where they are)."""
-        scene = self.scene
-        for twin, _, _ in self._evasion_rows:
-            for pair, d in twin.distances.items():
-                if d < twin.d_safe:
-                    return False
-                i = -1 if scene is None else scene.index.get(pair.rsplit("|", 1)[1], -1)
-                if scene is not None and i >= scene.n_robot and np.any(scene.twists[i] != 0.0):
-                    return False
-        return True
 
     def _escape(self, solver: Solver, lb: Array, ub: Array, G: Array, h: Array) -> Array | None:
         """The command that breaks the rows G θ̇ ≤ h of the evasion least, in the hard box (lb, ub)::

@@ -133,8 +133,7 @@ class DatagramTransport:
         self.busy_poll_s = float(busy_poll_s)
         # polling reads need a socket in blocking mode (a timeout socket waits before reading)
         self.sock.settimeout(None if self.busy_poll_s > 0.0 else timeout)
-        self._first_wait = True  # no datagram read yet in this exchange
-        self._retimed = False  # the blocking receive changed the socket's timeout this exchange
+        self._receive = self._receive_polling if self.busy_poll_s > 0.0 else self._receive_blocking
         #: Ticks that got no reply within the timeout, and datagrams discarded while waiting.
         self.timeouts = 0
         self.discarded = 0
@@ -144,11 +143,10 @@ class DatagramTransport:
         or None after ``timeout`` s."""
         self.sock.send(framing.pack_request(self.token, payload))
         deadline = time.monotonic() + self.timeout
-        receive = self._receive_polling if self.busy_poll_s > 0.0 else self._receive_blocking
-        self._first_wait = True
+        receive, first = self._receive, True
         try:
             while True:
-                data = receive(deadline)
+                data = receive(deadline, first)
                 if data is None:
                     self.timeouts += 1
                     return None
@@ -159,28 +157,29 @@ class DatagramTransport:
                 if time.monotonic() >= deadline:
                     self.timeouts += 1
                     return None
+                first = False
         finally:
-            if self._retimed:
+            if not first and self.busy_poll_s == 0.0:  # the blocking receive shortened the timeout
                 self.sock.settimeout(self.timeout)
-                self._retimed = False
 
-    def _receive_blocking(self, deadline: float) -> bytes | None:
-        """One datagram before ``deadline`` (time.monotonic), blocking; None after it."""
-        if not self._first_wait:  # after a discarded datagram: what is left of the timeout
+    def _receive_blocking(self, deadline: float, first: bool) -> bytes | None:
+        """One datagram before ``deadline`` (time.monotonic), blocking; None after it. The
+        first read of an exchange waits the socket's own timeout; a later one (after a
+        discarded datagram) what is left of it."""
+        if not first:
             wait = deadline - time.monotonic()
             if wait <= 0:
                 return None
             self.sock.settimeout(wait)  # a system call: only when the wait changes
-            self._retimed = True
-        self._first_wait = False
         try:
             return self.sock.recv(framing.MAX_REPLY_BYTES)
         except (TimeoutError, BlockingIOError):
             return None
 
-    def _receive_polling(self, deadline: float) -> bytes | None:
+    def _receive_polling(self, deadline: float, first: bool) -> bytes | None:
         """One datagram before ``deadline``: polled for up to ``busy_poll_s``, then waited for
-        with ``select`` (the socket is in blocking mode, so ``MSG_DONTWAIT`` reads never wait)."""
+        with ``select`` (the socket is in blocking mode, so ``MSG_DONTWAIT`` reads never wait;
+        ``first`` does not matter: the socket's timeout is never changed)."""
         window = min(self.busy_poll_s, deadline - time.monotonic())
         data = poll_receive(self.sock.recv, window, framing.MAX_REPLY_BYTES) if window > 0 else None
         while data is None:

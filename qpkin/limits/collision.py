@@ -364,6 +364,21 @@ class CollisionAvoidanceLimit(SceneLimit):
         twin.bind(robot, tuple(s for s in siblings if not isinstance(s, JointAccelerationLimit)))
         return twin
 
+    def stop_keeps_pairs(self) -> bool:
+        """True when a stop keeps every pair within d_influence at the last tick at d ≥ d_safe:
+        each is at least d_safe apart now and neither of its geoms is a moving obstacle (a stop
+        then leaves them where they are)."""
+        scene = self.scene
+        assert scene is not None, "bind() first"
+        t, twists, obstacle = self._n_near, scene.twists, self._is_obstacle
+        for c, d in zip(self._near[:t].tolist(), self._dist[:t].tolist(), strict=True):
+            if d < self.d_safe:
+                return False
+            for g in (self._pa_list[c], self._pb_list[c]):
+                if obstacle[g] and np.any(twists[g] != 0.0):
+                    return False
+        return True
+
     def near_pairs(self) -> NearPairs | None:
         t = self._n_near
         if t == 0:
